@@ -1,0 +1,201 @@
+// POSIX (unix port) back end: termios serial device or pty; motor PWM is a stand-in
+// that only validates calls (the bindings keep the levels so tests can read them back).
+#if !defined(ESP_PLATFORM) && (defined(__unix__) || defined(__APPLE__))
+
+#ifndef _DEFAULT_SOURCE
+#define _DEFAULT_SOURCE  // cfmakeraw, cfsetspeed with -std=c99
+#endif
+#ifndef _GNU_SOURCE
+#define _GNU_SOURCE  // ppoll
+#endif
+
+#include "stbus_port.h"
+
+#include <errno.h>
+#include <fcntl.h>
+#include <poll.h>
+#include <termios.h>
+#include <time.h>
+#include <unistd.h>
+
+uint64_t stbus_ticks_us(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (uint64_t)ts.tv_sec * 1000000u + (uint64_t)ts.tv_nsec / 1000u;
+}
+
+static int set_baud(struct termios *t, uint32_t baud) {
+    #if defined(__APPLE__)
+    return cfsetspeed(t, (speed_t)baud) == 0 ? 0 : EINVAL;
+    #else
+    static const struct { uint32_t baud; speed_t code; } table[] = {
+        {9600, B9600}, {19200, B19200}, {38400, B38400}, {57600, B57600},
+        {115200, B115200}, {230400, B230400},
+        #ifdef B500000
+        {500000, B500000}, {1000000, B1000000},
+        #endif
+        #ifdef B2000000
+        {2000000, B2000000},
+        #endif
+    };
+    for (size_t i = 0; i < sizeof table / sizeof table[0]; i++) {
+        if (table[i].baud == baud) {
+            return cfsetspeed(t, table[i].code) == 0 ? 0 : EINVAL;
+        }
+    }
+    return EINVAL;  // 128000 and 250000 have no termios code
+    #endif
+}
+
+int stbus_uart_open(stbus_uart_t *u, const char *path, int uart_num, uint32_t baud,
+    int tx_pin, int rx_pin) {
+    (void)uart_num;
+    (void)tx_pin;
+    (void)rx_pin;
+    u->handle = -1;
+    u->baud = baud;
+    if (path == NULL) {
+        return EINVAL;
+    }
+    int fd = open(path, O_RDWR | O_NOCTTY | O_NONBLOCK | O_CLOEXEC);
+    if (fd < 0) {
+        return errno;
+    }
+    struct termios t;
+    int err = 0;
+    if (tcgetattr(fd, &t) != 0) {
+        err = errno;  // not a tty
+    } else {
+        cfmakeraw(&t);
+        t.c_cflag |= CLOCAL | CREAD;
+        t.c_cc[VMIN] = 0;  // read() returns what is there; poll() does the waiting
+        t.c_cc[VTIME] = 0;
+        err = set_baud(&t, baud);
+        if (err == 0 && tcsetattr(fd, TCSANOW, &t) != 0) {
+            err = errno;
+        }
+    }
+    if (err != 0) {
+        close(fd);
+        return err;
+    }
+    tcflush(fd, TCIOFLUSH);
+    u->handle = fd;
+    return 0;
+}
+
+void stbus_uart_close(stbus_uart_t *u) {
+    if (u->handle >= 0) {
+        close(u->handle);
+        u->handle = -1;
+    }
+}
+
+int stbus_uart_flush_input(stbus_uart_t *u) {
+    return tcflush(u->handle, TCIFLUSH) == 0 ? 0 : errno;
+}
+
+// Wait for `events` up to timeout_us. Returns 0 (ready or timed out), EINTR or an errno.
+static int wait_fd(int fd, short events, uint32_t timeout_us, short *revents) {
+    struct pollfd p = {.fd = fd, .events = events, .revents = 0};
+    #if defined(__linux__)
+    struct timespec ts = {.tv_sec = timeout_us / 1000000u, .tv_nsec = (long)(timeout_us % 1000000u) * 1000L};
+    int r = ppoll(&p, 1, &ts, NULL);
+    #else
+    int r = poll(&p, 1, (int)((timeout_us + 999u) / 1000u));
+    #endif
+    *revents = r > 0 ? p.revents : 0;
+    return r < 0 ? errno : 0;
+}
+
+int stbus_uart_write(stbus_uart_t *u, const uint8_t *buf, size_t n) {
+    size_t off = 0;
+    uint64_t t0 = stbus_ticks_us();
+    while (off < n) {
+        ssize_t r = write(u->handle, buf + off, n - off);
+        if (r > 0) {
+            off += (size_t)r;
+            continue;
+        }
+        if (r < 0 && errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR) {
+            return errno;
+        }
+        if (stbus_ticks_us() - t0 > 1000000u) {
+            return ETIMEDOUT;  // nobody drains the line
+        }
+        short rev;
+        int err = wait_fd(u->handle, POLLOUT, 10000u, &rev);
+        if (err != 0 && err != EINTR) {
+            return err;
+        }
+    }
+    while (tcdrain(u->handle) != 0) {
+        if (errno != EINTR) {
+            return errno;
+        }
+    }
+    return 0;
+}
+
+int stbus_uart_read(stbus_uart_t *u, uint8_t *buf, size_t n, uint32_t timeout_us, size_t *got) {
+    uint64_t t0 = stbus_ticks_us();
+    *got = 0;
+    while (*got < n) {
+        // With VMIN = VTIME = 0 an empty tty reads 0 (not EAGAIN).
+        ssize_t r = read(u->handle, buf + *got, n - *got);
+        if (r > 0) {
+            *got += (size_t)r;
+            continue;
+        }
+        if (r < 0 && errno == EINTR) {
+            return EINTR;
+        }
+        if (r < 0 && errno != EAGAIN && errno != EWOULDBLOCK) {
+            return errno;
+        }
+        uint64_t el = stbus_ticks_us() - t0;
+        if (el >= timeout_us) {
+            break;
+        }
+        short rev;
+        int err = wait_fd(u->handle, POLLIN, (uint32_t)(timeout_us - el), &rev);
+        if (err != 0) {
+            return err;
+        }
+        if ((rev & (POLLHUP | POLLERR | POLLNVAL)) && !(rev & POLLIN)) {
+            return EIO;  // device gone or pty master closed
+        }
+    }
+    return 0;
+}
+
+// Motor PWM stand-in: no hardware on a host.
+int stbus_pwm_init(stbus_pwm_t *m) {
+    if (m->n == 0 || m->n > STBUS_PWM_MAX_CH || m->freq == 0) {
+        return EINVAL;
+    }
+    for (int i = 0; i < STBUS_PWM_MAX_CH; i++) {
+        m->ledc_ch[i] = -1;
+    }
+    m->duty_bits = 16;
+    m->active = 1;
+    return 0;
+}
+
+int stbus_pwm_apply(stbus_pwm_t *m, const stbus_motor_level_t *levels) {
+    (void)levels;
+    return m->active ? 0 : EBADF;
+}
+
+int stbus_pwm_standby(stbus_pwm_t *m, int on) {
+    (void)on;
+    return m->active ? 0 : EBADF;
+}
+
+void stbus_pwm_deinit(stbus_pwm_t *m) {
+    m->active = 0;
+}
+
+#else
+typedef int stbus_posix_unused_t;  // keep the translation unit non-empty
+#endif

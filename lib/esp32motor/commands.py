@@ -1,0 +1,160 @@
+# The command layer: every front end (HTTP, WebSocket, BLE, console) calls
+# these, and validation lives only here. A rejected command changes nothing.
+from . import battery, state as topics
+from .errors import CommandError
+from .parse import parse_int
+
+ANGLE_ERROR = "Angle must be between 0 and 180"
+POWER_ERROR = "Power must be between -100 and 100"
+
+
+def number(value, kind, lo, hi, message):
+    # Text from HTTP/console goes through the Rust-exact parser; ints from
+    # BLE frames are range-checked the same way.
+    if isinstance(value, str):
+        value = parse_int(value, kind)
+    elif isinstance(value, bool) or not isinstance(value, int):
+        value = None
+    if value is None or value < lo or value > hi:
+        raise CommandError(message)
+    return value
+
+
+class Commands:
+    def __init__(self, state, cfg, motors, servo, settings, log=print):
+        self.state = state
+        self.cfg = cfg
+        self.motors = motors
+        self.servo = servo
+        self.settings = settings
+        self.log = log
+        self.reboot_hook = None  # set by the app: schedules a reboot
+        self.guard = None        # optional check(new_powers) that may refuse
+
+    # --- motors -------------------------------------------------------
+    def motor_index(self, mid):
+        if isinstance(mid, str) and len(mid) == 1 and mid in self.state.motor_ids:
+            return self.state.motor_ids.index(mid)
+        if isinstance(mid, str) and len(mid) == 1 and mid in "abcd":
+            raise CommandError(
+                "Motor '%s' is not available in the %s build (motors: %s)"
+                % (mid, self.cfg.motor_mode, ", ".join(self.state.motor_ids))
+            )
+        raise CommandError("Invalid motor id (motors: %s)" % ", ".join(self.state.motor_ids))
+
+    def set_motors(self, values):
+        # values: {motor_id: power}; only these change, all at once.
+        new = list(self.state.motors)
+        for mid, power in values.items():
+            new[self.motor_index(mid)] = number(power, "i8", -100, 100, POWER_ERROR)
+        self._apply_motors(new)
+        return new
+
+    def set_motor_list(self, powers):
+        # Positional powers A, B, ... (BLE frames, console `m`).
+        if len(powers) != len(self.state.motors):
+            raise CommandError("Need %d motor powers" % len(self.state.motors))
+        new = [number(p, "i8", -100, 100, POWER_ERROR) for p in powers]
+        self._apply_motors(new)
+        return new
+
+    def set_motor(self, mid, power):
+        i = self.motor_index(mid)
+        p = number(power, "i8", -100, 100, POWER_ERROR)
+        new = list(self.state.motors)
+        new[i] = p
+        self._apply_motors(new)
+        return p
+
+    def set_all_motors(self, power):
+        p = number(power, "i8", -100, 100, POWER_ERROR)
+        self._apply_motors([p] * len(self.state.motors))
+        return p
+
+    def stop_motors(self, reason):
+        # Forced stop (loss of control, shutdown): never refused.
+        self.state.last_stop = reason
+        was_moving = any(self.state.motors)
+        self._apply_motors([0] * len(self.state.motors), check=False)
+        if was_moving:
+            self.log("motors stopped: " + reason)
+        self.state.notify(topics.STOP)
+
+    def _apply_motors(self, new, check=True):
+        if check and self.guard:
+            self.guard(new)
+        self.motors.apply(new)
+        changed = new != self.state.motors
+        self.state.motors = new
+        if changed:
+            self.state.notify(topics.MOTORS)
+
+    # --- PWM servo ----------------------------------------------------
+    def set_servo(self, angle):
+        a = number(angle, "u8", 0, 180, ANGLE_ERROR)
+        self.servo.set_angle(a)
+        self.state.servo_angle = a
+        self.state.notify(topics.SERVO)
+        return a
+
+    def release_servo(self):
+        self.servo.release()
+        self.state.servo_angle = None
+        self.state.notify(topics.SERVO)
+
+    # --- battery ------------------------------------------------------
+    def battery(self):
+        mv = self.state.battery_mv
+        return {"voltage": battery.format_volts(mv), "voltage_mv": mv, "percentage": self.state.battery_pct}
+
+    def config(self):
+        return {
+            "motor_mode": self.cfg.motor_mode,
+            "motor_count": self.cfg.motor_count,
+            "motors": list(self.state.motor_ids),
+        }
+
+    # --- radio and WiFi -----------------------------------------------
+    def set_wifi(self, ssid, password=""):
+        # ssid/password as str (console) or bytes (BLE); limits in bytes.
+        ssid = _text(ssid, "SSID")
+        password = _text(password, "Password")
+        n = len(ssid.encode())
+        if n < 1 or n > 32:
+            raise CommandError("SSID must be 1-32 bytes")
+        if len(password.encode()) > 64:
+            raise CommandError("Password must be at most 64 bytes")
+        self.settings.update({"wifi_ssid": ssid, "wifi_password": password})
+        self.log("wifi: credentials saved for '%s'" % ssid)
+        self.flash("WiFi Saved!")
+        return ssid
+
+    def set_radio_mode(self, mode, reboot=True):
+        if mode not in ("ble", "wifi"):
+            raise CommandError("Radio mode must be ble or wifi")
+        self.settings.update({"radio_mode": mode})
+        self.state.radio_mode = mode
+        self.state.notify(topics.RADIO)
+        if reboot:
+            self.reboot("radio mode " + mode)
+        return mode
+
+    def reboot(self, why="requested"):
+        self.log("rebooting: " + why)
+        if self.reboot_hook:
+            self.reboot_hook(why)
+
+    def flash(self, message):
+        self.state.flash_message = message
+        self.state.notify(topics.FLASH)
+
+
+def _text(value, what):
+    if isinstance(value, (bytes, bytearray)):
+        try:
+            return bytes(value).decode()
+        except UnicodeError:
+            raise CommandError(what + " must be valid UTF-8")
+    if not isinstance(value, str):
+        raise CommandError(what + " must be text")
+    return value

@@ -1,0 +1,20 @@
+# Hardware layer: the only code that touches machine, network, bluetooth,
+# esp32 or the C module. Two peers implement the same Board interface:
+#   hw.device.Board         the ESP32 (this package)
+#   simboard.SimBoard       a simulated board (tools/, host and VM only)
+#
+# Board(storage_dir)
+#   .name                    "device" or "sim"
+#   .storage                 folder of the settings store
+#   .motor_bank(cfg)         -> .count, .apply([(duty_u16, in1, in2), ...]), .standby(on), .deinit()
+#   .servo_output(cfg)       -> .pulse_us(us) (0 releases the output), .deinit()
+#   .i2c(cfg)                -> machine.I2C-like: readfrom_mem, writeto_mem, scan
+#   .display(cfg, i2c)       -> framebuf-like: fill, text, show, poweroff; None if absent
+#   .st_bus(cfg)             -> (bus, "c" | "python"): the ST3215 transport
+#   .wlan()                  -> network.WLAN(STA_IF)-like
+#   .set_hostname(name)
+#   .ble()                   -> the BLE binding factory (see ble_gatt)
+#   .boot_button()           -> True while the BOOT button is held
+#   .watchdog(seconds)       -> .feed()
+#   .reset()                 reboot (the simulator restarts the app in-process)
+#   .ticks_ms()              the clock every timeout uses

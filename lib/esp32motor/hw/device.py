@@ -1,0 +1,144 @@
+# The ESP32 implementation of the hardware layer.
+import asyncio
+
+import machine
+
+from ..compat import ticks_ms
+
+try:
+    import stbus as _c  # the C user module, when the firmware has it
+except ImportError:
+    _c = None
+
+
+class _PwmBank:
+    # machine.PWM fallback for stock MicroPython.
+    def __init__(self, cfg):
+        Pin = machine.Pin
+        self._ch = []
+        for pwm, in1, in2 in cfg.motor_pins:
+            self._ch.append(
+                (
+                    machine.PWM(Pin(pwm), freq=cfg.motor_freq, duty_u16=0),
+                    Pin(in1, Pin.OUT, value=0),
+                    Pin(in2, Pin.OUT, value=0),
+                )
+            )
+        self._stby = Pin(cfg.stby_pin, Pin.OUT, value=0) if cfg.stby_pin >= 0 else None
+        self.count = len(self._ch)
+
+    def apply(self, levels):
+        for (pwm, a, b), (duty, in1, in2) in zip(self._ch, levels):
+            a(in1)
+            b(in2)
+            pwm.duty_u16(duty)
+
+    def standby(self, on):
+        if self._stby:
+            self._stby(1 if on else 0)
+
+    def deinit(self):
+        self.apply([(0, 0, 0)] * self.count)
+        self.standby(False)
+
+
+class _CBank:
+    def __init__(self, cfg):
+        self._m = _c.MotorPWM(cfg.motor_pins, freq=cfg.motor_freq, stby=cfg.stby_pin)
+        self.count = len(cfg.motor_pins)
+        self.apply = self._m.apply
+        self.standby = self._m.standby
+
+    def deinit(self):
+        self._m.deinit()
+
+
+class _ServoOut:
+    def __init__(self, cfg):
+        self._pin = cfg.servo_pin
+        self._freq = cfg.servo_freq
+        self._pwm = None
+
+    def pulse_us(self, us):
+        if us <= 0:
+            self.deinit()
+            return
+        if self._pwm is None:
+            self._pwm = machine.PWM(machine.Pin(self._pin), freq=self._freq, duty_ns=0)
+        self._pwm.duty_ns(us * 1000)
+
+    def deinit(self):
+        if self._pwm is not None:
+            self._pwm.deinit()
+            self._pwm = None
+            machine.Pin(self._pin, machine.Pin.OUT, value=0)
+
+
+class Board:
+    name = "device"
+    http_host = "0.0.0.0"
+    http_port = 80
+
+    def __init__(self, storage="/"):
+        self.storage = storage
+        self.motor_mode = None  # the image's default, see board.default_mode
+
+    async def sleep_ms(self, ms):
+        await asyncio.sleep_ms(ms)
+
+    def motor_bank(self, cfg):
+        return _CBank(cfg) if _c else _PwmBank(cfg)
+
+    def servo_output(self, cfg):
+        return _ServoOut(cfg)
+
+    def i2c(self, cfg):
+        return machine.I2C(
+            cfg.i2c_id,
+            sda=machine.Pin(cfg.i2c_sda),
+            scl=machine.Pin(cfg.i2c_scl),
+            freq=cfg.i2c_freq,
+        )
+
+    def display(self, cfg, i2c):
+        if cfg.oled_addr not in i2c.scan():
+            return None
+        import ssd1306
+
+        return ssd1306.SSD1306_I2C(cfg.oled_width, cfg.oled_height, i2c, cfg.oled_addr)
+
+    def st_bus(self, cfg):
+        if _c:
+            bus = _c.Bus(cfg.st_uart, baudrate=cfg.st_baud, tx=cfg.st_tx, rx=cfg.st_rx, echo=cfg.st_echo)
+            return bus, "c"
+        from ..st3215.bus import Bus
+
+        uart = machine.UART(cfg.st_uart, baudrate=cfg.st_baud, tx=cfg.st_tx, rx=cfg.st_rx, timeout=0, rxbuf=512)
+        return Bus(uart, echo=cfg.st_echo), "python"
+
+    def wlan(self):
+        import network
+
+        return network.WLAN(network.STA_IF)
+
+    def set_hostname(self, name):
+        import network
+
+        network.hostname(name)
+
+    def ble(self):
+        from .. import ble_aioble
+
+        return ble_aioble
+
+    def boot_button(self):
+        return machine.Pin(0, machine.Pin.IN, machine.Pin.PULL_UP).value() == 0
+
+    def watchdog(self, seconds):
+        return machine.WDT(timeout=seconds * 1000)
+
+    def reset(self):
+        machine.reset()
+
+    def ticks_ms(self):
+        return ticks_ms()

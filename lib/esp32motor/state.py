@@ -1,0 +1,52 @@
+# The one device state. Only the command layer writes it; front ends that
+# push (BLE notify, WebSocket, OLED) subscribe to the topics they show.
+
+MOTORS = "motors"
+SERVO = "servo"
+BATTERY = "battery"
+ST_IDS = "st_ids"
+ST_STATE = "st_state"
+RADIO = "radio"
+STOP = "stop"
+FLASH = "flash"
+SETTINGS = "settings"
+
+
+class DeviceState:
+    def __init__(self, motor_ids):
+        self.motor_ids = motor_ids
+        self.motors = [0] * len(motor_ids)
+        self.servo_angle = None        # None until set: the output is released
+        self.battery_mv = 0
+        self.battery_pct = 0
+        self.st_ids = []               # discovered ST3215 ids, ascending
+        self.st_state = bytes(8)       # last ST State frame (BLE layout)
+        self.st_telemetry = {}         # id -> dict of last sync-read values
+        self.st_impl = None            # "c" or "python": which bus is active
+        self.radio_mode = "ble"        # persisted boot mode
+        self.radio_active = None       # "wifi", "ble" or "ble-fallback"
+        self.wifi_status = "off"       # off, connecting, connected, failed
+        self.ip = None
+        self.last_stop = None          # reason of the last forced stop
+        self.flash_message = None
+        self._observers = []
+
+    def subscribe(self, fn):
+        self._observers.append(fn)
+
+    def unsubscribe(self, fn):
+        if fn in self._observers:
+            self._observers.remove(fn)
+
+    def notify(self, topic):
+        for fn in tuple(self._observers):
+            try:
+                fn(topic)
+            except Exception as e:  # one bad observer must not stop the rest
+                print("observer error:", repr(e))
+
+    def motor_dict(self):
+        d = {}
+        for i, m in enumerate(self.motor_ids):
+            d[m] = self.motors[i]
+        return d

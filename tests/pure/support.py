@@ -1,0 +1,39 @@
+# Helpers shared by the pure tests on CPython and in the MicroPython VM.
+import os
+import unittest
+
+try:
+    AsyncTestCase = unittest.IsolatedAsyncioTestCase
+except AttributeError:
+    AsyncTestCase = unittest.TestCase  # the VM runner awaits coroutine tests
+
+DATA = __file__.rsplit("/", 2)[0] + "/data"
+_count = [0]
+
+
+def tempdir():
+    try:
+        import tempfile
+
+        return tempfile.mkdtemp(prefix="esp32motor-")
+    except ImportError:
+        _count[0] += 1
+        path = "/tmp/vm/t%d" % _count[0]
+        os.mkdir(path)
+        return path
+
+
+def listdir(path):
+    return sorted(os.listdir(path))
+
+
+def make_app(motor_mode="four_motor", manual=True, **kw):
+    # The real application on the simulated board with a manual clock.
+    from esp32motor.app import App
+    from simboard import Clock, SimBoard
+
+    board = SimBoard(tempdir(), motor_mode=motor_mode, clock=Clock(manual=manual), **kw)
+    logs = []
+    app = App(board, log=lambda *a: logs.append(" ".join(str(x) for x in a)))
+    app.logs = logs
+    return app

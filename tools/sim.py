@@ -1,0 +1,69 @@
+#!/usr/bin/env python3
+# Host simulator: the firmware's own application (esp32motor.app) on the
+# simulated board. Nothing here re-implements device behaviour.
+import argparse
+import os
+import signal
+import sys
+
+_HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(os.path.dirname(_HERE), "lib"))
+sys.path.insert(0, _HERE)
+
+from esp32motor import app  # noqa: E402
+from simboard import SimBoard  # noqa: E402
+
+
+def _ids(text):
+    return tuple(int(x) for x in text.split(",") if x.strip())
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(description="Run the firmware on a simulated board.")
+    p.add_argument("--motors", choices=("four", "two"), default="four")
+    p.add_argument("--state-dir", default=".sim", help="simulated flash (settings)")
+    p.add_argument("--http-port", type=int, default=8080)
+    p.add_argument("--radio", choices=("wifi", "ble"), default="wifi",
+                   help="boot mode when the state dir holds none")
+    p.add_argument("--wifi-fail", action="store_true", help="the station never gets an IP")
+    p.add_argument("--servos", type=_ids, default=(1, 2, 3), help="ids of in-process virtual ST3215 servos")
+    p.add_argument("--stbus", default=None, help="pyserial port or URL of a real or virtual ST3215 bus")
+    p.add_argument("--ble", default=None, help="Bumble HCI transport (default: in-process virtual controller)")
+    p.add_argument("--battery-mv", type=int, default=11720)
+    return p.parse_args(argv)
+
+
+def make_board(args):
+    os.makedirs(args.state_dir, exist_ok=True)
+    board = SimBoard(
+        args.state_dir,
+        motor_mode=args.motors + "_motor",
+        wifi_fail=args.wifi_fail,
+        battery_mv=args.battery_mv,
+        http_port=args.http_port,
+        servos=args.servos,
+        stbus=args.stbus,
+    )
+    board.ble_transport = args.ble
+    # Factory defaults of the simulated board: boot mode from --radio and a
+    # station that has credentials, so `make sim` serves HTTP right away.
+    board.factory_settings = {"radio_mode": args.radio, "wifi_ssid": "simulated"}
+    return board
+
+
+def _terminate(signum, frame):
+    raise SystemExit(0)
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    signal.signal(signal.SIGTERM, _terminate)
+    try:
+        app.run(make_board(args), log=lambda *a: print(*a, flush=True))
+    except (KeyboardInterrupt, SystemExit):
+        print("simulator stopped, motors off", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

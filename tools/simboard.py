@@ -1,0 +1,287 @@
+# The simulated board: a peer of hw.device.Board that records every output
+# (duty, direction, STBY, pulse width) so tests assert on pins, not on the
+# model. Written in MicroPython-compatible Python: it also runs in the VM.
+import asyncio
+
+try:
+    from time import ticks_ms as _ticks_ms
+except ImportError:
+    import time as _time
+
+    def _ticks_ms():
+        return int(_time.monotonic() * 1000)
+
+
+class Clock:
+    # Real time by default; manual=True makes sleep_ms advance time instantly,
+    # so timeouts (WiFi fallback, battery cutoff) are tested without waiting.
+    def __init__(self, manual=False):
+        self.manual = manual
+        self.now = 0
+
+    def ticks_ms(self):
+        return self.now if self.manual else _ticks_ms()
+
+    async def sleep_ms(self, ms):
+        if self.manual:
+            self.now += ms
+            await asyncio.sleep(0)
+        else:
+            await asyncio.sleep(ms / 1000)
+
+
+class Pins:
+    # pin number -> {"value": 0/1} or {"freq": hz, "duty_u16": d} / {"pulse_us": us}
+    def __init__(self):
+        self.state = {}
+
+    def set(self, pin, **kw):
+        d = self.state.setdefault(pin, {})
+        d.update(kw)
+
+    def get(self, pin, key, default=None):
+        return self.state.get(pin, {}).get(key, default)
+
+
+class SimMotorBank:
+    def __init__(self, cfg, pins):
+        self.pins = pins
+        self.channels = cfg.motor_pins
+        self.stby = cfg.stby_pin
+        self.count = len(self.channels)
+        self.applied = 0  # number of apply() calls: one per multi-motor update
+        for pwm, in1, in2 in self.channels:
+            pins.set(pwm, freq=cfg.motor_freq, duty_u16=0)
+            pins.set(in1, value=0)
+            pins.set(in2, value=0)
+        if self.stby >= 0:
+            pins.set(self.stby, value=0)
+
+    def apply(self, levels):
+        for (pwm, in1, in2), (duty, a, b) in zip(self.channels, levels):
+            self.pins.set(in1, value=a)
+            self.pins.set(in2, value=b)
+            self.pins.set(pwm, duty_u16=duty)
+        self.applied += 1
+
+    def standby(self, on):
+        if self.stby >= 0:
+            self.pins.set(self.stby, value=1 if on else 0)
+
+    def deinit(self):
+        self.apply([(0, 0, 0)] * self.count)
+        self.standby(False)
+
+    def reading(self, i):
+        # (duty_u16, in1, in2) of channel i as the pins show it
+        pwm, in1, in2 = self.channels[i]
+        p = self.pins
+        return (p.get(pwm, "duty_u16"), p.get(in1, "value"), p.get(in2, "value"))
+
+
+class SimServoOut:
+    def __init__(self, cfg, pins):
+        self.pin = cfg.servo_pin
+        self.pins = pins
+        pins.set(self.pin, freq=cfg.servo_freq, pulse_us=0)
+
+    def pulse_us(self, us):
+        self.pins.set(self.pin, pulse_us=us)
+
+    def deinit(self):
+        self.pulse_us(0)
+
+
+class SimINA219:
+    # Register map of the INA219; bus voltage in register 0x02, 4 mV LSB at bit 3.
+    def __init__(self, mv=11720):
+        self.mv = mv
+
+    def read(self, reg, n):
+        if reg == 0x02:
+            raw = ((self.mv // 4) << 3) | 0x02  # CNVR set, OVF clear
+        elif reg == 0x00:
+            raw = 0x399F  # power-on configuration
+        else:
+            raw = 0
+        return bytes(((raw >> 8) & 0xFF, raw & 0xFF))[:n]
+
+    def write(self, reg, buf):
+        pass
+
+
+class SimOLED:
+    # framebuf-like surface; `screen` holds the text rows of the last show().
+    def __init__(self, width=128, height=64):
+        self.width = width
+        self.height = height
+        self._rows = []
+        self.screen = []
+        self.shows = 0
+
+    def read(self, reg, n):
+        return bytes(n)
+
+    def write(self, reg, buf):
+        pass
+
+    def fill(self, c):
+        self._rows = []
+
+    def text(self, s, x, y, c=1):
+        self._rows.append((y, x, s))
+
+    def show(self):
+        self._rows.sort()
+        self.screen = [s for y, x, s in self._rows]
+        self.shows += 1
+
+    def poweroff(self):
+        self.screen = []
+
+
+class SimI2C:
+    def __init__(self, devices):
+        self.devices = devices  # addr -> device with read(reg, n) / write(reg, buf)
+
+    def scan(self):
+        return sorted(self.devices)
+
+    def _dev(self, addr):
+        if addr not in self.devices:
+            raise OSError(19)  # ENODEV, as machine.I2C reports a missing device
+        return self.devices[addr]
+
+    def readfrom_mem(self, addr, reg, n):
+        return self._dev(addr).read(reg, n)
+
+    def writeto_mem(self, addr, reg, buf):
+        self._dev(addr).write(reg, buf)
+
+
+class SimWLAN:
+    # The network.WLAN(STA_IF) calls the firmware uses.
+    STAT_IDLE = 0
+    STAT_CONNECTING = 1
+    STAT_GOT_IP = 1010
+
+    def __init__(self, clock, fail=False, ip="127.0.0.1", connect_ms=300):
+        self.clock = clock
+        self.fail = fail
+        self.ip = ip
+        self.connect_ms = connect_ms
+        self._active = False
+        self._since = None
+        self.ssid = None
+        self.key = None
+        self.dropped = False
+
+    def active(self, on=None):
+        if on is None:
+            return self._active
+        self._active = bool(on)
+        if not on:
+            self._since = None
+
+    def connect(self, ssid, key=None):
+        if not self._active:
+            raise OSError("STA must be active")
+        self.ssid, self.key = ssid, key
+        self.dropped = False
+        self._since = self.clock.ticks_ms()
+
+    def disconnect(self):
+        self._since = None
+
+    def isconnected(self):
+        if self.fail or self.dropped or self._since is None:
+            return False
+        return self.clock.ticks_ms() - self._since >= self.connect_ms
+
+    def status(self, *a):
+        if self.isconnected():
+            return self.STAT_GOT_IP
+        return self.STAT_CONNECTING if self._since is not None else self.STAT_IDLE
+
+    def ifconfig(self):
+        ip = self.ip if self.isconnected() else "0.0.0.0"
+        return (ip, "255.255.255.0", "127.0.0.1", "127.0.0.1")
+
+    def config(self, *a, **kw):
+        return None
+
+
+class SimWDT:
+    def __init__(self, seconds):
+        self.seconds = seconds
+        self.feeds = 0
+
+    def feed(self):
+        self.feeds += 1
+
+
+class SimBoard:
+    name = "sim"
+
+    def __init__(self, storage, motor_mode="four_motor", clock=None, wifi_fail=False,
+                 battery_mv=11720, ina219=True, oled=True, http_port=8080, servos=(1, 2, 3), stbus=None):
+        self.storage = storage
+        self.motor_mode = motor_mode
+        self.clock = clock or Clock()
+        self.pins = Pins()
+        self.ina219 = SimINA219(battery_mv) if ina219 else None
+        self.oled = SimOLED() if oled else None
+        self.wifi_fail = wifi_fail
+        self.http_host = "127.0.0.1"
+        self.http_port = http_port
+        self.servo_ids = servos
+        self.stbus_port = stbus
+        self.hostname = None
+        self.resets = 0
+        self.boot_held = False
+        self.bank = None
+        self.servo = None
+        self.wlan_obj = None
+        self.ble_transport = None
+
+    def ticks_ms(self):
+        return self.clock.ticks_ms()
+
+    async def sleep_ms(self, ms):
+        await self.clock.sleep_ms(ms)
+
+    def motor_bank(self, cfg):
+        self.bank = SimMotorBank(cfg, self.pins)
+        return self.bank
+
+    def servo_output(self, cfg):
+        self.servo = SimServoOut(cfg, self.pins)
+        return self.servo
+
+    def i2c(self, cfg):
+        devices = {}
+        if self.ina219 and cfg.has_battery:  # the INA219 sits on two_motor boards
+            devices[cfg.ina219_addr] = self.ina219
+        if self.oled:
+            devices[cfg.oled_addr] = self.oled
+        return SimI2C(devices)
+
+    def display(self, cfg, i2c):
+        return self.oled if cfg.oled_addr in i2c.scan() else None
+
+    def wlan(self):
+        if self.wlan_obj is None:
+            self.wlan_obj = SimWLAN(self.clock, self.wifi_fail)
+        return self.wlan_obj
+
+    def set_hostname(self, name):
+        self.hostname = name
+
+    def boot_button(self):
+        return self.boot_held
+
+    def watchdog(self, seconds):
+        return SimWDT(seconds)
+
+    def reset(self):
+        self.resets += 1
