@@ -20,7 +20,9 @@ class DeviceState:
         self.battery_mv = 0
         self.battery_pct = 0
         self.st_ids = []               # discovered ST3215 ids, ascending
-        self.st_state = bytes(8)       # last ST State frame (BLE layout)
+        # last ST3215 state read: (id, error, position, load, voltage, temperature),
+        # raw register values; error 0xFF when the servo did not answer
+        self.st_state = (0, 0, 0, 0, 0, 0)
         self.st_telemetry = {}         # id -> dict of last sync-read values
         self.st_impl = None            # "c" or "python": which bus is active
         self.radio_mode = "ble"        # persisted boot mode
