@@ -108,8 +108,9 @@ static mp_obj_t bus_make_new(const mp_obj_type_t *type, size_t n_args, size_t n_
 static void bus_print(const mp_print_t *print, mp_obj_t self_in, mp_print_kind_t kind) {
     (void)kind;
     stbus_bus_obj_t *self = MP_OBJ_TO_PTR(self_in);
-    mp_printf(print, "Bus(%r, baudrate=%u, echo=%s, timeout_us=%u%s)", self->port,
-        (unsigned)self->uart.baud, self->echo ? "True" : "False", (unsigned)self->timeout_us,
+    mp_print_str(print, "Bus(");
+    mp_obj_print_helper(print, self->port, PRINT_REPR);
+    mp_printf(print, ", baudrate=%u, echo=%s, timeout_us=%u%s)", (unsigned)self->uart.baud, self->echo ? "True" : "False", (unsigned)self->timeout_us,
         self->uart.handle < 0 ? ", closed" : "");
 }
 
