@@ -1,0 +1,181 @@
+"""The stbus transaction (stbus_link.c) over the POSIX back end (stbus_posix.c), on a
+pty with a fake servo thread on the master side. Same code the unix-port Bus runs."""
+import ctypes
+import errno
+import os
+import select
+import threading
+import time
+import tty
+
+import pytest
+
+from test_stbus_core_c import BUILD, make, ref_packet
+
+
+class Uart(ctypes.Structure):
+    _fields_ = [("handle", ctypes.c_int), ("baud", ctypes.c_uint32)]
+
+
+HOOK = ctypes.CFUNCTYPE(None, ctypes.c_void_p)
+
+
+class Hooks(ctypes.Structure):
+    _fields_ = [("wait_begin", HOOK), ("wait_end", HOOK), ("ctx", ctypes.c_void_p)]
+
+
+@pytest.fixture(scope="module")
+def lib():
+    r = make("c-lib")
+    assert r.returncode == 0, r.stdout + r.stderr
+    lib = ctypes.CDLL(os.path.join(BUILD, "libstbus_host.so"))
+    lib.stbus_uart_open.argtypes = [ctypes.POINTER(Uart), ctypes.c_char_p, ctypes.c_int,
+                                    ctypes.c_uint32, ctypes.c_int, ctypes.c_int]
+    lib.stbus_uart_close.argtypes = [ctypes.POINTER(Uart)]
+    lib.stbus_transact.argtypes = [ctypes.POINTER(Uart), ctypes.c_char_p, ctypes.c_size_t,
+                                   ctypes.c_char_p, ctypes.c_size_t, ctypes.c_uint32, ctypes.c_int,
+                                   ctypes.POINTER(Hooks)]
+    return lib
+
+
+class Servo(threading.Thread):
+    """Reads requests on the pty master and answers with reply(request) -> bytes."""
+
+    def __init__(self, master, reply):
+        super().__init__(daemon=True)
+        self.master, self.reply, self.stop, self.seen = master, reply, threading.Event(), []
+
+    def run(self):
+        while not self.stop.is_set():
+            if not select.select([self.master], [], [], 0.02)[0]:
+                continue
+            try:
+                req = os.read(self.master, 512)
+            except OSError:
+                return
+            self.seen.append(req)
+            out = self.reply(req)
+            if out:
+                os.write(self.master, out)
+
+
+@pytest.fixture
+def pty_bus(lib):
+    opened = []
+
+    def start(reply, baud=1000000):
+        master, slave = os.openpty()
+        tty.setraw(master)
+        u = Uart()
+        assert lib.stbus_uart_open(ctypes.byref(u), os.ttyname(slave).encode(), -1, baud, -1, -1) == 0
+        servo = Servo(master, reply)
+        servo.start()
+        opened.append((master, slave, u, servo))
+        return u, servo, master
+
+    yield start
+    for master, slave, u, servo in opened:
+        servo.stop.set()
+        servo.join()
+        lib.stbus_uart_close(ctypes.byref(u))
+        os.close(slave)
+        try:
+            os.close(master)
+        except OSError:
+            pass  # a test closed it
+
+
+PING1 = ref_packet(1, 1, b"")
+ACK1 = ref_packet(1, 0, b"")
+
+
+def transact(lib, u, tx, n, timeout_us=200000, echo=0, hooks=None, rxlen=64):
+    rx = ctypes.create_string_buffer(rxlen)
+    r = lib.stbus_transact(ctypes.byref(u), tx, len(tx), rx, n, timeout_us, echo,
+                           ctypes.byref(hooks) if hooks else None)
+    return r, rx.raw[:max(r, 0)]
+
+
+def test_ping_round_trip(lib, pty_bus):
+    u, servo, _ = pty_bus(lambda req: ACK1 if req == PING1 else b"")
+    assert transact(lib, u, PING1, 6) == (6, ACK1)
+    assert servo.seen == [PING1]
+
+
+def test_returns_as_soon_as_n_bytes_arrived(lib, pty_bus):
+    u, _, _ = pty_bus(lambda req: ACK1)
+    t = time.monotonic()
+    assert transact(lib, u, PING1, 6, timeout_us=5000000)[0] == 6
+    assert time.monotonic() - t < 1.0
+
+
+def test_timeout_without_reply(lib, pty_bus):
+    u, _, _ = pty_bus(lambda req: b"")
+    t = time.monotonic()
+    assert transact(lib, u, PING1, 6, timeout_us=50000) == (0, b"")
+    assert 0.045 <= time.monotonic() - t < 0.5
+
+
+def test_partial_reply_after_timeout(lib, pty_bus):
+    u, _, _ = pty_bus(lambda req: ACK1)
+    assert transact(lib, u, PING1, 16, timeout_us=50000) == (6, ACK1)
+
+
+def test_echo_bytes_dropped(lib, pty_bus):
+    u, _, _ = pty_bus(lambda req: req + ACK1)  # a half-duplex line hears itself
+    assert transact(lib, u, PING1, 6, echo=1) == (6, ACK1)
+    assert transact(lib, u, PING1, 6, echo=0) == (6, PING1)
+
+
+def test_missing_echo_means_no_reply(lib, pty_bus):
+    u, _, _ = pty_bus(lambda req: req[:3])
+    assert transact(lib, u, PING1, 6, timeout_us=30000, echo=1) == (0, b"")
+
+
+def test_stale_input_flushed_before_request(lib, pty_bus):
+    u, _, master = pty_bus(lambda req: ACK1)
+    os.write(master, b"\xff\xff\x02\x02\x00\xfb")  # a late reply from an earlier request
+    time.sleep(0.1)
+    assert transact(lib, u, PING1, 6) == (6, ACK1)
+
+
+def test_write_only(lib, pty_bus):
+    u, servo, _ = pty_bus(lambda req: b"")
+    action = ref_packet(0xFE, 5, b"")
+    assert transact(lib, u, action, 0) == (0, b"")
+    deadline = time.monotonic() + 1
+    while not servo.seen and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert servo.seen == [action]
+
+
+def test_hooks_wrap_every_wait(lib, pty_bus):
+    u, _, _ = pty_bus(lambda req: b"")
+    calls = []
+    hooks = Hooks(HOOK(lambda ctx: calls.append("begin")), HOOK(lambda ctx: calls.append("end")), None)
+    assert transact(lib, u, PING1, 6, timeout_us=35000, hooks=hooks)[0] == 0
+    # flush+write, then reads in slices of at most 10 ms: strictly alternating
+    assert calls[::2] == ["begin"] * (len(calls) // 2) and calls[1::2] == ["end"] * (len(calls) // 2)
+    assert len(calls) >= 2 * 4
+
+
+def test_hung_up_line_is_an_error(lib, pty_bus):
+    u, servo, master = pty_bus(lambda req: b"")
+    servo.stop.set()
+    servo.join()
+    os.close(master)
+    assert transact(lib, u, PING1, 6, timeout_us=50000)[0] == -errno.EIO
+
+
+def test_closed_and_bad_opens(lib, tmp_path):
+    u = Uart(-1, 0)
+    assert transact(lib, u, PING1, 6)[0] == -errno.EBADF
+    assert lib.stbus_uart_open(ctypes.byref(u), str(tmp_path / "none").encode(), -1, 1000000, -1, -1) == errno.ENOENT
+    assert lib.stbus_uart_open(ctypes.byref(u), b"/dev/null", -1, 1000000, -1, -1) == errno.ENOTTY
+    master, slave = os.openpty()
+    try:
+        assert lib.stbus_uart_open(ctypes.byref(u), os.ttyname(slave).encode(), -1, 12345, -1, -1) == errno.EINVAL
+        assert u.handle == -1
+    finally:
+        os.close(master)
+        os.close(slave)
