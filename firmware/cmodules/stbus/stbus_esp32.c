@@ -14,6 +14,7 @@
 #include "stbus_port.h"
 
 #include <errno.h>
+#include <stdbool.h>
 
 #include "driver/gpio.h"
 #include "driver/ledc.h"
@@ -125,12 +126,17 @@ static uint8_t s_timer_users;
 static uint32_t s_timer_freq;
 static uint8_t s_timer_bits;
 
+// Use the clock machine.PWM picks: on all chips but the ESP32 and S2 every LEDC timer
+// must share one clock source.
 #if SOC_LEDC_SUPPORT_APB_CLOCK
-#define PWM_CLK LEDC_USE_APB_CLK  // the clock machine.PWM picks too (shared on S3/C3)
+#define PWM_CLK LEDC_USE_APB_CLK
 #define PWM_SRC_HZ (80000000u)
+#elif SOC_LEDC_SUPPORT_PLL_DIV_CLOCK
+#define PWM_CLK LEDC_USE_PLL_DIV_CLK
+#define PWM_SRC_HZ (60000000u)  // the slowest PLL divider among the chips that have one
 #else
-#define PWM_CLK LEDC_AUTO_CLK
-#define PWM_SRC_HZ (40000000u)  // assume the slowest fast clock (XTAL)
+#define PWM_CLK LEDC_USE_XTAL_CLK
+#define PWM_SRC_HZ (40000000u)
 #endif
 
 static uint8_t duty_bits_for(uint32_t freq) {
@@ -142,11 +148,16 @@ static uint8_t duty_bits_for(uint32_t freq) {
     return bits;
 }
 
+// Range check first: in some IDF versions the macro shifts by the pin number unchecked.
+static bool valid_out(int pin) {
+    return pin >= 0 && pin < GPIO_NUM_MAX && GPIO_IS_VALID_OUTPUT_GPIO(pin);
+}
+
 static int out_pin(int pin, int level) {
     if (pin < 0) {
         return 0;
     }
-    if (!GPIO_IS_VALID_OUTPUT_GPIO(pin)) {
+    if (!valid_out(pin)) {
         return EINVAL;
     }
     if (gpio_set_direction(pin, GPIO_MODE_OUTPUT) != ESP_OK || gpio_set_level(pin, level) != ESP_OK) {
@@ -217,7 +228,7 @@ int stbus_pwm_init(stbus_pwm_t *m) {
         if (err == 0) {
             err = out_pin(p->in2, 0);
         }
-        if (err == 0 && !GPIO_IS_VALID_OUTPUT_GPIO(p->pwm)) {
+        if (err == 0 && !valid_out(p->pwm)) {
             err = EINVAL;
         }
         int ch = LEDC_CHANNEL_MAX - 1;
