@@ -153,8 +153,8 @@ def test_hooks_wrap_every_wait(lib, pty_bus):
     u, _, _ = pty_bus(lambda req: b"")
     calls = []
     hooks = Hooks(HOOK(lambda ctx: calls.append("begin")), HOOK(lambda ctx: calls.append("end")), None)
-    assert transact(lib, u, PING1, 6, timeout_us=35000, hooks=hooks)[0] == 0
-    # flush+write, then reads in slices of at most 10 ms: strictly alternating
+    assert transact(lib, u, PING1, 6, timeout_us=65000, hooks=hooks)[0] == 0
+    # flush+write, then reads in slices of at most 20 ms: strictly alternating
     assert calls[::2] == ["begin"] * (len(calls) // 2) and calls[1::2] == ["end"] * (len(calls) // 2)
     assert len(calls) >= 2 * 4
 

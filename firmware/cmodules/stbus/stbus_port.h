@@ -34,7 +34,7 @@ typedef struct {
 } stbus_hooks_t;
 
 // Longest a single blocking read lasts between hook calls, so Ctrl-C stays responsive.
-#define STBUS_SLICE_US (10000u)
+#define STBUS_SLICE_US (20000u)
 
 // Flush stale input, write tx, wait for TX done, drop tx_len echo bytes if echo, then
 // read up to rx_max reply bytes until they arrived or timeout_us passed (counted from
