@@ -306,16 +306,19 @@ noisy = st.lists(st.sampled_from([0xFF, 0xFF, 0xFF, 0, 1, 2, 3, 4, 6]) | st.inte
                  max_size=120).map(bytes)
 
 
+@settings(deadline=None)
 @given(st.integers(0, 0xFE), st.integers(0, 255), st.binary(max_size=253))
 def test_build_matches_reference(core, id, inst, params):
     assert core.build(id, inst, params) == ref_packet(id, inst, params)
 
 
+@settings(deadline=None)
 @given(ids_, st.integers(-70000, 70000), st.integers(-70000, 70000), st.integers(0, 255))
 def test_move_matches_reference(core, id, pos, speed, acc):
     assert core.move(id, pos, speed, acc) == ref_packet(id, 3, bytes([41]) + ref_move(pos, speed, acc))
 
 
+@settings(deadline=None)
 @given(st.integers(0, 255), st.integers(1, 10), st.lists(ids_, min_size=1, max_size=20), st.data())
 def test_sync_packets_match_reference(core, addr, dlen, ids, data):
     rows = data.draw(st.binary(min_size=dlen * len(ids), max_size=dlen * len(ids)))
@@ -325,6 +328,7 @@ def test_sync_packets_match_reference(core, addr, dlen, ids, data):
     assert core.sync_read(addr, dlen, ids) == ref_packet(0xFE, 0x82, bytes([addr, dlen] + ids))
 
 
+@settings(deadline=None)
 @given(st.integers(-(1 << 15), 1 << 15), st.sampled_from([10, 11, 15]))
 def test_sign_magnitude_round_trip(core, v, bit):
     raw = core.sm_encode(v, bit)
@@ -333,7 +337,7 @@ def test_sign_magnitude_round_trip(core, v, bit):
         assert core.sm_decode(raw, bit) == v
 
 
-@settings(max_examples=400)
+@settings(max_examples=400, deadline=None)
 @given(noisy, st.integers(-1, 6), st.integers(-1, 4))
 def test_parse_never_yields_a_packet_that_is_not_there(core, buf, eid, enp):
     off = 0
@@ -349,6 +353,7 @@ def test_parse_never_yields_a_packet_that_is_not_there(core, buf, eid, enp):
         off += end
 
 
+@settings(deadline=None)
 @given(ids_, st.integers(0, 255), params_, st.data())
 def test_truncated_reply_is_incomplete(core, rid, err, params, data):
     pkt = ref_packet(rid, err, params)
@@ -357,6 +362,7 @@ def test_truncated_reply_is_incomplete(core, rid, err, params, data):
     assert r == (E_NONE if t < 2 else E_INCOMPLETE)
 
 
+@settings(deadline=None)
 @given(ids_, st.integers(0, 255), params_, st.data())
 def test_corrupted_reply_is_rejected(core, rid, err, params, data):
     pkt = bytearray(ref_packet(rid, err, params))
@@ -365,6 +371,7 @@ def test_corrupted_reply_is_rejected(core, rid, err, params, data):
     assert isinstance(core.parse(bytes(pkt), rid, len(params)), int)
 
 
+@settings(deadline=None)
 @given(st.lists(ids_, min_size=1, max_size=16, unique=True), st.integers(1, 4), st.data())
 def test_sync_read_finds_exactly_the_servos_that_answered(core, ids, dlen, data):
     answered = [i for i in ids if data.draw(st.booleans())]

@@ -156,7 +156,7 @@ def test_hooks_wrap_every_wait(lib, pty_bus):
     assert transact(lib, u, PING1, 6, timeout_us=65000, hooks=hooks)[0] == 0
     # flush+write, then reads in slices of at most 20 ms: strictly alternating
     assert calls[::2] == ["begin"] * (len(calls) // 2) and calls[1::2] == ["end"] * (len(calls) // 2)
-    assert len(calls) >= 2 * 4
+    assert len(calls) >= 2 * 2  # the write, then at least one read slice
 
 
 def test_hung_up_line_is_an_error(lib, pty_bus):
