@@ -12,6 +12,12 @@ except ImportError:
         return int(_time.monotonic() * 1000)
 
 
+async def yield_now():
+    # A zero-delay sleeper starves everything else on the VM's JS-driven loop;
+    # a 1 ms sleep is fair there and harmless on CPython.
+    await asyncio.sleep(0.001)
+
+
 class Clock:
     # Real time by default; manual=True makes sleep_ms advance time instantly,
     # so timeouts (WiFi fallback, battery cutoff) are tested without waiting.
@@ -25,7 +31,7 @@ class Clock:
     async def sleep_ms(self, ms):
         if self.manual:
             self.now += ms
-            await asyncio.sleep(0)
+            await yield_now()
         else:
             await asyncio.sleep(ms / 1000)
 

@@ -27,6 +27,14 @@ def listdir(path):
     return sorted(os.listdir(path))
 
 
+async def spin(n=20):
+    # Let the app's tasks run n rounds (see simboard.yield_now).
+    from simboard import yield_now
+
+    for _ in range(n):
+        await yield_now()
+
+
 def make_app(motor_mode="four_motor", manual=True, **kw):
     # The real application on the simulated board with a manual clock.
     from esp32motor.app import App
