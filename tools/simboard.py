@@ -70,13 +70,13 @@ class SimMotorBank:
             self.pins.set(pwm, duty_u16=duty)
         self.applied += 1
 
-    def standby(self, on):
+    def enable(self, on):
         if self.stby >= 0:
             self.pins.set(self.stby, value=1 if on else 0)
 
     def deinit(self):
         self.apply([(0, 0, 0)] * self.count)
-        self.standby(False)
+        self.enable(False)
 
     def reading(self, i):
         # (duty_u16, in1, in2) of channel i as the pins show it

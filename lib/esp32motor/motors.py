@@ -16,19 +16,19 @@ def levels(powers):
 
 class Motors:
     def __init__(self, bank):
-        self._bank = bank  # hw motor bank: apply(levels), standby(on), deinit()
+        self._bank = bank  # hw motor bank: apply(levels), enable(on), deinit()
         self._active = False
 
     def apply(self, powers):
         active = any(powers)
         if active and not self._active:
-            self._bank.standby(True)
+            self._bank.enable(True)
         self._bank.apply(levels(powers))
         if not active and self._active:
-            self._bank.standby(False)
+            self._bank.enable(False)
         self._active = active
 
     def shutdown(self):
         self._bank.apply(levels([0] * self._bank.count))
-        self._bank.standby(False)
+        self._bank.enable(False)
         self._active = False

@@ -6,7 +6,7 @@
 # Board(storage_dir)
 #   .name                    "device" or "sim"
 #   .storage                 folder of the settings store
-#   .motor_bank(cfg)         -> .count, .apply([(duty_u16, in1, in2), ...]), .standby(on), .deinit()
+#   .motor_bank(cfg)         -> .count, .apply([(duty_u16, in1, in2), ...]), .enable(on) (TB6612 STBY high = driver on), .deinit()
 #   .servo_output(cfg)       -> .pulse_us(us) (0 releases the output), .deinit()
 #   .i2c(cfg)                -> machine.I2C-like: readfrom_mem, writeto_mem, scan
 #   .display(cfg, i2c)       -> framebuf-like: fill, text, show, poweroff; None if absent

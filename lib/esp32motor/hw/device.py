@@ -33,13 +33,13 @@ class _PwmBank:
             b(in2)
             pwm.duty_u16(duty)
 
-    def standby(self, on):
+    def enable(self, on):
         if self._stby:
             self._stby(1 if on else 0)
 
     def deinit(self):
         self.apply([(0, 0, 0)] * self.count)
-        self.standby(False)
+        self.enable(False)
 
 
 class _CBank:
@@ -47,7 +47,9 @@ class _CBank:
         self._m = _c.MotorPWM(cfg.motor_pins, freq=cfg.motor_freq, stby=cfg.stby_pin)
         self.count = len(cfg.motor_pins)
         self.apply = self._m.apply
-        self.standby = self._m.standby
+
+    def enable(self, on):
+        self._m.standby(not on)  # the C module's standby(True) turns the driver off
 
     def deinit(self):
         self._m.deinit()
