@@ -27,6 +27,7 @@ test: venv node
 	$(MAKE) test-mpy
 	$(BIN)/python -m pytest -q tests
 	$(MAKE) test-vm
+	$(MAKE) c-test
 
 test-py: venv
 	$(BIN)/python -m pytest -q tests
@@ -39,6 +40,9 @@ test-mpy: venv
 # The pure-logic tests again, under the real MicroPython VM.
 test-vm: node
 	node tests/vm/run.mjs
+
+# The C user module's portable core, with gcc only (c-lib, c-test, c-bench).
+include tests/c/c.mk
 
 clean:
 	rm -rf $(BUILD) .sim
