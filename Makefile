@@ -7,7 +7,7 @@ BUILD ?= build
 SIM_ARGS ?=
 DEVICE_FILES = $(shell find lib -name '*.py') boot.py main.py
 
-.PHONY: venv node sim test test-py test-vm test-mpy clean
+.PHONY: venv node sim test test-py test-vm test-mpy clean frozen-deps firmware package-json
 
 venv: $(VENV)/.installed
 $(VENV)/.installed: requirements.txt requirements-test.txt requirements.lock
@@ -40,6 +40,35 @@ test-mpy: venv
 # The pure-logic tests again, under the real MicroPython VM.
 test-vm: node
 	node tests/vm/run.mjs
+
+# Firmware image (README "Getting firmware on a board"): ESP-IDF set up
+# (. export.sh) and a MicroPython v1.28.0 checkout with its submodules.
+MPY_DIR ?=
+BOARD ?= four
+FW_BOARD = $(if $(filter two,$(BOARD)),ESP32_TWO_MOTOR,$(if $(filter four,$(BOARD)),ESP32_FOUR_MOTOR,))
+FW_BUILD = $(abspath $(BUILD))/firmware-$(BOARD)
+
+# The pinned microdot release (requirements.txt), unpacked into build/deps/.
+frozen-deps: venv
+	$(BIN)/python tools/frozen.py deps
+
+# package.json lists the package's files for mip; regenerate after adding one.
+package-json: venv
+	$(BIN)/python tools/deploy.py --write-package-json
+
+firmware: frozen-deps
+	@test -n "$(FW_BOARD)" || { echo "BOARD must be four or two"; exit 2; }
+	@test -f "$(MPY_DIR)/ports/esp32/Makefile" || { echo "MPY_DIR must name a MicroPython v1.28.0 checkout"; exit 2; }
+	@test -f "$(MPY_DIR)/lib/micropython-lib/README.md" || { echo "micropython-lib missing: make -C $(MPY_DIR)/ports/esp32 BOARD_DIR=$(CURDIR)/firmware/boards/$(FW_BOARD) submodules"; exit 2; }
+	@command -v idf.py >/dev/null || { echo "ESP-IDF is not set up: source its export.sh first"; exit 2; }
+	$(BIN)/python tools/frozen.py gen
+	$(MAKE) -C $(MPY_DIR)/ports/esp32 \
+	  BOARD_DIR=$(CURDIR)/firmware/boards/$(FW_BOARD) \
+	  USER_C_MODULES=$(CURDIR)/firmware/cmodules/micropython.cmake \
+	  FROZEN_MANIFEST=$(CURDIR)/firmware/boards/$(FW_BOARD)/manifest.py \
+	  BOARD=$(FW_BOARD) BUILD=$(FW_BUILD)
+	@echo "firmware: $(FW_BUILD)/firmware.bin"
+	@echo "flash it: $(BIN)/esptool --chip esp32 --port PORT --baud 460800 write-flash 0x1000 $(FW_BUILD)/firmware.bin"
 
 # The C user module's portable core, with gcc only (c-lib, c-test, c-bench).
 include tests/c/c.mk

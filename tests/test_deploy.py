@@ -1,0 +1,247 @@
+# tools/deploy.py against a fake mpremote that records every call and keeps
+# a board's files in a folder (tests/fake_mpremote.py): the exact command
+# plan for both builds, refusal of boards it cannot serve, incremental re-runs,
+# and the settings store written through the firmware's own Settings.
+import hashlib
+import json
+import os
+import shlex
+import subprocess
+import sys
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+FAKE = os.path.join(ROOT, "tests", "fake_mpremote.py")
+sys.path.insert(0, os.path.join(ROOT, "tools"))
+
+import deploy  # noqa: E402
+
+STOCK = {"name": "micropython", "version": [1, 28, 0], "mpy": 6 | (3 << 8) | (10 << 10), "platform": "esp32"}
+MIP_PKGS = ["aioble-peripheral@0.2.1", "aioble-server@0.4.1", "ssd1306@0.1.0"]
+MIP_CMD = ["mip", "install", "--target", "/lib"] + MIP_PKGS
+
+
+def board(tmp_path, info=STOCK):
+    b = tmp_path / "board"
+    (b / "fs").mkdir(parents=True)
+    (b / "board.json").write_text(json.dumps(info))
+    return b
+
+
+def run(b, *args, check=True):
+    env = dict(os.environ, FAKE_BOARD=str(b))
+    cmd = [sys.executable, os.path.join(ROOT, "tools", "deploy.py"),
+           "--mpremote", shlex.join([sys.executable, FAKE])] + list(args)
+    r = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    if check:
+        assert r.returncode == 0, r.stdout + r.stderr
+    return r
+
+
+def calls(b):
+    p = b / "log.jsonl"
+    if not p.exists():
+        return []
+    return [json.loads(line) for line in p.read_text().splitlines()]
+
+
+def printed(out):
+    # The commands deploy printed, as word lists after "mpremote".
+    fake = shlex.join([sys.executable, FAKE])
+    return [shlex.split(line[2 + len(fake):]) for line in out.splitlines() if line.startswith("$ " + fake)]
+
+
+def expected_files():
+    # Every module of lib/esp32motor as .mpy, its data files as they are,
+    # the pinned microdot modules, boot.py and main.py.
+    out = {}
+    pkg = os.path.join(ROOT, "lib", "esp32motor")
+    for folder, dirs, names in os.walk(pkg):
+        dirs[:] = [d for d in dirs if d != "__pycache__"]
+        for n in names:
+            rel = os.path.relpath(os.path.join(folder, n), os.path.join(ROOT, "lib"))
+            if n.endswith(".py"):
+                out["/lib/" + rel[:-3] + ".mpy"] = "build/deploy/" + rel[:-3] + ".mpy"
+            elif not n.endswith(".pyc"):
+                out["/lib/" + rel] = "lib/" + rel
+    for n in ("__init__", "microdot", "helpers", "websocket"):
+        out["/lib/microdot/%s.mpy" % n] = "build/deploy/microdot/%s.mpy" % n
+    out["/boot.py"] = "boot.py"
+    out["/main.py"] = "main.py"
+    return out
+
+
+def split_chain(words):
+    steps, cur = [], []
+    for w in words + ["+"]:
+        if w == "+":
+            steps.append(cur)
+            cur = []
+        else:
+            cur.append(w)
+    return steps
+
+
+@pytest.mark.parametrize("motors", ["four", "two"])
+def test_dry_run_without_board_prints_the_whole_plan(motors, tmp_path):
+    b = board(tmp_path)
+    r = run(b, "--dry-run", "--motors", motors)
+    cmds = printed(r.stdout)
+    assert cmds[0] == ["exec", "<probe: version, mpy ABI, file hashes>"]
+    copy = split_chain(cmds[1])
+    dirs = sorted({"/lib"} | {p.rsplit("/", 1)[0] for p in expected_files() if p.startswith("/lib/")})
+    assert copy[: len(dirs)] == [["fs", "mkdir", ":" + d] for d in dirs]
+    files = expected_files()
+    assert copy[len(dirs):] == [["fs", "cp", "-f", files[k], ":" + k] for k in sorted(files)]
+    assert cmds[2:] == [MIP_CMD, ["run", "<settings script>"], ["reset"]]
+    assert '# settings: motor_mode="%s_motor"' % motors in r.stdout
+    assert calls(b) == []  # no board was asked anything
+
+
+def test_dry_run_with_a_port_only_asks(tmp_path):
+    b = board(tmp_path)
+    r = run(b, "--dry-run", "--port", "/dev/ttyUSB0", "--motors", "two")
+    log = calls(b)
+    assert len(log) == 1 and log[0]["argv"][:3] == ["connect", "/dev/ttyUSB0", "exec"]
+    assert "DEPLOY-PROBE" in log[0]["argv"][3]
+    cmds = printed(r.stdout)
+    assert [c[:2] for c in cmds] == [["connect", "/dev/ttyUSB0"]] * 5
+    assert cmds[-1][2:] == ["reset"]
+    assert not os.listdir(b / "fs")
+
+
+@pytest.mark.parametrize("info, why", [
+    (dict(STOCK, version=[1, 22, 2]), "MicroPython 1.22.2; this firmware needs v1.28.0"),
+    (dict(STOCK, version=[1, 19, 1], mpy=5), "MicroPython 1.19.1"),
+    (dict(STOCK, version=[2, 0, 0], mpy=7), "loads .mpy v7"),
+    (dict(STOCK, platform="rp2"), "not an esp32"),
+    (dict(STOCK, name="circuitpython"), "not MicroPython"),
+])
+def test_refuses_a_board_it_cannot_serve(tmp_path, info, why):
+    b = board(tmp_path, info)
+    r = run(b, "--port", "/dev/ttyUSB0", check=False)
+    assert r.returncode != 0
+    assert "deploy refused" in r.stderr and why in r.stderr
+    assert [c["argv"][2] for c in calls(b)] == ["exec"]  # asked, changed nothing
+    assert not os.listdir(b / "fs")
+
+
+def test_deploy_then_rerun_copies_only_what_changed(tmp_path):
+    b = board(tmp_path)
+    run(b, "--port", "p", "--motors", "two", "--wifi", "home net", "s3cret pw", "--radio", "wifi")
+    fs = b / "fs"
+    files = expected_files()
+    for remote, src in files.items():
+        assert (fs / remote.lstrip("/")).read_bytes() == open(os.path.join(ROOT, src), "rb").read()
+    assert (fs / "lib/aioble/server.mpy").exists() and (fs / "lib/ssd1306.mpy").exists()
+    stored = json.loads((fs / "settings.json").read_text())
+    assert stored == {"motor_mode": "two_motor", "radio_mode": "wifi",
+                      "wifi_ssid": "home net", "wifi_password": "s3cret pw"}
+    first = [c["argv"][2:] for c in calls(b)]
+    assert [w[0] for w in first] == ["exec", "fs", "mip", "run", "reset"]
+    assert first[2] == MIP_CMD
+
+    # Re-run, nothing changed: ask, write the settings, reset. The stored
+    # credentials stay (the run gives none), the motor mode follows --motors.
+    (b / "log.jsonl").unlink()
+    run(b, "--port", "p", "--motors", "four")
+    again = [c["argv"][2:] for c in calls(b)]
+    assert [w[0] for w in again] == ["exec", "run", "reset"]
+    stored = json.loads((fs / "settings.json").read_text())
+    assert stored["motor_mode"] == "four_motor" and stored["wifi_password"] == "s3cret pw"
+
+    # One changed module, one stale source file that would shadow its .mpy,
+    # one file of ours the board lost: exactly those are fixed.
+    (fs / "lib/esp32motor/app.mpy").write_bytes(b"old")
+    (fs / "lib/esp32motor/app.py").write_bytes(b"old source")
+    (fs / "lib/microdot/helpers.mpy").unlink()
+    (b / "log.jsonl").unlink()
+    run(b, "--port", "p")
+    third = [c["argv"][2:] for c in calls(b)]
+    assert split_chain(third[1]) == [
+        ["fs", "cp", "-f", "build/deploy/esp32motor/app.mpy", ":/lib/esp32motor/app.mpy"],
+        ["fs", "cp", "-f", "build/deploy/microdot/helpers.mpy", ":/lib/microdot/helpers.mpy"],
+        ["fs", "rm", ":/lib/esp32motor/app.py"],
+    ]
+    assert not (fs / "lib/esp32motor/app.py").exists()
+    assert hashlib.sha256((fs / "lib/esp32motor/app.mpy").read_bytes()).hexdigest() == \
+        hashlib.sha256(open(os.path.join(ROOT, "build/deploy/esp32motor/app.mpy"), "rb").read()).hexdigest()
+
+
+def test_existing_settings_are_kept(tmp_path):
+    b = board(tmp_path)
+    (b / "fs" / "settings.json").write_text(json.dumps(
+        {"wifi_ssid": "old", "wifi_password": "keep me", "hostname": "robot-1", "radio_mode": "wifi"}))
+    run(b, "--port", "p", "--motors", "two", "--no-mip")
+    stored = json.loads((b / "fs" / "settings.json").read_text())
+    assert stored == {"wifi_ssid": "old", "wifi_password": "keep me", "hostname": "robot-1",
+                      "radio_mode": "wifi", "motor_mode": "two_motor"}
+    assert "mip" not in [c["argv"][2] for c in calls(b)]
+
+
+def test_password_is_never_on_a_command_line_or_printed(tmp_path):
+    b = board(tmp_path)
+    r = run(b, "--port", "p", "--wifi", "home", "pw-123456", "--no-mip")
+    assert "pw-123456" not in r.stdout + r.stderr
+    assert "wifi_password=********" in r.stdout
+    for c in calls(b):
+        assert "pw-123456" not in json.dumps(c["argv"])
+    script = [c for c in calls(b) if c["argv"][2] == "run"][0]["script"]
+    assert "pw-123456" in script  # it went to the board in the script file only
+    run_file = [c for c in calls(b) if c["argv"][2] == "run"][0]["argv"][3]
+    assert not os.path.exists(run_file)
+
+
+@pytest.mark.parametrize("ssid, pw, why", [
+    ("x" * 33, "pw", "SSID must be 1-32 bytes"),
+    ("", "pw", "SSID must be 1-32 bytes"),
+    ("home", "p" * 65, "Password must be at most 64 bytes"),
+])
+def test_bad_credentials_are_refused_before_the_board_is_touched(tmp_path, ssid, pw, why):
+    b = board(tmp_path)
+    r = run(b, "--port", "p", "--wifi", ssid, pw, check=False)
+    assert r.returncode != 0 and why in r.stderr
+    assert calls(b) == []
+
+
+def test_unix_port_target_uses_its_root_and_never_resets(tmp_path):
+    b = board(tmp_path, dict(STOCK, platform="linux"))
+    r = run(b, "--dry-run", "--port", "p", "--unix-root", "/srv/mp")
+    cmds = printed(r.stdout)
+    assert all(c[:3] == ["connect", "p", "resume"] for c in cmds)
+    assert cmds[-2][3:] == ["mip", "install", "--target", "/srv/mp/lib"] + MIP_PKGS
+    assert ["reset"] not in [c[3:] for c in cmds]
+    assert ":/srv/mp/main.py" in cmds[1]
+
+
+
+def test_package_json_is_in_mips_format_and_names_real_files():
+    # mip's package.json: "urls" [board path, source], "deps" [name, version],
+    # "version". Relative sources are files of this repository. (A module added
+    # since the last `make package-json` is not caught here, so that adding a
+    # file never turns CI red after the fact; the README says to regenerate.)
+    with open(os.path.join(ROOT, "package.json")) as f:
+        pj = json.load(f)
+    assert set(pj) == {"urls", "deps", "version"}
+    for dest, src in pj["urls"]:
+        if src.startswith("https://"):
+            assert dest.startswith("lib/microdot/") and "/v2.7.0/" in src
+        else:
+            assert src == dest and os.path.isfile(os.path.join(ROOT, src)), src
+    listed = {d for d, s in pj["urls"]}
+    for must in ("boot.py", "main.py", "lib/esp32motor/__init__.py", "lib/esp32motor/main.py",
+                 "lib/esp32motor/app.py", "lib/microdot/microdot.py"):
+        assert must in listed
+    assert pj["deps"] == [[n, deploy.MIP_PACKAGES[n][0]] for n in sorted(deploy.MIP_PACKAGES)]
+    import esp32motor
+
+    assert pj["version"] == esp32motor.VERSION
+
+
+def test_package_json_generator_lists_every_file_it_is_given(tmp_path, monkeypatch):
+    monkeypatch.setattr(deploy, "_tracked_files", lambda folder: ["lib/esp32motor/a.py", "lib/esp32motor/ui.html"])
+    pj = json.loads(deploy.package_json_text())
+    assert pj["urls"][:2] == [["lib/esp32motor/a.py", "lib/esp32motor/a.py"],
+                              ["lib/esp32motor/ui.html", "lib/esp32motor/ui.html"]]
+    assert pj["urls"][-2:] == [["boot.py", "boot.py"], ["main.py", "main.py"]]
