@@ -248,7 +248,9 @@ class SimBoard:
         self.bank = None
         self.servo = None
         self.wlan_obj = None
-        self.ble_transport = None
+        self.ble_transport = None  # --ble: a Bumble HCI transport name
+        self.ble_link = None       # in-process Bumble LocalLink (tests join it)
+        self.ble_binding = None
 
     def ticks_ms(self):
         return self.clock.ticks_ms()
@@ -282,6 +284,13 @@ class SimBoard:
 
     def set_hostname(self, name):
         self.hostname = name
+
+    def ble(self):
+        # Bumble serves the same GATT handlers on the host (tools/ble_bumble.py).
+        from ble_bumble import Binding
+
+        self.ble_binding = Binding(self.ble_transport, self.ble_link)
+        return self.ble_binding
 
     def boot_button(self):
         return self.boot_held

@@ -129,9 +129,11 @@ class Board:
         network.hostname(name)
 
     def ble(self):
-        from .. import ble_aioble
+        import bluetooth
 
-        return ble_aioble
+        from ..ble_aioble import Binding
+
+        return Binding(bluetooth.UUID)
 
     def boot_button(self):
         return machine.Pin(0, machine.Pin.IN, machine.Pin.PULL_UP).value() == 0

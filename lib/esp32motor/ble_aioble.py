@@ -1,0 +1,60 @@
+# The board's BLE binding: serves ble_gatt's table through aioble. Thin on
+# purpose: every decision lives in ble_gatt, which the host tests cover.
+# The hardware layer hands in bluetooth.UUID (hw.device.Board.ble).
+import asyncio
+
+import aioble
+
+from . import ble_gatt
+from .compat import const
+
+_ADV_INTERVAL_US = const(100000)
+_MTU = const(131)  # one ATT write can carry the longest receive buffer (128)
+
+
+class Binding:
+    def __init__(self, uuid_type):
+        self.UUID = uuid_type
+
+    def _make(self, service, row):
+        key, lbl, uuid, props, length, buf = row
+        kw = {"read": "R" in props, "notify": "N" in props}
+        if "W" in props:
+            # capture: each write arrives with its own bytes, in order
+            return aioble.BufferedCharacteristic(service, self.UUID(uuid), write=True, capture=True, max_len=buf, **kw)
+        return aioble.Characteristic(service, self.UUID(uuid), **kw)
+
+    async def run(self, gatt):
+        aioble.config(gap_name=ble_gatt.NAME, mtu=_MTU)
+        service = aioble.Service(self.UUID(ble_gatt.SERVICE_UUID))
+        chars = {}
+        for row in ble_gatt.CHARACTERISTICS:
+            chars[row[0]] = self._make(service, row)
+        aioble.register_services(service)
+        for row in ble_gatt.CHARACTERISTICS:
+            if "R" in row[3]:
+                chars[row[0]].write(gatt.read(row[0]))
+
+        def update(key, frame, notify):
+            chars[key].write(frame, send_update=notify)
+
+        gatt.update = update
+        tasks = [asyncio.create_task(_writes(gatt, r[0], chars[r[0]])) for r in ble_gatt.CHARACTERISTICS if "W" in r[3]]
+        adv, resp = ble_gatt.adv_payload(), ble_gatt.scan_response()
+        try:
+            while True:  # advertising restarts after every disconnect
+                conn = await aioble.advertise(_ADV_INTERVAL_US, adv_data=adv, resp_data=resp, connectable=True)
+                who = conn.device.addr_hex()
+                gatt.connected(who)
+                await conn.disconnected(timeout_ms=None)
+                gatt.disconnected(who)
+        finally:
+            for t in tasks:
+                t.cancel()
+
+
+async def _writes(gatt, key, ch):
+    while True:
+        conn, data = await ch.written()
+        # aioble keeps the value handle private; it is only logged
+        await gatt.write(key, data, ch._value_handle or 0)
