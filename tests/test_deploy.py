@@ -245,3 +245,22 @@ def test_package_json_generator_lists_every_file_it_is_given(tmp_path, monkeypat
     assert pj["urls"][:2] == [["lib/esp32motor/a.py", "lib/esp32motor/a.py"],
                               ["lib/esp32motor/ui.html", "lib/esp32motor/ui.html"]]
     assert pj["urls"][-2:] == [["boot.py", "boot.py"], ["main.py", "main.py"]]
+
+
+def test_board_overrides_are_checked_by_board_config_and_stored(tmp_path):
+    b = board(tmp_path)
+    good = tmp_path / "pins.json"
+    good.write_text(json.dumps({"st_echo": True, "servo_pin": 12}))
+    run(b, "--port", "p", "--motors", "two", "--board", str(good), "--no-mip")
+    stored = json.loads((b / "fs" / "settings.json").read_text())
+    assert stored["board"] == {"st_echo": True, "servo_pin": 12}
+
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"motor_pins": [[25, 21, 17]]}))  # two_motor needs two
+    (b / "log.jsonl").unlink()
+    r = run(b, "--port", "p", "--motors", "two", "--board", str(bad), check=False)
+    assert r.returncode != 0 and "one (pwm, in1, in2) per motor" in r.stderr
+    bad.write_text(json.dumps({"sevro_pin": 12}))
+    r = run(b, "--port", "p", "--board", str(bad), check=False)
+    assert r.returncode != 0 and "unknown board option sevro_pin" in r.stderr
+    assert calls(b) == []

@@ -105,6 +105,8 @@ def parse_args(argv=None):
     p.add_argument("--motors", choices=sorted(MODES), default="four", help="the board's motor configuration")
     p.add_argument("--wifi", nargs=2, metavar=("SSID", "PASSWORD"), help="store WiFi credentials")
     p.add_argument("--radio", choices=("ble", "wifi"), help="store the boot radio mode (default: leave it)")
+    p.add_argument("--board", metavar="FILE",
+                   help="JSON object of pin/address overrides for the settings key 'board' (see board.py)")
     p.add_argument("--dry-run", action="store_true",
                    help="print every mpremote command, change nothing (asks the board only with --port)")
     p.add_argument("--force", action="store_true", help="copy and install everything, changed or not")
@@ -120,6 +122,18 @@ def settings_values(args):
     # The settings the board gets, checked by the command layer's own rules
     # (Commands.set_wifi, the settings schema) before the board is touched.
     values = {"motor_mode": MODES[args.motors]}
+    if args.board:
+        from esp32motor.board import BoardConfig
+
+        try:
+            with open(args.board) as f:
+                overrides = json.load(f)
+            if not isinstance(overrides, dict):
+                raise ValueError("it must hold a JSON object")
+            BoardConfig(values["motor_mode"], **dict(overrides))  # the firmware's own checks
+        except (OSError, ValueError, TypeError) as e:
+            raise CommandError("--board %s: %s" % (args.board, e))
+        values["board"] = overrides
     if args.radio:
         values["radio_mode"] = args.radio
     if args.wifi:
@@ -136,8 +150,9 @@ def settings_values(args):
 
         Commands.set_wifi(_Cmd(), args.wifi[0], args.wifi[1])
         values.update(got)
-    for name, v in values.items():
-        from_text(name, v)
+    for name in ("motor_mode", "radio_mode"):
+        if name in values:
+            from_text(name, values[name])
     return values
 
 
