@@ -88,7 +88,9 @@ print(%(mark)r, json.dumps({'name': sys.implementation.name, 'version': list(sys
 # JSON layout, validation and atomic write are the firmware's. Keeps every
 # other stored setting (WiFi credentials included) as it was.
 SETTINGS_SCRIPT = """\
-import json
+import json, sys
+if %(lib)r not in sys.path:
+    sys.path.append(%(lib)r)  # the unix port's path lacks it
 from esp32motor.settings import Settings
 Settings(%(root)r).update(json.loads(%(values)r))
 print(%(mark)r, 'ok')
@@ -397,7 +399,8 @@ def deploy(args):
             print("# mip: %s already installed" % ", ".join(sorted(MIP_PACKAGES)))
 
     print("# settings: " + masked(values))
-    script = SETTINGS_SCRIPT % {"root": root, "values": json.dumps(values), "mark": _SETTINGS_MARK}
+    script = SETTINGS_SCRIPT % {"root": root, "lib": root + "lib", "values": json.dumps(values),
+                                "mark": _SETTINGS_MARK}
     if args.dry_run:
         mp.show(["run", "<settings script>"])
     else:
