@@ -6,7 +6,7 @@
 import asyncio
 
 from bumble.controller import Controller
-from bumble.device import Device
+from bumble.device import AdvertisingType, Device
 from bumble.gatt import Characteristic, CharacteristicValue, Service
 from bumble.hci import Address
 from bumble.host import Host
@@ -61,6 +61,7 @@ class Binding:
         self.connection = None
         self._transport = None
         self._controller = None
+        self._pending = set()
 
     async def _open_device(self):
         if self.transport_name:
@@ -82,6 +83,7 @@ class Binding:
                 connected = asyncio.get_running_loop().create_future()
                 device.once(device.EVENT_CONNECTION, connected.set_result)
                 await device.start_advertising(
+                    advertising_type=AdvertisingType.UNDIRECTED_CONNECTABLE_SCANNABLE,
                     advertising_data=ble_gatt.adv_payload(),
                     scan_response_data=ble_gatt.scan_response(),
                     advertising_interval_min=20.0,
@@ -101,7 +103,9 @@ class Binding:
     def _update(self, key, frame, notify):
         # Reads are served live from the device state; only notify here.
         if notify and self.device is not None:
-            asyncio.get_running_loop().create_task(self.device.notify_subscribers(self.chars[key], frame))
+            t = asyncio.get_running_loop().create_task(self.device.notify_subscribers(self.chars[key], frame))
+            self._pending.add(t)  # keep a reference until it is sent
+            t.add_done_callback(self._pending.discard)
 
     async def _close(self):
         if self._controller is not None:

@@ -44,6 +44,8 @@ class Binding:
         try:
             while True:  # advertising restarts after every disconnect
                 conn = await aioble.advertise(_ADV_INTERVAL_US, adv_data=adv, resp_data=resp, connectable=True)
+                if conn is None:  # aioble returns None when the task is cancelled
+                    return
                 who = conn.device.addr_hex()
                 gatt.connected(who)
                 await conn.disconnected(timeout_ms=None)

@@ -1,0 +1,216 @@
+# The firmware's GATT service over a real BLE host stack (Bumble) on an
+# in-process virtual link: scan, connect, discover, every write/read/notify
+# path, the rejections and the disconnect failsafe.
+import asyncio
+
+from bumble.core import UUID
+from bumble.gatt import Characteristic
+from bumble.link import LocalLink
+
+from ble_central import Central
+from esp32motor import ble_gatt
+from support import make_app
+
+SEED = {
+    # key: (UUID, properties) as the API reference's characteristic table
+    "motors": ("E3910003-4567-4321-ABCD-ABCDEF012345", "READ|WRITE|NOTIFY"),
+    "wifi": ("E3910004-4567-4321-ABCD-ABCDEF012345", "WRITE"),
+    "battery": ("E3910006-4567-4321-ABCD-ABCDEF012345", "READ"),
+    "st_list": ("E3910011-4567-4321-ABCD-ABCDEF012345", "READ|NOTIFY"),
+    "st_cmd": ("E3910012-4567-4321-ABCD-ABCDEF012345", "WRITE"),
+    "st_state": ("E3910013-4567-4321-ABCD-ABCDEF012345", "READ"),
+}
+
+
+class Rig:
+    # The real app on the simulated board in BLE mode, plus a central.
+    def __init__(self, motor_mode="four_motor", settings=None, manual=False, **kw):
+        self.app = make_app(motor_mode, manual=manual, **kw)
+        self.link = self.app.board.ble_link = LocalLink()
+        self.app.settings.update(settings or {"radio_mode": "ble"})
+        self.central = Central(self.link)
+
+    async def __aenter__(self):
+        self.task = asyncio.create_task(self.app.run())
+        await self.central.start()
+        return self
+
+    async def __aexit__(self, *exc):
+        self.app.stop("test")
+        await asyncio.wait_for(self.task, 5)
+        self.app.shutdown("test")
+        self.central.close()
+
+    async def client(self, mtu=None):
+        return await (await self.central.connect(mtu)).discover()
+
+    def logs(self, prefix="ble: "):
+        return [x for x in self.app.logs if x.startswith(prefix)]
+
+    async def until(self, pred, timeout=5):
+        for _ in range(int(timeout / 0.01)):
+            if pred():
+                return True
+            await asyncio.sleep(0.01)
+        return False
+
+
+def goal(servo):
+    return servo.t[42] | servo.t[43] << 8  # goal position register of a virtual servo
+
+
+def run(coro):
+    asyncio.run(asyncio.wait_for(coro, 60))
+
+
+def test_scan_finds_the_name_in_connectable_advertising():
+    async def main():
+        async with Rig() as rig:
+            adv = await rig.central.scan()
+            assert adv.is_connectable and not adv.is_directed
+            assert adv.data_bytes == ble_gatt.adv_payload()
+            assert adv.data.get(0x01) == 0x06  # LE General Discoverable, BR/EDR not supported
+            # the virtual controller reports every PDU as connectable, so
+            # check what the board asked its controller for
+            props = rig.app.board.ble_binding.device.legacy_advertising_set.advertising_parameters.advertising_event_properties
+            assert props.is_connectable and props.is_scannable and props.is_legacy and not props.is_directed
+            assert rig.app.board.ble_binding.device.scan_response_data == ble_gatt.scan_response()
+
+    run(main())
+
+
+def test_gatt_table_matches_the_seed():
+    async def main():
+        async with Rig() as rig:
+            c = await rig.client()
+            assert str(c.service.uuid) == "E3910040-4567-4321-ABCD-ABCDEF012345"
+            got = dict((k, (str(ch.uuid), str(Characteristic.Properties(ch.properties)))) for k, ch in c.chars.items())
+            assert got == SEED
+            # the GAP device name a central shows
+            await c.peer.discover_services()
+            for svc in c.peer.services:
+                await svc.discover_characteristics()
+            names = c.peer.get_characteristics_by_uuid(UUID.from_16_bits(0x2A00))
+            assert bytes(await names[0].read_value()) == b"ESP32 Motor"
+
+    run(main())
+
+
+def test_default_values():
+    async def main():
+        async with Rig(servos=()) as rig:
+            c = await rig.client()
+            assert await c.read("motors") == bytes(4)
+            assert await c.read("battery") == bytes(3)  # four_motor builds
+            assert await c.read("st_list") == bytes(16)
+            assert await c.read("st_state") == bytes(8)
+
+    run(main())
+
+
+def test_motors_write_read_notify_and_rejections():
+    async def main():
+        async with Rig() as rig:
+            c = await rig.client()
+            got = await c.subscribe("motors")
+            await c.write("motors", [10, 246, 0, 100])
+            assert rig.app.state.motors == [10, -10, 0, 100]
+            assert await c.read("motors") == bytes([10, 246, 0, 100])
+            assert await rig.until(lambda: got == [bytes([10, 246, 0, 100])])
+            line = [x for x in rig.logs("ble: write Motors")][-1]
+            assert line == "ble: write Motors handle 0x%04x len 4: 0a f6 00 64" % c.chars["motors"].handle
+            # another interface changes them: read and notify follow
+            rig.app.commands.set_motor("c", "-7")
+            assert await rig.until(lambda: got[-1:] == [bytes([10, 246, 249, 100])])
+            assert await c.read("motors") == bytes([10, 246, 249, 100])
+            # rejected writes succeed at the GATT level and change nothing
+            applied = rig.app.board.bank.applied
+            n = len(got)
+            for bad in (b"", b"\x01", b"\x01\x02\x03", b"\x65\x00\x00\x00", b"\x00\x00\x00\x9b", b"\x80\x80\x80\x80"):
+                before = len(rig.app.logs)
+                await c.write("motors", bad)
+                new = rig.app.logs[before:]
+                assert len(new) == 2 and "Motors write rejected" in new[1], new
+            assert rig.app.state.motors == [10, -10, -7, 100]
+            assert rig.app.board.bank.applied == applied
+            await asyncio.sleep(0.05)
+            assert len(got) == n
+            # longer than 4 bytes: the first four apply
+            await c.write("motors", [1, 2, 3, 4, 5, 6])
+            assert rig.app.state.motors == [1, 2, 3, 4]
+
+    run(main())
+
+
+def test_two_motor_build():
+    async def main():
+        async with Rig("two_motor", battery_mv=11720) as rig:
+            c = await rig.client()
+            await c.write("motors", [20, 236])
+            assert rig.app.state.motors == [20, -20]
+            await c.write("motors", [30, 30, 0x7F, 0x80])  # C, D ignored
+            assert rig.app.state.motors == [30, 30]
+            assert await c.read("motors") == bytes([30, 30, 0, 0])
+            await c.write("motors", [5])
+            assert rig.app.state.motors == [30, 30]
+            assert await rig.until(lambda: rig.app.state.battery_mv == 11720)
+            assert await c.read("battery") == bytes([57, 11720 >> 8, 11720 & 0xFF])
+
+    run(main())
+
+
+def test_wifi_config_long_write_and_rejections():
+    async def main():
+        async with Rig() as rig:
+            c = await rig.client()  # default MTU 23: 97 bytes go as a long write
+            ssid, pw = b"S" * 32, b"p" * 64
+            await c.write("wifi", ssid + b"\x00" + pw)
+            s = rig.app.settings
+            assert (s.get("wifi_ssid"), s.get("wifi_password")) == ("S" * 32, "p" * 64)
+            assert rig.app.state.flash_message == "WiFi Saved!"
+            assert "p" * 8 not in "\n".join(rig.app.logs)  # the password never reaches the log
+            line = rig.logs("ble: write WiFi")[-1]
+            assert line.endswith("00" + " **" * 64) and "len 97" in line
+            await c.write("wifi", b"My Net\x00pass word\x00\x00")
+            assert (s.get("wifi_ssid"), s.get("wifi_password")) == ("My Net", "pass word")
+            await c.write("wifi", b"OpenNet")
+            assert (s.get("wifi_ssid"), s.get("wifi_password")) == ("OpenNet", "")
+            rig.app.state.flash_message = None
+            for bad in (b"", b"\x00secret", b"S" * 33, ssid + b"\x00" + pw + b"x", b"\xff\xfe\x00pw",
+                        b"S" * 98, b"a\x00b\x00c"):
+                before = len(rig.app.logs)
+                await c.write("wifi", bad)
+                assert "WiFi Config write rejected" in rig.app.logs[-1], rig.app.logs[before:]
+            assert (s.get("wifi_ssid"), s.get("wifi_password")) == ("OpenNet", "")
+            assert rig.app.state.flash_message is None
+            # stored in flash: a new boot reads the credentials
+            from esp32motor.settings import Settings
+
+            assert Settings(rig.app.board.storage).get("wifi_ssid") == "OpenNet"
+
+    run(main())
+
+
+def test_disconnect_stops_motors_and_advertising_restarts():
+    async def main():
+        async with Rig() as rig:
+            c = await rig.client()
+            await c.write("motors", [50, 50, 50, 50])
+            await c.disconnect()
+            assert await rig.until(lambda: rig.app.state.motors == [0, 0, 0, 0])
+            assert rig.app.state.last_stop == "ble disconnect"
+            assert "motors stopped: ble disconnect" in rig.app.logs
+            # a new connection without a reboot
+            c = await rig.client()
+            await c.write("motors", [236, 0, 0, 20])
+            assert await c.read("motors") == bytes([236, 0, 0, 20])
+            # the setting turns the failsafe off
+            rig.app.settings.update({"ble_disconnect_stop": False})
+            await c.disconnect()
+            assert await rig.until(lambda: len(rig.logs("ble: disconnected")) == 2)
+            assert rig.app.state.motors == [-20, 0, 0, 20]
+            c = await rig.client()
+            assert await c.read("motors") == bytes([236, 0, 0, 20])
+            assert rig.app.board.resets == 0
+
+    run(main())
