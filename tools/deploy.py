@@ -166,7 +166,10 @@ def masked(values):
 # --- compiling --------------------------------------------------------------
 def _mpy_cross():
     # The pinned mpy-cross (requirements-test.txt) of this interpreter.
-    import mpy_cross
+    try:
+        import mpy_cross
+    except ImportError:
+        raise SystemExit("deploy: no mpy-cross here; run it as .venv/bin/python tools/deploy.py (make venv)")
 
     mpy_cross.fix_perms()
     return mpy_cross.mpy_cross
