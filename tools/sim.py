@@ -12,6 +12,7 @@ sys.path.insert(0, _HERE)
 
 from esp32motor import app  # noqa: E402
 from simboard import SimBoard  # noqa: E402
+from simconsole import StdioConsole  # noqa: E402
 
 
 def _ids(text):
@@ -30,6 +31,7 @@ def parse_args(argv=None):
     p.add_argument("--stbus", default=None, help="pyserial port or URL of a real or virtual ST3215 bus")
     p.add_argument("--ble", default=None, help="Bumble HCI transport (default: in-process virtual controller)")
     p.add_argument("--battery-mv", type=int, default=11720)
+    p.add_argument("--no-console", action="store_true", help="do not read commands from stdin")
     return p.parse_args(argv)
 
 
@@ -58,10 +60,17 @@ def _terminate(signum, frame):
 def main(argv=None):
     args = parse_args(argv)
     signal.signal(signal.SIGTERM, _terminate)
+    board = make_board(args)
+    con = board.console_io = None if args.no_console else StdioConsole()
+    # Commands piped in: stdout carries only their answers, the log goes to stderr.
+    out = sys.stdout if con is None or con.interactive else sys.stderr
     try:
-        app.run(make_board(args), log=lambda *a: print(*a, flush=True))
+        app.run(board, log=lambda *a: print(*a, file=out, flush=True))
     except (KeyboardInterrupt, SystemExit):
-        print("simulator stopped, motors off", flush=True)
+        print("simulator stopped, motors off", file=out, flush=True)
+    finally:
+        if con is not None:
+            con.close()
     return 0
 
 

@@ -226,6 +226,38 @@ class SimWDT:
         self.feeds += 1
 
 
+class SimUart0:
+    # UART0 in memory for tests: feed() what a terminal would send, read
+    # what the firmware wrote from `out`; close() is the end of input.
+    def __init__(self, interactive=True):
+        self.interactive = interactive
+        self.out = bytearray()
+        self._in = bytearray()
+        self._closed = False
+
+    def feed(self, data):
+        self._in.extend(data)
+
+    def close(self):
+        self._closed = True
+
+    def getc(self):
+        if self._in:
+            c = self._in[0]
+            self._in = self._in[1:]
+            return c
+        return -1 if self._closed else None
+
+    def write(self, data):
+        self.out.extend(data)
+
+    def take(self):
+        # What was written since the last take(), as text.
+        t = bytes(self.out).decode()
+        self.out = bytearray()
+        return t
+
+
 class SimBoard:
     name = "sim"
 
@@ -291,6 +323,11 @@ class SimBoard:
 
         self.ble_binding = Binding(self.ble_transport, self.ble_link)
         return self.ble_binding
+
+    console_io = None  # the serial console: sim.py's stdin, a SimUart0, or none
+
+    def console(self):
+        return self.console_io
 
     def boot_button(self):
         return self.boot_held

@@ -10,6 +10,7 @@ from .motors import Motors
 from .servo import Servo
 from .settings import Settings
 from .state import BATTERY, DeviceState
+from . import console
 
 _BATTERY_PERIOD_MS = 1000
 _MICROPYTHON = sys.implementation.name == "micropython"
@@ -18,7 +19,7 @@ _MICROPYTHON = sys.implementation.name == "micropython"
 class App:
     def __init__(self, board, log=print):
         self.board = board
-        self.log = log
+        self.log = log = console.Log(log)  # the console redraws its line around log lines
         self.settings = Settings(board.storage, log, getattr(board, "factory_settings", None))
         try:
             cfg = board_mod.from_settings(self.settings, board.motor_mode)
@@ -42,6 +43,7 @@ class App:
     async def run(self):
         # Returns "reboot" when a reboot was requested; raises on failure.
         self._done = asyncio.Event()
+        self.spawn(console.run(self))
         self._init_i2c()
         self.spawn(self._battery_task())
         if self.display is not None:

@@ -16,5 +16,6 @@
 #   .ble()                   -> the BLE binding factory (see ble_gatt)
 #   .boot_button()           -> True while the BOOT button is held
 #   .watchdog(seconds)       -> .feed()
+#   .console()               -> the serial console: .interactive, .getc(), .write(b); None if none
 #   .reset()                 reboot (the simulator restarts the app in-process)
 #   .ticks_ms()              the clock every timeout uses

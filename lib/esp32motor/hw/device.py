@@ -76,6 +76,36 @@ class _ServoOut:
             machine.Pin(self._pin, machine.Pin.OUT, value=0)
 
 
+class _Uart0:
+    # The serial console's bytes: UART0 through sys.stdin/stdout, shared
+    # with the REPL. One byte at a time when poll says one is waiting, so the
+    # loop never blocks; Ctrl-C stays the keyboard interrupt (it stops the
+    # app and returns to the REPL, which is how mpremote takes over).
+    interactive = True
+
+    def __init__(self):
+        import select
+        import sys
+
+        import micropython
+
+        micropython.kbd_intr(3)
+        self._in = getattr(sys.stdin, "buffer", sys.stdin)
+        self._out = getattr(sys.stdout, "buffer", sys.stdout)
+        self._poll = select.poll()
+        self._poll.register(sys.stdin, select.POLLIN)
+        self._b = bytearray(1)
+
+    def getc(self):
+        for _ in self._poll.ipoll(0):
+            if self._in.readinto(self._b) == 1:
+                return self._b[0]
+        return None
+
+    def write(self, data):
+        self._out.write(data)
+
+
 class Board:
     name = "device"
     http_host = "0.0.0.0"
@@ -143,6 +173,9 @@ class Board:
 
     def reset(self):
         machine.reset()
+
+    def console(self):
+        return _Uart0()
 
     def ticks_ms(self):
         return ticks_ms()

@@ -1,0 +1,288 @@
+# Serial console: a line editor fed one byte at a time, so the event loop
+# never blocks on input, and the loop that runs each line through the
+# command table (console_cmds). The board gives the byte stream: UART0 on
+# the ESP32, stdin/stdout in the simulator.
+import asyncio
+
+from .compat import const
+
+MAX_LINE = const(256)   # bytes; longer lines are rejected whole
+_HISTORY = const(8)
+_POLL_MS = const(20)
+_BURST = const(64)      # bytes handled before yielding to other tasks
+TOO_LONG = -1           # LineEditor.feed() result for an overlong line
+
+PROMPT = b"> "
+_ERASE = b"\r\x1b[K"    # to column 0, clear to end of line
+_RUBOUT = b"\x08 \x08"
+
+
+class Log:
+    # The app's log. The console sets `guard` so a log line printed while
+    # someone types hides the prompt and partial line, then redraws them.
+    def __init__(self, out):
+        self.out = out
+        self.guard = None
+
+    def __call__(self, *args):
+        g = self.guard
+        if g is not None:
+            g.hide()
+        try:
+            self.out(*args)
+        finally:
+            if g is not None:
+                g.show()
+
+
+def _lead(c):
+    # True for a byte that starts a character (not a UTF-8 continuation).
+    return (c & 0xC0) != 0x80
+
+
+class LineEditor:
+    # feed(byte) -> None while a line is being typed, the line as bytes when
+    # it ends (CR, LF or CRLF), or TOO_LONG. Echo, backspace, history and
+    # redraws go to write() only when echo is on (a terminal on the line).
+    # secret(buf) -> byte offset from which the line is shown as '*', or -1.
+    def __init__(self, write, echo=True, secret=None, nl=b"\r\n", prompt=PROMPT, max_len=MAX_LINE):
+        self.write = write
+        self.echo = echo
+        self.secret = secret
+        self.nl = nl
+        self.prompt = prompt
+        self.max_len = max_len
+        self._b = bytearray(max_len)  # the line, allocated once
+        self._mv = memoryview(self._b)
+        self.n = 0
+        self.history = []
+        self._hpos = 0        # 0: the line being typed; n: n-th most recent
+        self._draft = b""
+        self._over = False    # the line passed max_len: discard to its end
+        self._cr = False      # last byte was CR: a following LF is swallowed
+        self._esc = 0         # 1 after ESC, 2 inside ESC [ ... or ESC O ...
+        self._one = bytearray(1)
+
+    def feed(self, c):
+        if self._esc:
+            if self._escape(c):
+                return None
+        if c == 0x0A and self._cr:
+            self._cr = False
+            return None
+        self._cr = c == 0x0D
+        if c == 0x0D or c == 0x0A:
+            return self._enter()
+        if c == 0x1B:
+            self._esc = 1
+        elif c == 0x08 or c == 0x7F:
+            self._backspace()
+        elif c == 0x15:  # Ctrl-U: clear the line
+            self._set(b"")
+        elif c == 0x09:
+            self._insert(0x20)
+        elif c >= 0x20:
+            self._insert(c)
+        # other control bytes are ignored
+        return None
+
+    def text(self):
+        return bytes(self._mv[:self.n])
+
+    def _secret(self):
+        return self.secret(self._mv[:self.n]) if self.secret else -1
+
+    # --- display ------------------------------------------------------
+    def visible(self):
+        k = self._secret()
+        if k < 0 or k >= self.n:
+            return self.text()
+        stars = 0
+        for i in range(k, self.n):
+            if _lead(self._b[i]):
+                stars += 1
+        return bytes(self._mv[:k]) + b"*" * stars
+
+    def show(self):
+        # The prompt and the partial line, on a fresh line.
+        if self.echo:
+            self.write(self.prompt + self.visible())
+
+    def hide(self):
+        if self.echo:
+            self.write(_ERASE)
+
+    # --- editing ------------------------------------------------------
+    def _insert(self, c):
+        if self._over:
+            return
+        if self.n >= self.max_len:
+            self._over = True
+            if self.echo:
+                self.write(b"\x07")  # bell: the rest of the line is dropped
+            return
+        self._b[self.n] = c
+        self.n += 1
+        if not self.echo:
+            return
+        k = self._secret()
+        if 0 <= k < self.n:
+            if _lead(c):
+                self.write(b"*")
+        else:
+            self._one[0] = c
+            self.write(self._one)
+
+    def _backspace(self):
+        if self._over or not self.n:
+            return
+        i = self.n - 1
+        while i > 0 and not _lead(self._b[i]):
+            i -= 1
+        self.n = i
+        if self.echo:
+            self.write(_RUBOUT)
+
+    def _set(self, text):
+        for i in range(len(text)):
+            self._b[i] = text[i]
+        self.n = len(text)
+        self._over = False
+        if self.echo:
+            self.write(_ERASE)
+            self.show()
+
+    def _enter(self):
+        if self.echo:
+            self.write(self.nl)
+        line = self.text()
+        over = self._over
+        self.n = 0
+        self._over = False
+        self._hpos = 0
+        if over:
+            return TOO_LONG
+        if line.strip() and not (self.secret and self.secret(line) >= 0):
+            h = self.history
+            if not h or h[-1] != line:
+                h.append(line)
+                if len(h) > _HISTORY:
+                    h.pop(0)
+        return line
+
+    def _escape(self, c):
+        # Returns True when c was part of an escape sequence.
+        if c < 0x20:  # a control byte (Enter) ends a broken sequence
+            self._esc = 0
+            return False
+        if self._esc == 1:
+            self._esc = 2 if c == 0x5B or c == 0x4F else 0  # '[' or 'O'
+            return True
+        if 0x40 <= c <= 0x7E:  # final byte
+            self._esc = 0
+            if c == 0x41:
+                self._recall(1)
+            elif c == 0x42:
+                self._recall(-1)
+        return True
+
+    def _recall(self, step):
+        h = self.history
+        pos = self._hpos + step
+        if pos < 0 or pos > len(h):
+            return
+        if self._hpos == 0:
+            self._draft = self.text()
+        self._hpos = pos
+        self._set(h[-pos] if pos else self._draft)
+
+
+class Console:
+    # One console on one byte stream `io`:
+    #   io.interactive  a terminal: echo, prompt and redraws
+    #   io.getc()       next byte, None when none is waiting, -1 when input closed
+    #   io.write(bytes)
+    def __init__(self, app, io):
+        from . import console_cmds
+
+        self.app = app
+        self.io = io
+        self.table = console_cmds
+        self.interactive = bool(io.interactive)
+        self.nl = b"\r\n" if self.interactive else b"\n"
+        self.editor = LineEditor(io.write, self.interactive, console_cmds.secret_from, self.nl)
+        self.busy = False  # a command is running: no prompt until it answers
+
+    # Log guard (see Log).
+    def hide(self):
+        if not self.busy:
+            self.editor.hide()
+
+    def show(self):
+        if not self.busy:
+            self.editor.show()
+
+    def answer(self, lines):
+        for line in lines:
+            self.io.write(line.encode() + self.nl)
+
+    async def line(self, result):
+        # Runs one finished line from the editor and prints its answer.
+        self.busy = True
+        try:
+            if result == TOO_LONG:
+                lines = ["error: line longer than %d bytes, discarded" % MAX_LINE]
+            else:
+                lines = await self.table.execute(self.app, result)
+            self.answer(lines)
+        finally:
+            self.busy = False
+        self.editor.show()
+
+    async def feed(self, data):
+        # Bytes as they arrive (tests feed whole scripts this way).
+        for c in data:
+            r = self.editor.feed(c)
+            if r is not None:
+                await self.line(r)
+
+    async def serve(self):
+        io = self.io
+        if self.interactive:
+            self.answer(("console ready, type help",))
+            self.editor.show()
+        n = 0
+        while True:
+            c = io.getc()
+            if c is None:
+                n = 0
+                await self.app.board.sleep_ms(_POLL_MS)
+                continue
+            if c < 0:
+                return
+            r = self.editor.feed(c)
+            if r is not None:
+                await self.line(r)
+            n += 1
+            if n >= _BURST:
+                n = 0
+                await asyncio.sleep(0)
+
+
+async def run(app):
+    # The app's console task; ends when the board has none or input closes.
+    make = getattr(app.board, "console", None)
+    io = make() if make else None
+    if io is None:
+        return
+    con = Console(app, io)
+    log = app.log
+    guarded = isinstance(log, Log)
+    if guarded:
+        log.guard = con
+    try:
+        await con.serve()
+    finally:
+        if guarded and log.guard is con:
+            log.guard = None
+    app.log("console: input closed, other interfaces keep running")

@@ -1,0 +1,56 @@
+# The simulator's serial console: the process's stdin/stdout standing in
+# for UART0 (host only). On a terminal, the terminal stops echoing and
+# buffering lines (the firmware's line editor echoes, as on the board) and
+# is restored on exit; Ctrl-C still interrupts. On a pipe: no echo, no
+# prompt, one answer line per command.
+import os
+import select
+import sys
+
+
+class StdioConsole:
+    def __init__(self, fd_in=0, out=None):
+        self.fd = fd_in
+        self.out = out or sys.stdout
+        self.interactive = os.isatty(fd_in)
+        self._saved = None
+        self._data = b""
+        self._i = 0
+        self._eof = False
+        if self.interactive:
+            import termios
+            import tty
+
+            self._saved = termios.tcgetattr(fd_in)
+            tty.setcbreak(fd_in)  # no echo, no line buffering; signals kept
+
+    def getc(self):
+        if self._i < len(self._data):
+            c = self._data[self._i]
+            self._i += 1
+            return c
+        if self._eof:
+            return -1
+        if not select.select([self.fd], [], [], 0)[0]:
+            return None
+        try:
+            data = os.read(self.fd, 512)
+        except OSError:
+            data = b""
+        if not data:
+            self._eof = True
+            return -1
+        self._data, self._i = data, 0
+        return self.getc()
+
+    def write(self, data):
+        self.out.flush()  # keep order with print()ed log lines
+        self.out.buffer.write(data)
+        self.out.buffer.flush()
+
+    def close(self):
+        if self._saved is not None:
+            import termios
+
+            termios.tcsetattr(self.fd, termios.TCSADRAIN, self._saved)
+            self._saved = None
