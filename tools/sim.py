@@ -32,6 +32,8 @@ def parse_args(argv=None):
     p.add_argument("--ble", default=None, help="Bumble HCI transport (default: in-process virtual controller)")
     p.add_argument("--battery-mv", type=int, default=11720)
     p.add_argument("--no-console", action="store_true", help="do not read commands from stdin")
+    p.add_argument("--hold-boot", action="store_true", help="the BOOT button is held at reset: safe mode")
+    p.add_argument("--leave-safe-mode", action="store_true", help="clear the crash count before booting")
     return p.parse_args(argv)
 
 
@@ -47,6 +49,11 @@ def make_board(args):
         stbus=args.stbus,
     )
     board.ble_transport = args.ble
+    board.boot_held = args.hold_boot
+    if args.leave_safe_mode:
+        from esp32motor.safemode import Boot
+
+        Boot(args.state_dir).leave()
     # Factory defaults of the simulated board: boot mode from --radio and a
     # station that has credentials, so `make sim` serves HTTP right away.
     board.factory_settings = {"radio_mode": args.radio, "wifi_ssid": "simulated"}

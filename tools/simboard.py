@@ -337,3 +337,10 @@ class SimBoard:
 
     def reset(self):
         self.resets += 1
+        self.cause = "soft"  # machine.reset() reads back as a soft reset
+
+    cause = "power"  # what reset_cause() reports for the next boot
+    leave_hint = "tools/sim.py --leave-safe-mode ..."
+
+    def reset_cause(self):
+        return self.cause

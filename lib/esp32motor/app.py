@@ -6,6 +6,7 @@ import sys
 from . import board as board_mod
 from .battery import percentage, read_mv
 from .commands import Commands
+from .compat import ticks_diff
 from .motors import Motors
 from .servo import Servo
 from .settings import Settings
@@ -33,6 +34,12 @@ class App:
         self.servo = Servo(board.servo_output(cfg), cfg.servo_min_us, cfg.servo_max_us)
         self.commands = Commands(self.state, cfg, self.motors, self.servo, self.settings, log)
         self.commands.reboot_hook = self._request_reboot
+        self.commands.ticks = board.ticks_ms
+        self.commands.last_control_ms = board.ticks_ms()
+        from .safety import Safety
+
+        self.safety = Safety(self)
+        self.boot = None  # safemode.Boot when run() started this app
         self.i2c = None
         self.display = None
         self._tasks = []
@@ -46,6 +53,10 @@ class App:
         self.spawn(console.run(self))
         self._init_i2c()
         self.spawn(self._battery_task())
+        self.spawn(self.safety.run())
+        if self.boot is not None:
+            self.spawn(self._boot_ok())
+        self._arm_watchdog()
         if self.display is not None:
             from .display import Display
 
@@ -103,6 +114,26 @@ class App:
             self.motors.shutdown()
             self.servo.release()
 
+    async def _boot_ok(self):
+        # Polled so a simulated clock that jumps per sleep stays in order.
+        from .safemode import CRASH_WINDOW_MS
+
+        t0 = self.board.ticks_ms()
+        while ticks_diff(self.board.ticks_ms(), t0) < CRASH_WINDOW_MS:
+            await self.board.sleep_ms(1000)
+        self.boot.healthy()
+
+    def _arm_watchdog(self):
+        s = self.settings.get("watchdog_s")
+        if s:
+            from .safety import feed_watchdog
+
+            self.spawn(feed_watchdog(self.board, self.board.watchdog(s), s))
+            self.watchdog_s = s
+            self.log("watchdog: armed, %d s (cannot be disarmed until the next reset)" % s)
+
+    watchdog_s = 0
+
     # --- front ends started by the radio manager ----------------------
     def start_http(self):
         from . import http_api
@@ -146,24 +177,60 @@ class App:
 
 def run(board, log=print):
     # The loop main.py and the simulator share: run, always leave outputs
-    # safe, and restart on a requested reboot.
+    # safe, and restart on a requested reboot. Early crashes count towards
+    # safe mode (safemode.py); Ctrl-C and reboots do not.
+    from .safemode import LEAVE_HINT, Boot, explain
+
+    boot = Boot(board.storage, log)
     while True:
-        app = App(board, log)
-        if _MICROPYTHON:
-            asyncio.new_event_loop()  # drop tasks a previous run left queued
+        why = boot.start(board.reset_cause(), board.boot_button())
+        if why:
+            _outputs_off(board, log)
+            for line in explain(why, getattr(board, "leave_hint", LEAVE_HINT)):
+                log(line)
+            return "safe-mode"
+        t0 = board.ticks_ms()
+        app = None
         try:
+            app = App(board, log)
+            app.boot = boot
+            if _MICROPYTHON:
+                asyncio.new_event_loop()  # drop tasks a previous run left queued
             reason = asyncio.run(app.run())
         except BaseException as e:
-            if isinstance(e, KeyboardInterrupt):
-                app.shutdown("ctrl-c")
-            elif isinstance(e, SystemExit):
-                app.shutdown("terminated")
-            else:
-                app.shutdown("error")
+            stopped = isinstance(e, (KeyboardInterrupt, SystemExit))
+            try:
+                if app is not None:
+                    app.shutdown("ctrl-c" if isinstance(e, KeyboardInterrupt) else "terminated" if stopped else "error")
+                    _watchdog_warning(app, log)
+            finally:
+                boot.exited(not stopped, ticks_diff(board.ticks_ms(), t0), e)
             raise
-        app.shutdown(reason or "shutdown")
-        if reason == "error" and app.failure is not None:
+        crashed = reason == "error" and app.failure is not None
+        try:
+            app.shutdown(reason or "shutdown")
+        finally:
+            boot.exited(crashed, ticks_diff(board.ticks_ms(), t0), app.failure)
+        if crashed:
+            _watchdog_warning(app, log)
             raise app.failure
         if reason != "reboot":
             return reason
         board.reset()
+
+
+def _outputs_off(board, log):
+    # Safe mode starts no app, but still drives every motor input low.
+    try:
+        from .settings import Settings
+
+        cfg = board_mod.from_settings(Settings(board.storage, log), board.motor_mode)
+        board.motor_bank(cfg).deinit()
+    except Exception as e:  # the configuration may be what crashes the app
+        log("safe mode: motor pins left at reset state (%s)" % e)
+
+
+def _watchdog_warning(app, log):
+    if app.watchdog_s:
+        log("watchdog: still armed, the board resets in %d s (set watchdog_s 0 and reboot to keep the REPL)"
+            % app.watchdog_s)

@@ -1,6 +1,8 @@
 # The command layer: every front end (HTTP, WebSocket, BLE, console) calls
 # these, and validation lives only here. A rejected command changes nothing.
 from . import battery, state as topics
+from . import settings as settings_mod
+from .compat import ticks_ms
 from .errors import CommandError
 from .parse import parse_int
 
@@ -30,6 +32,9 @@ class Commands:
         self.log = log
         self.reboot_hook = None  # set by the app: schedules a reboot
         self.guard = None        # optional check(new_powers) that may refuse
+        self.ticks = ticks_ms    # the app sets the board's clock
+        self.last_control_ms = self.ticks()  # last motor command or heartbeat
+        self.lease_ms = 0        # timeout a client asked for (heartbeat), not stored
 
     # --- motors -------------------------------------------------------
     def motor_index(self, mid):
@@ -84,10 +89,55 @@ class Commands:
         if check and self.guard:
             self.guard(new)
         self.motors.apply(new)
+        if check:
+            self.last_control_ms = self.ticks()
         changed = new != self.state.motors
         self.state.motors = new
         if changed:
             self.state.notify(topics.MOTORS)
+
+    def heartbeat(self, timeout_ms=None):
+        # A client says it is still in control; it may ask for a motor
+        # timeout for its session (0 ends the request). Not stored in flash.
+        if timeout_ms is not None:
+            self.lease_ms = number(timeout_ms, "u32", 0, 600000, "timeout_ms must be between 0 and 600000")
+        self.last_control_ms = self.ticks()
+        return {"ok": True, "timeout_ms": self.motor_timeout_ms()}
+
+    def motor_timeout_ms(self):
+        # The shorter of the stored setting and a client's request; 0 = off.
+        a = self.settings.get("motor_timeout_ms")
+        b = self.lease_ms
+        if a and b:
+            return min(a, b)
+        return a or b
+
+    # --- settings -----------------------------------------------------
+    def get_settings(self, name=None):
+        # Every setting (or one), secrets masked.
+        pub = self.settings.public()
+        if name is None:
+            return pub
+        if name not in pub:
+            raise CommandError("Unknown setting '%s'" % name)
+        return {name: pub[name]}
+
+    def set_settings(self, texts):
+        # {name: text} from the console or HTTP: all valid, then one write.
+        values = {}
+        for name, text in texts.items():
+            values[name] = settings_mod.from_text(name, text)
+        if not values:
+            raise CommandError("No setting given")
+        self.settings.update(values)
+        for name in values:
+            shown = "(hidden)" if name in settings_mod.SECRETS else repr(values[name])
+            self.log("settings: %s = %s" % (name, shown))
+        self.state.notify(topics.SETTINGS)
+        return self.get_settings()
+
+    def set_setting(self, name, text):
+        return self.set_settings({name: text})
 
     # --- PWM servo ----------------------------------------------------
     def set_servo(self, angle):

@@ -16,7 +16,9 @@ def status_lines(state, has_battery):
     else:
         radio = "WiFi connecting" if state.wifi_status == "connecting" else "starting"
     lines = ["ESP32 Motor", radio[:16]]
-    if has_battery:
+    if has_battery and state.low_battery:
+        lines.append("LOW BAT %sV" % battery.format_volts(state.battery_mv))
+    elif has_battery:
         lines.append("Bat %sV %d%%" % (battery.format_volts(state.battery_mv), state.battery_pct))
     else:
         lines.append("Bat n/a")

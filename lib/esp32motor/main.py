@@ -7,3 +7,16 @@ def start():
     from .hw.device import Board
 
     run(Board())
+
+
+def leave_safe_mode(reset=True):
+    # Typed at the REPL (see the safe-mode message): clear the crash count
+    # and start the firmware again with a reset.
+    from .hw.device import Board
+    from .safemode import Boot
+
+    board = Board()
+    Boot(board.storage).leave()
+    print("safe mode cleared" + (", resetting" if reset else ""))
+    if reset:
+        board.reset()

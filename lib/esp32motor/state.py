@@ -30,6 +30,7 @@ class DeviceState:
         self.wifi_status = "off"       # off, connecting, connected, failed
         self.ip = None
         self.last_stop = None          # reason of the last forced stop
+        self.low_battery = False       # cutoff active: non-zero motor commands refused
         self.flash_message = None
         self._observers = []
 

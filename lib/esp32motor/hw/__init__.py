@@ -18,4 +18,5 @@
 #   .watchdog(seconds)       -> .feed()
 #   .console()               -> the serial console: .interactive, .getc(), .write(b); None if none
 #   .reset()                 reboot (the simulator restarts the app in-process)
+#   .reset_cause()           "power", "hard", "watchdog", "soft", "deepsleep" or "other"
 #   .ticks_ms()              the clock every timeout uses

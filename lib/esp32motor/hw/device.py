@@ -171,6 +171,14 @@ class Board:
     def watchdog(self, seconds):
         return machine.WDT(timeout=seconds * 1000)
 
+    def reset_cause(self):
+        c = machine.reset_cause()
+        for name, const in (("power", "PWRON_RESET"), ("hard", "HARD_RESET"), ("watchdog", "WDT_RESET"),
+                            ("deepsleep", "DEEPSLEEP_RESET"), ("soft", "SOFT_RESET")):
+            if c == getattr(machine, const, None):
+                return name
+        return "other"
+
     def reset(self):
         machine.reset()
 

@@ -1,0 +1,99 @@
+# Safe mode: when the app keeps dying early, stop starting it, so the REPL
+# and mpremote stay free to fix the cause. The boot record is a small file
+# next to the settings; it is written only when it changes.
+import json
+
+from .compat import const
+
+CRASH_WINDOW_MS = const(60000)  # a crash later than this is not a boot loop
+CRASH_LIMIT = const(3)
+FILE = "boot.json"
+LEAVE_HINT = "import esp32motor.main as m; m.leave_safe_mode()"
+
+# Reset causes as the hardware layer names them. A power cut, brownout or the
+# EN button ("power", "hard") never counts as a crash; a watchdog reset or a
+# panic ("watchdog", "soft", "other") while the app was in its first 60 s does.
+_NOT_CRASHES = ("power", "hard", "deepsleep")
+
+
+def on_boot(rec, cause, button):
+    # -> (new record, reason to enter safe mode or None)
+    crashes = rec.get("crashes", 0)
+    last = rec.get("last")
+    if rec.get("running") and cause not in _NOT_CRASHES:
+        crashes += 1
+        last = "reset by " + cause
+    new = {"crashes": crashes, "running": False}
+    if last:
+        new["last"] = last
+    if button:
+        return new, "the BOOT button was held at reset"
+    if crashes >= CRASH_LIMIT:
+        return new, "the app crashed within 60 s of boot on %d boots in a row (last: %s)" % (crashes, last)
+    new["running"] = True
+    return new, None
+
+
+def on_exit(rec, crashed, uptime_ms, error=None):
+    # Ctrl-C (mpremote's interrupt) and a requested reboot are not crashes.
+    new = {"crashes": rec.get("crashes", 0), "running": False}
+    if rec.get("last"):
+        new["last"] = rec["last"]
+    if crashed and rec.get("running") and uptime_ms < CRASH_WINDOW_MS:
+        new["crashes"] += 1
+        new["last"] = type(error).__name__ if error is not None else "error"
+    return new
+
+
+def on_healthy(rec):
+    # The app ran 60 s: the count starts again.
+    return {"crashes": 0, "running": False}
+
+
+def explain(reason, hint=LEAVE_HINT):
+    return [
+        "SAFE MODE: " + reason + ".",
+        "The app is not running and the motors are off; the REPL and mpremote are free.",
+        "Fix the cause (settings are in settings.json), then leave safe mode with:",
+        "  " + hint,
+    ]
+
+
+class Boot:
+    def __init__(self, folder, log=print):
+        self.path = folder.rstrip("/") + "/" + FILE
+        self.log = log
+        self.rec = self._read()
+        self.reason = None
+
+    def start(self, cause, button):
+        rec, self.reason = on_boot(self.rec, cause, button)
+        self._save(rec)
+        return self.reason
+
+    def exited(self, crashed, uptime_ms, error=None):
+        self._save(on_exit(self.rec, crashed, uptime_ms, error))
+
+    def healthy(self):
+        self._save(on_healthy(self.rec))
+
+    def leave(self):
+        self._save({"crashes": 0, "running": False})
+
+    def _read(self):
+        try:
+            with open(self.path) as f:
+                rec = json.loads(f.read())
+        except (OSError, ValueError):
+            return {}
+        return rec if isinstance(rec, dict) else {}
+
+    def _save(self, rec):
+        if rec == self.rec:
+            return
+        self.rec = rec
+        try:
+            with open(self.path, "w") as f:
+                f.write(json.dumps(rec))
+        except OSError as e:  # a full or read-only flash must not stop the boot
+            self.log("safe mode: cannot write boot record (%s)" % e)

@@ -1,0 +1,178 @@
+# app.run on the simulated board: every exit stops the motors with its
+# reason, early crashes lead to safe mode, Ctrl-C does not, the watchdog is
+# fed by the event loop. (asyncio.run is CPython-only, hence not tests/pure.)
+import pytest
+from esp32motor import app as app_mod
+from esp32motor import safemode
+from simboard import Clock, SimBoard
+
+
+class CrashingBoard(SimBoard):
+    # The hardware layer raises a programming error at start-up.
+    crash = True
+
+    def i2c(self, cfg):
+        if self.crash:
+            raise ValueError("bad pin table")
+        return SimBoard.i2c(self, cfg)
+
+
+class StopAt(SimBoard):
+    # Raises `exc` from the event loop once the manual clock reaches `at_ms`,
+    # after motor A was set by a "client".
+    def __init__(self, *a, at_ms=1000, exc=KeyboardInterrupt, **kw):
+        SimBoard.__init__(self, *a, clock=Clock(manual=True), **kw)
+        self.at_ms = at_ms
+        self.exc = exc
+        self.apps = []
+
+    def motor_bank(self, cfg):
+        bank = SimBoard.motor_bank(self, cfg)
+        return bank
+
+    async def sleep_ms(self, ms):
+        await SimBoard.sleep_ms(self, ms)
+        if self.clock.now >= self.at_ms:
+            raise self.exc()
+
+
+@pytest.fixture(autouse=True)
+def no_radio(monkeypatch):
+    # The front ends have their own tests; here only the lifecycle counts.
+    monkeypatch.setattr(app_mod.App, "start_ble", lambda self: None)
+    monkeypatch.setattr(app_mod.App, "start_http", lambda self: None)
+
+
+def boot_record(path):
+    return safemode.Boot(str(path)).rec
+
+
+def test_three_early_crashes_then_safe_mode(tmp_path):
+    logs = []
+    board = CrashingBoard(str(tmp_path), clock=Clock(manual=True))
+    for _ in range(3):
+        with pytest.raises(ValueError):
+            app_mod.run(board, log=logs.append)
+    assert boot_record(tmp_path)["crashes"] == 3
+    logs.clear()
+    assert app_mod.run(board, log=logs.append) == "safe-mode"
+    assert logs[0].startswith("SAFE MODE: the app crashed within 60 s of boot on 3 boots in a row")
+    assert any(board.leave_hint in line for line in logs)
+    assert board.bank.reading(0) == (0, 0, 0)  # pins driven low, no app
+    # Leaving clears the count; with the cause fixed the app runs again.
+    safemode.Boot(str(tmp_path)).leave()
+    board.crash = False
+    stop = StopAt(str(tmp_path), at_ms=500)
+    with pytest.raises(KeyboardInterrupt):
+        app_mod.run(stop, log=logs.append)
+
+
+def test_ctrl_c_stops_motors_and_is_not_a_crash(tmp_path):
+    logs = []
+    for _ in range(4):
+        board = StopAt(str(tmp_path), at_ms=2000)
+        board.cause = "soft"  # mpremote soft reset
+        orig = app_mod.App.__init__
+
+        def init(self, *a, **kw):
+            orig(self, *a, **kw)
+            self.commands.set_motor("a", 70)  # a client drives
+
+        app_mod.App.__init__ = init
+        try:
+            with pytest.raises(KeyboardInterrupt):
+                app_mod.run(board, log=logs.append)
+        finally:
+            app_mod.App.__init__ = orig
+        assert board.bank.reading(0) == (0, 0, 0)
+        assert "motors stopped: ctrl-c" in logs
+    assert boot_record(tmp_path) == {"crashes": 0, "running": False}
+
+
+def test_sixty_seconds_clear_the_count(tmp_path):
+    b = safemode.Boot(str(tmp_path))
+    b.start("soft", False)
+    b.exited(True, 10, ValueError())
+    b.start("soft", False)
+    b.exited(True, 10, ValueError())
+    board = StopAt(str(tmp_path), at_ms=61000)
+    with pytest.raises(KeyboardInterrupt):
+        app_mod.run(board, log=lambda *a: None)
+    assert boot_record(tmp_path)["crashes"] == 0
+
+
+def test_boot_button_enters_safe_mode(tmp_path):
+    board = SimBoard(str(tmp_path))
+    board.boot_held = True
+    logs = []
+    assert app_mod.run(board, log=logs.append) == "safe-mode"
+    assert logs[0] == "SAFE MODE: the BOOT button was held at reset."
+
+
+def test_unhandled_task_error_stops_motors(tmp_path):
+    logs = []
+    board = StopAt(str(tmp_path), at_ms=300, exc=RuntimeError)
+    orig = app_mod.App.__init__
+
+    def init(self, *a, **kw):
+        orig(self, *a, **kw)
+        self.commands.set_motor("b", -40)
+
+    app_mod.App.__init__ = init
+    try:
+        with pytest.raises(RuntimeError):
+            app_mod.run(board, log=logs.append)
+    finally:
+        app_mod.App.__init__ = orig
+    assert board.bank.reading(1) == (0, 0, 0)
+    assert "motors stopped: error" in logs
+    assert boot_record(tmp_path)["crashes"] == 1
+
+
+def test_watchdog_armed_and_fed_by_the_loop(tmp_path):
+    from esp32motor.settings import Settings
+
+    Settings(str(tmp_path)).update({"watchdog_s": 2})
+    wdts = []
+
+    class WdtBoard(StopAt):
+        def watchdog(self, seconds):
+            w = SimBoard.watchdog(self, seconds)
+            wdts.append(w)
+            return w
+
+    logs = []
+    board = WdtBoard(str(tmp_path), at_ms=10000)
+    with pytest.raises(KeyboardInterrupt):
+        app_mod.run(board, log=logs.append)
+    assert [w.seconds for w in wdts] == [2]
+    assert wdts[0].feeds > 1  # fed again and again (the period: test_safety)
+    assert any("watchdog: still armed" in line for line in logs)
+
+
+def test_reboot_is_not_a_crash(tmp_path):
+    # A requested reboot restarts in-process; the record stays clean.
+    board = StopAt(str(tmp_path), at_ms=5000)
+    orig = app_mod.App.__init__
+    count = []
+
+    def init(self, *a, **kw):
+        orig(self, *a, **kw)
+        count.append(1)
+        if len(count) == 1:
+            orig_run = self.run
+
+            async def run_then_reboot():
+                self.commands.reboot("test")
+                return await orig_run()
+
+            self.run = run_then_reboot
+
+    app_mod.App.__init__ = init
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            app_mod.run(board, log=lambda *a: None)
+    finally:
+        app_mod.App.__init__ = orig
+    assert len(count) == 2 and board.resets == 1
+    assert boot_record(tmp_path)["crashes"] == 0
