@@ -38,8 +38,10 @@ test-mpy: venv
 	@echo "mpy-cross: $(words $(DEVICE_FILES)) device files compile"
 
 # The pure-logic tests again, under the real MicroPython VM.
-test-vm: node
-	node tests/vm/run.mjs
+# microdot's package folder comes from the venv (never copied into the repo).
+test-vm: node venv
+	VM_EXTRA_LIB=$$($(BIN)/python -c 'import microdot, os; print(os.path.dirname(microdot.__file__))') \
+	  node tests/vm/run.mjs
 
 # Firmware image (README "Getting firmware on a board"): ESP-IDF set up
 # (. export.sh) and a MicroPython v1.28.0 checkout with its submodules.

@@ -31,6 +31,7 @@ class Commands:
         self.settings = settings
         self.log = log
         self.reboot_hook = None  # set by the app: schedules a reboot
+        self.boot_ms = ticks_ms()  # uptime in snapshot()
         self.guard = None        # optional check(new_powers) that may refuse
         self.ticks = ticks_ms    # the app sets the board's clock
         self.last_control_ms = self.ticks()  # last motor command or heartbeat
@@ -162,6 +163,28 @@ class Commands:
             "motor_mode": self.cfg.motor_mode,
             "motor_count": self.cfg.motor_count,
             "motors": list(self.state.motor_ids),
+        }
+
+    def snapshot(self):
+        # Everything at once: GET /state, WebSocket pushes, console, BLE.
+        from .compat import mem_free, ticks_diff
+
+        st = self.state
+        tele = {}
+        for sid, v in st.st_telemetry.items():
+            tele[str(sid)] = v  # JSON object keys are text
+        return {
+            "config": self.config(),
+            "motors": st.motor_dict(),
+            "servo": {"angle": st.servo_angle},
+            "battery": self.battery(),
+            "radio": {"mode": st.radio_mode, "active": st.radio_active,
+                      "wifi": st.wifi_status, "ip": st.ip},
+            "st": {"ids": list(st.st_ids), "bus": st.st_impl, "telemetry": tele},
+            "last_stop": st.last_stop,
+            "low_battery": getattr(st, "low_battery", False),
+            "uptime_ms": ticks_diff(ticks_ms(), self.boot_ms),
+            "free_heap": mem_free(),
         }
 
     # --- radio and WiFi -----------------------------------------------

@@ -35,13 +35,15 @@ function mkdirp(p) {
 
 const py = (n) => n.endsWith(".py");
 if (mpyDir) copyTree(mpyDir, "/proj/lib", (n) => n.endsWith(".mpy"));
-else copyTree(path.join(root, "lib"), "/proj/lib", py);
+else copyTree(path.join(root, "lib"), "/proj/lib", (n) => py(n) || n.endsWith(".html"));  // ui.html ships with the package
 mkdirp("/proj/tools");
 mp.FS.writeFile("/proj/tools/simboard.py", fs.readFileSync(path.join(root, "tools/simboard.py")));
 copyTree(path.join(root, "tests/pure"), "/proj/tests/pure", py);
 copyTree(path.join(root, "tests/data"), "/proj/tests/data", () => true);
-const extra = process.env.VM_EXTRA_LIB;  // e.g. microdot's package folder
-if (extra) copyTree(extra, "/proj/extra", py);
+// Package folders from the venv (e.g. microdot), colon-separated; each keeps
+// its name under /proj/extra so `import microdot.websocket` works.
+for (const extra of (process.env.VM_EXTRA_LIB || "").split(":").filter(Boolean))
+  copyTree(extra, "/proj/extra/" + path.basename(extra), py);
 
 let mods = args.length ? args : fs.readdirSync(path.join(root, "tests/pure"))
   .filter((n) => n.startsWith("test_") && n.endsWith(".py")).map((n) => n.slice(0, -3)).sort();

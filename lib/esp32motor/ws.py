@@ -1,0 +1,166 @@
+# WebSocket /ws: JSON commands in, through the same command layer as HTTP;
+# the state snapshot out whenever it changes, at most 20 times a second.
+import asyncio
+import json
+
+from microdot.websocket import WebSocket, with_websocket
+
+from .compat import const
+from .errors import CommandError
+
+PUSH_MS = const(50)                  # at most 20 state messages a second
+WebSocket.max_message_length = 512   # a command is a few dozen bytes
+
+
+class Hub:
+    # Every open socket. `drivers` are the clients that set a motor: when
+    # the last one leaves, on_last_driver_gone(client) runs (the seam for
+    # stopping the motors on loss of control).
+    def __init__(self, app):
+        self.app = app
+        self.clients = []
+        self.drivers = []
+        self.on_last_driver_gone = None
+
+    def join(self, c):
+        self.clients.append(c)
+
+    def drove(self, c):
+        if c not in self.drivers:
+            self.drivers.append(c)
+
+    def leave(self, c):
+        if c in self.clients:
+            self.clients.remove(c)
+        if c in self.drivers:
+            self.drivers.remove(c)
+            if not self.drivers and self.on_last_driver_gone:
+                self.on_last_driver_gone(c)
+
+    def close_all(self):
+        for c in list(self.clients):
+            c.close()
+
+
+class Client:
+    def __init__(self, hub, send, closer=None):
+        self.hub = hub
+        self.app = hub.app
+        self.cmd = hub.app.commands
+        self.send = send          # async send(obj)
+        self.closer = closer      # closes the connection (shutdown)
+        self.dirty = asyncio.Event()
+        self.closed = False
+        self.last_heartbeat_ms = None
+
+    def changed(self, topic):
+        self.dirty.set()
+
+    def close(self):
+        self.closed = True
+        self.dirty.set()
+        if self.closer:
+            try:
+                self.closer()
+            except Exception:
+                pass
+
+    async def pusher(self):
+        # Changes that arrive while waiting out PUSH_MS go out as one message.
+        board = self.app.board
+        try:
+            while not self.closed:
+                await self.dirty.wait()
+                self.dirty.clear()
+                if self.closed:
+                    break
+                await self.send({"type": "state", "state": self.cmd.snapshot()})
+                await board.sleep_ms(PUSH_MS)
+        except Exception:
+            pass  # the socket went away; the receive side cleans up
+
+    async def handle(self, text):
+        # One message -> one reply; an invalid one changes nothing.
+        try:
+            msg = json.loads(text)
+        except Exception:
+            return {"type": "error", "status": 400, "error": "Message must be a JSON object"}
+        if not isinstance(msg, dict):
+            return {"type": "error", "status": 400, "error": "Message must be a JSON object"}
+        name = msg.get("cmd")
+        out = {"cmd": name}
+        if "id" in msg:
+            out["id"] = msg["id"]
+        try:
+            out["result"] = self._run(name, msg)
+            out["type"] = "reply"
+        except CommandError as e:
+            out["type"] = "error"
+            out["status"] = e.status
+            out["error"] = e.message
+        return out
+
+    def _run(self, name, msg):
+        cmd = self.cmd
+        if name == "motors":
+            ids = self.app.state.motor_ids
+            values = {}
+            for m in ids:
+                if m in msg:
+                    values[m] = msg[m]
+            new = cmd.set_motors(values)
+            self.hub.drove(self)
+            out = {}
+            for i, m in enumerate(ids):
+                out[m] = new[i] if m in values else None
+            return out
+        if name == "servo":
+            return {"angle": cmd.set_servo(msg.get("angle"))}
+        if name == "heartbeat":
+            self.last_heartbeat_ms = self.app.board.ticks_ms()
+            beat = getattr(cmd, "heartbeat", None)
+            return beat(msg.get("timeout_ms")) if beat else {"ok": True}
+        if name == "state":
+            return cmd.snapshot()
+        raise CommandError("Unknown cmd (motors, servo, heartbeat, state)")
+
+
+async def run_client(hub, ws):
+    # Serves one connection until it closes.
+    lock = asyncio.Lock()
+
+    async def send(obj):
+        async with lock:  # replies and pushes never interleave on the wire
+            await ws.send(json.dumps(obj))
+
+    c = Client(hub, send, getattr(ws.request.sock[1], "close", None))
+    state = hub.app.state
+    hub.join(c)
+    state.subscribe(c.changed)
+    c.dirty.set()  # the state right away
+    pusher = asyncio.create_task(c.pusher())
+    try:
+        while not c.closed:
+            try:
+                text = await ws.receive()
+            except UnicodeError:
+                await send({"type": "error", "status": 400, "error": "Message must be UTF-8 JSON"})
+                continue
+            await send(await c.handle(text))
+    finally:
+        c.closed = True
+        c.dirty.set()
+        pusher.cancel()
+        state.unsubscribe(c.changed)
+        hub.leave(c)
+
+
+def add_routes(api, app):
+    hub = app.ws_hub = Hub(app)
+
+    @api.get("/ws")
+    @with_websocket
+    async def ws_route(req, ws):
+        await run_client(hub, ws)
+
+    return hub
