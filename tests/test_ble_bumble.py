@@ -3,6 +3,8 @@
 # path, the rejections and the disconnect failsafe.
 import asyncio
 
+import pytest
+from bumble.att import ATT_READ_NOT_PERMITTED_ERROR, ATT_WRITE_NOT_PERMITTED_ERROR, ATT_Error
 from bumble.core import UUID
 from bumble.gatt import Characteristic
 from bumble.link import LocalLink
@@ -104,6 +106,23 @@ def test_default_values():
             assert await c.read("battery") == bytes(3)  # four_motor builds
             assert await c.read("st_list") == bytes(16)
             assert await c.read("st_state") == bytes(8)
+
+    run(main())
+
+
+def test_access_outside_the_table_is_refused():
+    async def main():
+        async with Rig() as rig:
+            c = await rig.client()
+            for key in ("wifi", "st_cmd"):
+                with pytest.raises(ATT_Error) as e:
+                    await c.read(key)
+                assert e.value.error_code == ATT_READ_NOT_PERMITTED_ERROR
+            for key in ("battery", "st_list", "st_state"):
+                with pytest.raises(ATT_Error) as e:
+                    await c.write(key, b"\x01\x02\x03")
+                assert e.value.error_code == ATT_WRITE_NOT_PERMITTED_ERROR
+            assert await c.read("battery") == bytes(3)
 
     run(main())
 
@@ -212,5 +231,53 @@ def test_disconnect_stops_motors_and_advertising_restarts():
             c = await rig.client()
             assert await c.read("motors") == bytes([236, 0, 0, 20])
             assert rig.app.board.resets == 0
+
+    run(main())
+
+
+def test_console_and_ble_see_each_other():
+    from esp32motor import console_cmds
+
+    async def main():
+        async with Rig() as rig:
+            c = await rig.client()
+            got = await c.subscribe("motors")
+            # console -> BLE: the read and a notification follow
+            assert await console_cmds.execute(rig.app, b"m 40") == ["motors: a=40 b=40 c=40 d=40"]
+            assert await c.read("motors") == bytes([40] * 4)
+            assert await rig.until(lambda: got[-1:] == [bytes([40] * 4)])
+            await console_cmds.execute(rig.app, b"mb -3")
+            assert await c.read("motors") == bytes([40, 253, 40, 40])
+            # BLE -> console
+            await c.write("motors", [1, 2, 3, 4])
+            lines = await console_cmds.execute(rig.app, b"status")
+            assert "  motors: a=1 b=2 c=3 d=4" in lines, lines
+            assert any("boot mode ble, active ble" in x for x in lines), lines
+            # a console value BLE would reject is rejected there too, and nothing changes
+            assert (await console_cmds.execute(rig.app, b"m 101"))[0].startswith("error:")
+            assert await c.read("motors") == bytes([1, 2, 3, 4])
+            # WiFi credentials stored over BLE: the console's `wi` finds them
+            await c.write("wifi", b"Lab Net\x00pw 1")
+            assert rig.app.settings.get("wifi_ssid") == "Lab Net"
+            assert await console_cmds.execute(rig.app, b"wi") == ["radio: wifi boot mode stored, rebooting"]
+            assert rig.app.settings.get("radio_mode") == "wifi"
+
+    run(main())
+
+
+def test_wifi_failure_falls_back_to_ble_after_10_s():
+    async def main():
+        settings = {"radio_mode": "wifi", "wifi_ssid": "Home", "wifi_password": "pw"}
+        async with Rig(settings=settings, manual=True, wifi_fail=True) as rig:
+            adv = await rig.central.scan()
+            assert adv.data_bytes == ble_gatt.adv_payload()
+            assert rig.app.state.radio_active == "ble-fallback"
+            logs = rig.app.logs
+            assert logs.index("wifi: no IP after 10 s") < logs.index("radio: BLE advertising for this boot (boot mode stays wifi)")
+            assert rig.app.board.wlan_obj.connect_ms < 10000 <= rig.app.board.ticks_ms()
+            c = await rig.client()
+            await c.write("motors", [9, 9, 9, 9])
+            assert rig.app.state.motors == [9, 9, 9, 9]
+            assert rig.app.settings.get("radio_mode") == "wifi"  # the next boot tries WiFi again
 
     run(main())

@@ -5,6 +5,7 @@
 # reaches it over that controller.
 import asyncio
 
+from bumble.att import ATT_READ_NOT_PERMITTED_ERROR, ATT_WRITE_NOT_PERMITTED_ERROR, ATT_Error
 from bumble.controller import Controller
 from bumble.device import AdvertisingType, Device
 from bumble.gatt import Characteristic, CharacteristicValue, Service
@@ -33,11 +34,20 @@ def build_service(gatt):
             perms |= _PERMS.get(flag, 0)
         ch = Characteristic(uuid, p, perms, None)
         ch.value = CharacteristicValue(
-            read=_reader(gatt, key) if "R" in props else None,
-            write=_writer(gatt, key, ch) if "W" in props else None,
+            read=_reader(gatt, key) if "R" in props else _refuse(ATT_READ_NOT_PERMITTED_ERROR),
+            write=_writer(gatt, key, ch) if "W" in props else _refuse(ATT_WRITE_NOT_PERMITTED_ERROR),
         )
         chars[key] = ch
     return Service(ble_gatt.SERVICE_UUID, list(chars.values())), chars
+
+
+def _refuse(code):
+    # Bumble's server leaves permission checks to the value: answer with the
+    # ATT error a phone's stack gives for a write-only or read-only attribute.
+    def refuse(connection, value=None):
+        raise ATT_Error(code)
+
+    return refuse
 
 
 def _reader(gatt, key):

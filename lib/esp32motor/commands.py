@@ -8,6 +8,9 @@ from .parse import parse_int
 
 ANGLE_ERROR = "Angle must be between 0 and 180"
 POWER_ERROR = "Power must be between -100 and 100"
+# Settings read only at boot; the rest (motor_timeout_ms, low_battery_mv,
+# ble_disconnect_stop, api_token, ...) apply at once.
+AT_BOOT = ("wifi_ssid", "wifi_password", "radio_mode", "motor_mode", "hostname", "watchdog_s")
 
 
 def number(value, kind, lo, hi, message):

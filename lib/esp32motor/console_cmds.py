@@ -163,6 +163,35 @@ def _bus_name(impl):
     return "unavailable"
 
 
+# --- settings --------------------------------------------------------------
+def _shown(v):
+    if v is True or v is False:
+        return "1" if v else "0"
+    if isinstance(v, dict) or v is None:
+        import json
+
+        return json.dumps(v)
+    return str(v)
+
+
+def _get(app, args):
+    _n(args, 0, 1)
+    pub = app.commands.get_settings(args[0] if args else None)
+    lines = ["%s = %s" % (k, _shown(pub[k])) for k in sorted(pub)]
+    return lines if args else ["settings:"] + ["  " + l for l in lines]
+
+
+def _set(app, args):
+    # No value sets the empty text (clears api_token, for example).
+    _n(args, 1, 2)
+    from .commands import AT_BOOT
+
+    name = args[0]
+    pub = app.commands.set_setting(name, args[1] if len(args) > 1 else "")
+    note = " (takes effect after reboot)" if name in AT_BOOT else ""
+    return "settings: %s = %s%s" % (name, _shown(pub[name]), note)
+
+
 def _help(app, args):
     _n(args, 0, 1)
     if args:
@@ -318,13 +347,15 @@ TABLE = {
     "config": (_config, "config", "motor configuration of this build"),
     "st": (None, _ST, "ST3215 bus servos"),
     "reboot": (_reboot, "reboot", "restart the firmware"),
+    "get": (_get, "get [<name>]", "show the settings (secrets masked)"),
+    "set": (_set, "set <name> [<value>]", "change a setting (no value: empty)"),
 }
 ORDER = ["help", "status", "wifi", "wi", "ble", "m", "ma", "mb", "mc", "md", "servo", "battery", "config",
-         "st", "reboot"]
+         "st", "get", "set", "reboot"]
 
 # Words shown as '*' while typed and kept out of the history:
 # name -> index of the first secret word (0 is the command itself).
-SECRET = {"wifi": 2}
+SECRET = {"wifi": 2, "set": 2}
 
 
 def add(name, handler, usage, help_text, secret=None):

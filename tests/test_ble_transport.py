@@ -1,0 +1,110 @@
+# The README's BLE recipe end to end: Bumble's `controllers` app links two
+# virtual controllers on loopback TCP, the simulator serves the GATT table on
+# one (--ble tcp-client:...), and outside clients use the other: Bumble's
+# gatt-dump tool and a central that writes the Motors characteristic.
+import asyncio
+import os
+import socket
+import subprocess
+import sys
+import time
+
+from bumble.device import Device
+from bumble.hci import Address
+from bumble.transport import open_transport
+
+from ble_central import Central
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+BIN = os.path.dirname(sys.executable)
+
+
+def free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_port(port, timeout=20):
+    end = time.time() + timeout
+    while time.time() < end:
+        try:
+            socket.create_connection(("127.0.0.1", port), 0.2).close()
+            return
+        except OSError:
+            time.sleep(0.1)
+    raise AssertionError("port %d never opened" % port)
+
+
+class Proc:
+    def __init__(self, args, **kw):
+        self.log = open(os.path.join(kw.pop("logdir"), "p%d.log" % id(self)), "w+")
+        self.p = subprocess.Popen(args, cwd=ROOT, stdin=subprocess.DEVNULL, stdout=self.log,
+                                  stderr=subprocess.STDOUT, **kw)
+
+    def text(self):
+        if not self.log.closed:
+            self.log.flush()
+        with open(self.log.name) as f:
+            return f.read()
+
+    def wait_for(self, needle, timeout=30):
+        end = time.time() + timeout
+        while time.time() < end:
+            if needle in self.text():
+                return
+            assert self.p.poll() is None, self.text()
+            time.sleep(0.1)
+        raise AssertionError("%r not seen in:\n%s" % (needle, self.text()))
+
+    def stop(self):
+        if self.p.poll() is None:
+            self.p.terminate()
+            try:
+                self.p.wait(10)
+            except subprocess.TimeoutExpired:
+                self.p.kill()
+                self.p.wait()
+        self.log.close()
+
+
+def test_simulator_on_virtual_controllers(tmp_path):
+    board_port, client_port = free_port(), free_port()
+    ctl = Proc([sys.executable, "-m", "bumble.apps.controllers",
+                "tcp-server:127.0.0.1:%d" % board_port, "tcp-server:127.0.0.1:%d" % client_port], logdir=tmp_path)
+    sim = None
+    try:
+        wait_port(board_port)
+        wait_port(client_port)
+        sim = Proc([sys.executable, "tools/sim.py", "--radio", "ble", "--ble", "tcp-client:127.0.0.1:%d" % board_port,
+                    "--state-dir", str(tmp_path / "state"), "--http-port", str(free_port())], logdir=tmp_path)
+        sim.wait_for("radio: BLE mode")
+
+        async def drive():
+            t = await open_transport("tcp-client:127.0.0.1:%d" % client_port)
+            try:
+                dev = Device.with_hci("central", Address("C0:98:E5:49:00:02"), t.source, t.sink)
+                central = await Central(device=dev).start()
+                c = await (await central.connect()).discover()
+                await c.write("motors", [30, 226, 0, 0])
+                assert await c.read("motors") == bytes([30, 226, 0, 0])
+                await c.disconnect()
+            finally:
+                await t.close()
+
+        asyncio.run(asyncio.wait_for(drive(), 60))
+        sim.wait_for("ble: write Motors handle 0x")
+        sim.wait_for("motors stopped: ble disconnect")
+        # advertising restarted: the Bumble tool a user runs to dump the GATT table
+        dump = subprocess.run([os.path.join(BIN, "bumble-gatt-dump"), "tcp-client:127.0.0.1:%d" % client_port,
+                               "ESP32 Motor"], cwd=ROOT, capture_output=True, text=True, timeout=90)
+        out = dump.stdout
+        assert "uuid=E3910040-4567-4321-ABCD-ABCDEF012345" in out, out + dump.stderr
+        for uuid, props in (("E3910003", "READ|WRITE|NOTIFY"), ("E3910004", "WRITE"), ("E3910006", "READ"),
+                            ("E3910011", "READ|NOTIFY"), ("E3910012", "WRITE"), ("E3910013", "READ")):
+            assert "uuid=%s-4567-4321-ABCD-ABCDEF012345, %s)" % (uuid, props) in out, out
+    finally:
+        if sim:
+            sim.stop()
+        ctl.stop()
+    assert "simulator stopped, motors off" in sim.text()
