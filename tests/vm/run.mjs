@@ -37,7 +37,8 @@ const py = (n) => n.endsWith(".py");
 if (mpyDir) copyTree(mpyDir, "/proj/lib", (n) => n.endsWith(".mpy"));
 else copyTree(path.join(root, "lib"), "/proj/lib", (n) => py(n) || n.endsWith(".html"));  // ui.html ships with the package
 mkdirp("/proj/tools");
-mp.FS.writeFile("/proj/tools/simboard.py", fs.readFileSync(path.join(root, "tools/simboard.py")));
+for (const t of ["simboard.py", "stbus_model.py"])  // the simulated board and its virtual servos
+  mp.FS.writeFile("/proj/tools/" + t, fs.readFileSync(path.join(root, "tools", t)));
 copyTree(path.join(root, "tests/pure"), "/proj/tests/pure", py);
 copyTree(path.join(root, "tests/data"), "/proj/tests/data", () => true);
 // Package folders from the venv (e.g. microdot), colon-separated; each keeps
