@@ -43,6 +43,14 @@ test-vm: node venv
 	VM_EXTRA_LIB=$$($(BIN)/python -c 'import microdot, os; print(os.path.dirname(microdot.__file__))') \
 	  node tests/vm/run.mjs
 
+# Benchmarks (README "Performance"): one table of figures against baselines
+# from the same run, and the machine. Never fails the build; BENCH_ARGS=--quick
+# for a tiny run, --only http|codec|bus|heap|startup for one.
+BENCH_ARGS ?=
+.PHONY: bench
+bench: venv node $(BUILD)/c/stbus_core_bench
+	$(BIN)/python tools/bench/run.py --c-bench $(BUILD)/c/stbus_core_bench $(BENCH_ARGS)
+
 # Firmware image (README "Getting firmware on a board"): ESP-IDF set up
 # (. export.sh) and a MicroPython v1.28.0 checkout with its submodules.
 MPY_DIR ?=

@@ -317,6 +317,28 @@ class SimBoard:
     def set_hostname(self, name):
         self.hostname = name
 
+    def st_bus(self, cfg):
+        # The ST3215 transport: the Python twin on in-process virtual servos,
+        # or on a pyserial port (a USB bus-servo adapter, a tools/stbus_sim.py pty).
+        from esp32motor.st3215.bus import Bus
+
+        if self.stbus_port:
+            from serial_stream import open_port
+
+            return Bus(open_port(self.stbus_port, cfg.st_baud), echo=cfg.st_echo, timeout_us=50000), "python"
+        from stbus_model import VirtualBus, VirtualStream
+
+        if self.stbus is None:  # the servos keep their state across app reboots
+            self.stbus = VirtualBus(self.servo_ids, clock=self.clock.ticks_ms)
+        self.stbus_stream = VirtualStream(self.stbus, echo=cfg.st_echo)
+        # The virtual servos answer within write(); on a manual clock (tests)
+        # a silent id is known at the first poll, so no real time is spent.
+        us = 0 if self.clock.manual else 3000
+        return Bus(self.stbus_stream, echo=cfg.st_echo, timeout_us=us), "python"
+
+    stbus = None         # the in-process VirtualBus (tests reach the servos here)
+    stbus_stream = None
+
     def ble(self):
         # Bumble serves the same GATT handlers on the host (tools/ble_bumble.py).
         from ble_bumble import Binding

@@ -52,6 +52,7 @@ class App:
         self._done = asyncio.Event()
         self.spawn(console.run(self))
         self._init_i2c()
+        self._init_st()
         self.spawn(self._battery_task())
         self.spawn(self.safety.run())
         if self.boot is not None:
@@ -113,6 +114,9 @@ class App:
         finally:
             self.motors.shutdown()
             self.servo.release()
+            if self.st_bus is not None:
+                self.st_bus.close()
+                self.st_bus = None
 
     async def _boot_ok(self):
         # Polled so a simulated clock that jumps per sleep stays in order.
@@ -154,6 +158,24 @@ class App:
             self.log("i2c: unavailable (%s)" % e)
         if self.display is None:
             self.log("display: no SSD1306 found, running without it")
+
+    def _init_st(self):
+        # ST3215 bus: the C module or its Python twin (logged once, in /state).
+        try:
+            bus, impl = self.board.st_bus(self.cfg)
+        except (OSError, ValueError) as e:
+            self.log("st3215: bus unavailable (%s)" % e)
+            return
+        from .st3215.driver import Driver
+
+        self.st_bus = bus
+        self.commands.st = Driver(bus, self.log)
+        self.state.st_impl = impl
+        self.state.st_errors = self.commands.st.stats
+        self.log("st3215: %s bus" % ("C module" if impl == "c" else "Python"))
+        self.spawn(self.commands.st_service(self.board.sleep_ms))
+
+    st_bus = None
 
     async def _battery_task(self):
         st = self.state

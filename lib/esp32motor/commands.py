@@ -8,6 +8,14 @@ from .parse import parse_int
 
 ANGLE_ERROR = "Angle must be between 0 and 180"
 POWER_ERROR = "Power must be between -100 and 100"
+ST_ID_ERROR = "ST3215 id must be between 1 and 253"
+ST_POSITION_ERROR = "Position must be between 0 and 4095"
+ST_SPEED_ERROR = "Speed must be between 0 and 4095"
+ST_ACC_ERROR = "Acceleration must be between 0 and 254"
+ST_SPEED_DEFAULT = 1000  # steps/s when a move gives none
+ST_ACC_DEFAULT = 50      # x100 steps/s^2, as the seed's app examples
+ST_SCAN_FROM = 1
+ST_SCAN_TO = 20
 # Settings read only at boot; the rest (motor_timeout_ms, low_battery_mv,
 # ble_disconnect_stop, api_token, ...) apply at once.
 AT_BOOT = ("wifi_ssid", "wifi_password", "radio_mode", "motor_mode", "hostname", "watchdog_s")
@@ -223,6 +231,182 @@ class Commands:
     def flash(self, message):
         self.state.flash_message = message
         self.state.notify(topics.FLASH)
+
+    # --- ST3215 bus servos --------------------------------------------
+    # self.st is the driver (st3215.driver.Driver), set by the app; None
+    # when the bus could not be opened.
+    st = None
+
+    def _st(self):
+        if self.st is None:
+            raise CommandError("ST3215 bus is not available", 409)
+        return self.st
+
+    def st_ids(self):
+        return list(self.state.st_ids)
+
+    async def st_scan(self, frm=None, to=None):
+        # The discovered list becomes what this scan found.
+        lo = ST_SCAN_FROM if frm is None else number(frm, "u8", 1, 253, ST_ID_ERROR)
+        hi = ST_SCAN_TO if to is None else number(to, "u8", 1, 253, ST_ID_ERROR)
+        if lo > hi:
+            raise CommandError("Scan range must run from the lower id to the higher")
+        drv = self._st()
+        found = await drv.scan(lo, hi)
+        self.state.st_ids = found
+        self.state.notify(topics.ST_IDS)
+        self.log("st: scan %d-%d found %s in %d ms" % (lo, hi, found or "none", drv.scan_ms))
+        return list(found)
+
+    async def st_list(self):
+        return await self.st_scan()
+
+    async def st_ping(self, sid):
+        sid = st_id(sid)
+        err = await self._st().ping(sid)
+        self._st_error(sid, err)
+        return {"id": sid, "ok": True, "error": err}
+
+    async def st_move(self, sid, pos, speed=None, acc=None):
+        sid = st_id(sid)
+        pos = number(pos, "u16", 0, 4095, ST_POSITION_ERROR)
+        speed, acc = _st_speed_acc(speed, acc)
+        self._st_error(sid, await self._st().move(sid, pos, speed, acc))
+        return {"id": sid, "position": pos, "speed": speed, "acc": acc}
+
+    async def st_move_all(self, targets, speed=None, acc=None):
+        # targets {id: position}: every id discovered, one SYNC_WRITE.
+        speed, acc = _st_speed_acc(speed, acc)
+        moves = []
+        seen = []
+        for sid, pos in targets.items():
+            sid = st_id(sid)
+            if sid in seen:
+                raise CommandError("ST3215 id %d given twice" % sid)
+            seen.append(sid)
+            moves.append((sid, number(pos, "u16", 0, 4095, ST_POSITION_ERROR), speed, acc))
+        if not moves:
+            raise CommandError("Give at least one <id>=<position>")
+        for sid in seen:
+            if sid not in self.state.st_ids:
+                raise CommandError("ST3215 id %d is not discovered (scan first)" % sid, 409)
+        moves.sort()
+        await self._st().move_many(moves)
+        return {"moved": [m[0] for m in moves], "positions": [m[1] for m in moves], "speed": speed, "acc": acc}
+
+    async def st_move_discovered(self, pos, speed=None, acc=None):
+        pos = number(pos, "u16", 0, 4095, ST_POSITION_ERROR)
+        speed, acc = _st_speed_acc(speed, acc)
+        ids = self._st_discovered()
+        await self._st().move_many([(sid, pos, speed, acc) for sid in ids])
+        return {"moved": ids, "position": pos, "speed": speed, "acc": acc}
+
+    async def st_torque(self, sid, on):
+        # sid None: every discovered servo at once (one SYNC_WRITE).
+        on = _st_flag(on, "Torque must be 0 or 1")
+        if sid is None:
+            ids = self._st_discovered()
+            await self._st().torque_many(ids, on)
+            return {"ids": ids, "torque": on}
+        sid = st_id(sid)
+        self._st_error(sid, await self._st().torque(sid, on))
+        return {"id": sid, "torque": on}
+
+    async def st_setid(self, sid, new):
+        sid = st_id(sid)
+        new = number(new, "u8", 1, 253, "New ST3215 id must be between 1 and 253")
+        if new == sid:
+            raise CommandError("New ST3215 id must differ from the current one")
+        await self._st().set_id(sid, new)
+        self.log("st: id %d is now %d" % (sid, new))
+        found = await self.st_scan()
+        if new not in found:  # outside the default range, but it answered
+            found = sorted(found + [new])
+            self.state.st_ids = found
+            self.state.notify(topics.ST_IDS)
+        return found
+
+    async def st_state(self, sid):
+        sid = st_id(sid)
+        try:
+            d = await self._st().state(sid)
+        except CommandError:
+            self.state.st_state = (sid, 0xFF, 0, 0, 0, 0)
+            self.state.notify(topics.ST_STATE)
+            raise
+        self.state.st_state = (sid, 0, d.pop("position_raw"), d.pop("load_raw"), d["voltage"], d["temperature"])
+        self.state.notify(topics.ST_STATE)
+        self._st_error(sid, d["error"])
+        d["id"] = sid
+        return d
+
+    async def st_mode(self, sid, mode):
+        sid = st_id(sid)
+        if mode in ("servo", "position"):
+            mode = 0
+        elif mode in ("wheel", "speed"):
+            mode = 1
+        m = _st_flag(mode, "Mode must be servo (0) or wheel (1)")
+        await self._st().set_mode(sid, 1 if m else 0)
+        return {"id": sid, "mode": "wheel" if m else "servo"}
+
+    async def st_calibrate(self, sid):
+        # The present position becomes the middle (2048).
+        sid = st_id(sid)
+        self._st_error(sid, await self._st().calibrate(sid))
+        return {"id": sid, "position": 2048}
+
+    async def st_poll(self):
+        # One telemetry round: a SYNC_READ of every discovered servo.
+        ids = self.st_ids()
+        if self.st is None or not ids:
+            return
+        got = await self.st.sync_state(ids)
+        if got != self.state.st_telemetry:
+            self.state.st_telemetry = got
+            self.state.notify(topics.ST_TELEMETRY)
+
+    async def st_service(self, sleep_ms):
+        # Boot scan, then telemetry every st_telemetry_ms (0 = off, read live).
+        if self.st is None:
+            return
+        try:
+            await self.st_scan()
+        except CommandError as e:
+            self.log("st: boot scan failed (%s)" % e)
+        while True:
+            period = self.settings.get("st_telemetry_ms")
+            if period:
+                try:
+                    await self.st_poll()
+                except CommandError as e:
+                    self.log("st: telemetry (%s)" % e)
+            await sleep_ms(period or 1000)
+
+    def _st_discovered(self):
+        if not self.state.st_ids:
+            raise CommandError("No ST3215 servos discovered (scan first)", 409)
+        return list(self.state.st_ids)
+
+    def _st_error(self, sid, err):
+        if err:
+            self.log("st: id %d reports error 0x%02X" % (sid, err))
+
+
+def st_id(value):
+    return number(value, "u8", 1, 253, ST_ID_ERROR)
+
+
+def _st_speed_acc(speed, acc):
+    speed = ST_SPEED_DEFAULT if speed is None else number(speed, "u16", 0, 4095, ST_SPEED_ERROR)
+    acc = ST_ACC_DEFAULT if acc is None else number(acc, "u8", 0, 254, ST_ACC_ERROR)
+    return speed, acc
+
+
+def _st_flag(value, message):
+    if value is True or value is False:
+        return value
+    return number(value, "u8", 0, 1, message) == 1
 
 
 def _text(value, what):

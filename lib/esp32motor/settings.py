@@ -19,6 +19,7 @@ SCHEMA = {
     "low_battery_mv": (9600, "int", 20000),
     "api_token": ("", "bytes", 64),
     "watchdog_s": (0, "int", 3600),
+    "st_telemetry_ms": (250, "int", 60000),  # ST3215 sync-read period, 0 = off
 }
 SECRETS = ("wifi_password", "api_token")
 _MASK = "********"

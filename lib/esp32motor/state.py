@@ -6,6 +6,7 @@ SERVO = "servo"
 BATTERY = "battery"
 ST_IDS = "st_ids"
 ST_STATE = "st_state"
+ST_TELEMETRY = "st_telemetry"
 RADIO = "radio"
 STOP = "stop"
 FLASH = "flash"
@@ -25,6 +26,7 @@ class DeviceState:
         self.st_state = (0, 0, 0, 0, 0, 0)
         self.st_telemetry = {}         # id -> dict of last sync-read values
         self.st_impl = None            # "c" or "python": which bus is active
+        self.st_errors = {}            # ST3215 bus counters: timeouts, bad_replies, retries
         self.radio_mode = "ble"        # persisted boot mode
         self.radio_active = None       # "wifi", "ble" or "ble-fallback"
         self.wifi_status = "off"       # off, connecting, connected, failed

@@ -1,0 +1,68 @@
+# Smoke test of `make bench` (tools/bench/): each benchmark runs in its tiny
+# configuration through the same driver and prints well-formed table rows
+# and the machine. Speed is never asserted: benchmarks report, CI does not judge.
+import os
+import re
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+RUN = os.path.join(ROOT, "tools", "bench", "run.py")
+NUM = r"-?\d+(\.\d+)?[kM]?"
+ROW = re.compile(r"^\| (?P<section>\w+) +\| (?P<name>.+?) +\| (?P<value>%s)(?: (?P<unit>[\w/]+))? +\| "
+                 r"(?P<base_name>.+?) +\| (?P<base>%s)(?: [\w/]+)? +\| (?P<ratio>\d+\.\d\dx) +\| "
+                 r"(?P<target>.*?) *\|$" % (NUM, NUM))
+HAVE_VM = os.path.isdir(os.path.join(ROOT, "tests", "vm", "node_modules")) and shutil.which("node")
+
+# bench -> (rows it prints, a figure name every run must contain)
+EXPECT = {
+    "http": (5, "GET /motors req/s"),
+    "codec": (4, "parse SYNC_READ, 16 replies"),
+    "bus": (6, "16-servo telemetry loop"),
+    "heap": (7, "whole app running"),
+    "startup": (2, "sim launch -> HTTP on"),
+}
+
+
+def bench(name):
+    out = subprocess.run([sys.executable, RUN, "--only", name, "--quick"], cwd=ROOT,
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    return out.stdout
+
+
+@pytest.mark.parametrize("name", sorted(EXPECT))
+def test_bench_prints_well_formed_rows(name):
+    if name in ("heap", "startup") and not HAVE_VM:
+        pytest.skip("the MicroPython VM is not installed (make node)")
+    text = bench(name)
+    assert "not measured" not in text, text
+    lines = text.splitlines()
+    assert lines[0].startswith("| benchmark ")
+    rows = [m for m in (ROW.match(line) for line in lines[2:]) if m]
+    mine = [m for m in rows if m.group("section") == name]
+    count, figure = EXPECT[name]
+    assert len(mine) >= count, text
+    assert any(figure in m.group("name") for m in mine), text
+    for m in mine:
+        assert m.group("base_name").strip()
+        assert m.group("target") == "" or re.search(r"(>=|<=) .* (met|MISSED)$", m.group("target")), m.group(0)
+    for label in ("CPU:", "Python:", "Node:"):
+        assert any(line.startswith(label) for line in lines), text
+
+
+def test_table_rows_carry_ratio_and_target():
+    sys.path.insert(0, os.path.join(ROOT, "tools", "bench"))
+    from common import Row, table
+
+    r = Row("x", "fast thing", 900.0, "req/s", "bare", 1000.0).at_least(0.8)
+    assert abs(r.ratio - 0.9) < 1e-9 and r.met
+    low = Row("x", "heap", 70.0, "", "budget", 28.0).at_most(64.0, "64 KiB")
+    assert low.met is False
+    lines = table([r, low, Row("x", "no baseline", 1.0, "", "none", None)]).splitlines()
+    assert ROW.match(lines[2]).group("target") == ">= 0.8x met"
+    assert ROW.match(lines[3]).group("target") == "<= 64 KiB MISSED"
+    assert lines[4].split("|")[6].strip() == "-"  # no ratio without a baseline

@@ -1,0 +1,55 @@
+// Runs one benchmark script (tools/bench/vm_*.py) in a fresh MicroPython VM
+// (WebAssembly port): heap and import time of the device package.
+//   node tests/vm/heap.mjs SCRIPT CONFIG_JSON LIB_DIR...
+// Each LIB_DIR's .py/.mpy files go under /proj/lib (mpy-cross output or the
+// sources); the simulated board and its virtual servos under /proj/tools.
+// The script reads CONFIG (a JSON string), defines async main() (awaited
+// here) and prints its result lines.
+import { loadMicroPython } from "@micropython/micropython-webassembly-pyscript";
+import fs from "node:fs";
+import path from "node:path";
+import { fileURLToPath } from "node:url";
+
+const root = path.resolve(path.dirname(fileURLToPath(import.meta.url)), "../..");
+const [script, config, ...libs] = process.argv.slice(2);
+if (!script || !config) {
+  console.error("usage: node tests/vm/heap.mjs SCRIPT CONFIG_JSON LIB_DIR...");
+  process.exit(2);
+}
+
+const mp = await loadMicroPython({
+  stdout: (l) => process.stdout.write(l + "\n"),
+  stderr: (l) => process.stderr.write(l + "\n"),
+  linebuffer: true,
+});
+
+function mkdirp(p) {
+  let cur = "";
+  for (const part of p.split("/").filter(Boolean)) {
+    cur += "/" + part;
+    try { mp.FS.mkdir(cur); } catch (e) { /* exists */ }
+  }
+}
+function copyTree(src, dst) {
+  mkdirp(dst);
+  for (const e of fs.readdirSync(src, { withFileTypes: true })) {
+    const s = path.join(src, e.name), d = dst + "/" + e.name;
+    if (e.isDirectory()) { if (e.name !== "__pycache__") copyTree(s, d); }
+    else if (/\.(py|mpy)$/.test(e.name)) mp.FS.writeFile(d, fs.readFileSync(s));
+  }
+}
+
+for (const lib of libs) copyTree(lib, "/proj/lib");
+mkdirp("/proj/tools");
+for (const t of ["simboard.py", "stbus_model.py"])
+  mp.FS.writeFile("/proj/tools/" + t, fs.readFileSync(path.join(root, "tools", t)));
+mkdirp("/tmp/vm");
+mp.globals.set("CONFIG", config);
+try {
+  await mp.runPythonAsync(fs.readFileSync(script, "utf8"));
+  await mp.runPythonAsync("await main()");
+} catch (e) {
+  console.error(e.message || e);
+  process.exit(1);
+}
+process.exit(0);  // tasks the script left sleeping would keep node alive

@@ -1,0 +1,155 @@
+# Runs inside the MicroPython VM (tests/vm/heap.mjs loads it, then awaits
+# main()): heap taken after gc.collect() and import times, one
+# "BENCH <json>" line per result.
+# CONFIG (JSON) = {"mode": "modules" | "app" | "bare" | "import_time",
+#                  "modules": [names, dependencies first], "run_ms": n}
+import gc
+import json
+import sys
+import time
+
+sys.path[:0] = ["/proj/lib", "/proj/tools"]
+cfg = json.loads(CONFIG)  # noqa: F821 (set by heap.mjs)
+
+
+def used():
+    gc.collect()
+    gc.collect()
+    return gc.mem_alloc()
+
+
+def emit(**kw):
+    print("BENCH " + json.dumps(kw))
+
+
+def per_module():
+    # Dependencies first, so each delta is the module's own cost. The qstr
+    # table's line follows each result: the host spreads the table's growth
+    # (it doubles, landing on whichever module fills it) over all qstrs.
+    from micropython import qstr_info
+
+    qstr_info()
+    for name in cfg["modules"]:
+        before = used()
+        try:
+            __import__(name)
+        except ImportError as e:
+            emit(module=name, skipped=str(e))
+        else:
+            emit(module=name, bytes=used() - before)
+        qstr_info()
+
+
+def import_time():
+    for name in cfg.get("untimed", ()):
+        __import__(name)
+    t0 = time.ticks_us()
+    done = []
+    for name in cfg["modules"]:
+        try:
+            __import__(name)
+            done.append(name)
+        except ImportError:
+            pass
+    emit(import_us=time.ticks_diff(time.ticks_us(), t0), modules=len(done))
+
+
+def bare():
+    # The baseline: microdot and one trivial route, as tools/bench/bare_app.py.
+    before = used()
+    from microdot import Microdot
+
+    app = Microdot()
+
+    @app.get("/motors")
+    async def motors(req):
+        return {"a": 0}
+
+    emit(bare=used() - before)
+    return app
+
+
+class _Writer:
+    # Collects one response (the requests go through the server's own handler).
+    def __init__(self):
+        self.n = 0
+
+    def get_extra_info(self, name):
+        return ("127.0.0.1", 1234)
+
+    async def awrite(self, b):
+        self.n += len(b)
+
+    async def aclose(self):
+        pass
+
+
+async def whole_app():
+    # The firmware's application on the simulated board, every task running,
+    # the REST routes built and two requests served; no socket is opened
+    # (no network stack in the VM) and the radio stays WiFi (no aioble).
+    import asyncio
+
+    import simboard
+    import stbus_model
+
+    board = simboard.SimBoard("/tmp/vm", servos=(1, 2, 3))
+    board.factory_settings = {"radio_mode": "wifi", "wifi_ssid": "simulated"}
+    board.stbus = stbus_model.VirtualBus((1, 2, 3), clock=board.clock.ticks_ms)
+    uart = getattr(simboard, "SimUart0", None)
+    if uart is not None:
+        board.console_io = uart()
+    logs = []
+    before = used()
+    from esp32motor import app as app_mod
+    from esp32motor.safemode import Boot
+
+    boot = Boot(board.storage, logs.append)
+    boot.start(board.reset_cause(), board.boot_button())
+    a = app_mod.App(board, log=logs.append)
+    a.boot = boot
+    served = []
+
+    def start_http():
+        from microdot import AsyncBytesIO
+
+        from esp32motor import http_api
+
+        api = http_api.create_app(a)
+
+        async def two_requests():
+            for path in (b"/motors?a=10&b=-10", b"/state"):
+                w = _Writer()
+                await api.handle_request(AsyncBytesIO(b"GET " + path + b" HTTP/1.1\r\nHost: x\r\n\r\n"), w)
+                served.append(w.n)
+
+        a.api = api
+        a.spawn(two_requests())
+
+    a.start_http = start_http
+    task = asyncio.create_task(a.run())
+    t0 = time.ticks_ms()
+    while len(served) < 2 or time.ticks_diff(time.ticks_ms(), t0) < cfg.get("run_ms", 1500):
+        await asyncio.sleep(0.05)
+        if task.done() or time.ticks_diff(time.ticks_ms(), t0) > 20000:
+            break
+    if hasattr(board.console_io, "take"):
+        board.console_io.take()
+    del logs[:]
+    emit(app=used() - before, served=served, failure=repr(a.failure) if a.failure else None)
+    a.stop("shutdown")
+    await asyncio.sleep(0.05)
+    a.shutdown()
+
+
+async def main():
+    # heap.mjs awaits this after loading the file.
+    mode = cfg["mode"]
+    if mode == "modules":
+        per_module()
+    elif mode == "import_time":
+        import_time()
+    elif mode == "bare":
+        bare()
+    elif mode == "app":
+        await whole_app()
