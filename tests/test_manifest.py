@@ -136,6 +136,18 @@ def test_every_named_file_exists_and_nothing_is_frozen_twice(build, inputs):
 
 
 @pytest.mark.parametrize("build", sorted(BUILDS))
+def test_frozen_paths_give_distinct_c_names(build, inputs):
+    # mpy-tool names each frozen module's C symbols after its path with "/"
+    # made "_" (esp32motor/board.py and esp32motor_board.py would clash).
+    r = evaluate(build)
+    names = {}
+    for name, src in r.modules.items():
+        path = name.replace(".", "/") + ("/__init__.py" if src.endswith("__init__.py") else ".py")
+        names.setdefault(path.replace("/", "_")[:-3], []).append(path)
+    assert [p for p in names.values() if len(p) > 1] == []
+
+
+@pytest.mark.parametrize("build", sorted(BUILDS))
 def test_the_image_freezes_what_deploy_copies(build, inputs):
     r = evaluate(build)
     extra = {"esp32motor_board"} if build == "two" else set()

@@ -1,4 +1,4 @@
 # two_motor image: the project's manifest plus the generated esp32motor_board
-# module that makes board.default_mode() answer two_motor.
+# package (tools/frozen.py) that makes board.default_mode() answer two_motor.
 include("../../../manifest.py")
-module("esp32motor_board.py", base_path="../../../build/gen/two_motor")
+package("esp32motor_board", base_path="../../../build/gen/two_motor")
