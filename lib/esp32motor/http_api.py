@@ -5,6 +5,7 @@ import json
 
 from microdot import Microdot, Request, Response
 
+from . import auth
 from .compat import const
 from .errors import CommandError
 
@@ -28,7 +29,8 @@ _ST_ADDED = (
     "/st/<id>/setid/<new>",
     "/st/<id>/ping",
 )
-_ADDED = ("/motors?<id>=<power>&...", "/state", "/ws", "/ui") + _ST_ADDED
+_ADDED = ("/motors?<id>=<power>&...", "/state", "/ws", "/ui", "/settings", "/settings?<name>=<value>",
+          "/heartbeat?timeout_ms=<0-600000>") + _ST_ADDED
 _JSON = "application/json"
 _HTML = "text/html; charset=UTF-8"
 PAGE = __file__.rsplit("/", 1)[0] + "/ui.html"
@@ -224,12 +226,25 @@ class Server(Microdot):
 
     def find_route(self, req):
         f, prefix, sub = Microdot.find_route(self, req)
+        if not self._authorized(req):  # before any route, so nothing changes
+            req.g.handler = _denied
+            req.url_args = {}
+            return _run, prefix, sub
         if callable(f):
             if req.method != "GET":  # microdot would route HEAD to GET handlers
                 return 405, prefix, sub
             req.g.handler = f
             f = _run
         return f, prefix, sub
+
+    def _authorized(self, req):
+        query = req.args.getlist("token") if "token" in req.args else None
+        return auth.allowed(self.app.settings.get("api_token"), req.path,
+                            req.headers.get("Authorization"), query)
+
+
+def _denied(req):
+    return reply({"error": auth.UNAUTHORIZED}, 401, {"WWW-Authenticate": "Bearer"})
 
 
 async def _e400(req):
@@ -324,6 +339,20 @@ def create_app(app):
     def motor(req, mid, power):
         return {"motor": mid, "power": cmd.set_motor(mid, power)}
 
+    @route("/settings")
+    def settings(req):
+        # No query: every setting (secrets masked); otherwise set them all
+        # or none. `token` is the API token, never a setting.
+        texts = {}
+        for k in req.args:
+            if k != "token":
+                texts[k] = arg(req, k)
+        return cmd.set_settings(texts) if texts else cmd.get_settings()
+
+    @route("/heartbeat")
+    def heartbeat(req):
+        return cmd.heartbeat(arg(req, "timeout_ms"))
+
     _st_routes(route, cmd)
     from . import ws
 
@@ -349,7 +378,7 @@ def _st_routes(route, cmd):
     async def st_all(req):
         targets = {}
         for k in req.args:
-            if k not in ("speed", "acc"):
+            if k not in ("speed", "acc", "token"):
                 targets[k] = arg(req, k)
         return await cmd.st_move_all(targets, speed=arg(req, "speed"), acc=arg(req, "acc"))
 

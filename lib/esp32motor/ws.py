@@ -36,6 +36,8 @@ class Hub:
             self.drivers.remove(c)
             if not self.drivers and self.on_last_driver_gone:
                 self.on_last_driver_gone(c)
+        if not self.clients:
+            self.app.commands.lease_ms = 0  # a page's timeout request ends with it
 
     def close_all(self):
         for c in list(self.clients):
@@ -157,6 +159,7 @@ async def run_client(hub, ws):
 
 def add_routes(api, app):
     hub = app.ws_hub = Hub(app)
+    hub.on_last_driver_gone = lambda c: app.commands.stop_motors("websocket disconnect")
 
     @api.get("/ws")
     @with_websocket
