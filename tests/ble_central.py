@@ -1,5 +1,6 @@
 # A BLE central on Bumble for the tests: scans, connects and talks GATT to
-# the firmware's service over a virtual link (in-process or any transport).
+# the firmware's service over a virtual link (in-process or any transport),
+# and Rig: the real app on the simulated board with a central on its link.
 import asyncio
 
 from bumble.controller import Controller
@@ -7,9 +8,11 @@ from bumble.core import UUID, AdvertisingData
 from bumble.device import Device, Peer
 from bumble.hci import Address
 from bumble.host import Host
+from bumble.link import LocalLink
 from bumble.transport.common import AsyncPipeSink
 
 from esp32motor import ble_gatt
+from support import make_app
 
 KEYS = dict((c[2], c[0]) for c in ble_gatt.CHARACTERISTICS)
 
@@ -92,3 +95,44 @@ class Client:
 
     async def disconnect(self):
         await self.connection.disconnect()
+
+
+class Rig:
+    # The real app on the simulated board in BLE mode, plus a central.
+    def __init__(self, motor_mode="four_motor", settings=None, manual=False, **kw):
+        self.app = make_app(motor_mode, manual=manual, **kw)
+        self.link = self.app.board.ble_link = LocalLink()
+        self.app.settings.update(settings or {"radio_mode": "ble"})
+        self.central = Central(self.link)
+
+    async def __aenter__(self):
+        self.task = asyncio.create_task(self.app.run())
+        await self.central.start()
+        return self
+
+    async def __aexit__(self, *exc):
+        self.app.stop("test")
+        await asyncio.wait_for(self.task, 5)
+        self.app.shutdown("test")
+        self.central.close()
+
+    async def client(self, mtu=None):
+        return await (await self.central.connect(mtu)).discover()
+
+    def logs(self, prefix="ble: "):
+        return [x for x in self.app.logs if x.startswith(prefix)]
+
+    async def until(self, pred, timeout=5):
+        for _ in range(int(timeout / 0.01)):
+            if pred():
+                return True
+            await asyncio.sleep(0.01)
+        return False
+
+
+def goal(servo):
+    return servo.t[42] | servo.t[43] << 8  # goal position register of a virtual servo
+
+
+def run(coro):
+    asyncio.run(asyncio.wait_for(coro, 60))

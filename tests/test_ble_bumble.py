@@ -7,11 +7,9 @@ import pytest
 from bumble.att import ATT_READ_NOT_PERMITTED_ERROR, ATT_WRITE_NOT_PERMITTED_ERROR, ATT_Error
 from bumble.core import UUID
 from bumble.gatt import Characteristic
-from bumble.link import LocalLink
 
-from ble_central import Central
+from ble_central import Rig, run
 from esp32motor import ble_gatt
-from support import make_app
 
 SEED = {
     # key: (UUID, properties) as the API reference's characteristic table
@@ -22,47 +20,6 @@ SEED = {
     "st_cmd": ("E3910012-4567-4321-ABCD-ABCDEF012345", "WRITE"),
     "st_state": ("E3910013-4567-4321-ABCD-ABCDEF012345", "READ"),
 }
-
-
-class Rig:
-    # The real app on the simulated board in BLE mode, plus a central.
-    def __init__(self, motor_mode="four_motor", settings=None, manual=False, **kw):
-        self.app = make_app(motor_mode, manual=manual, **kw)
-        self.link = self.app.board.ble_link = LocalLink()
-        self.app.settings.update(settings or {"radio_mode": "ble"})
-        self.central = Central(self.link)
-
-    async def __aenter__(self):
-        self.task = asyncio.create_task(self.app.run())
-        await self.central.start()
-        return self
-
-    async def __aexit__(self, *exc):
-        self.app.stop("test")
-        await asyncio.wait_for(self.task, 5)
-        self.app.shutdown("test")
-        self.central.close()
-
-    async def client(self, mtu=None):
-        return await (await self.central.connect(mtu)).discover()
-
-    def logs(self, prefix="ble: "):
-        return [x for x in self.app.logs if x.startswith(prefix)]
-
-    async def until(self, pred, timeout=5):
-        for _ in range(int(timeout / 0.01)):
-            if pred():
-                return True
-            await asyncio.sleep(0.01)
-        return False
-
-
-def goal(servo):
-    return servo.t[42] | servo.t[43] << 8  # goal position register of a virtual servo
-
-
-def run(coro):
-    asyncio.run(asyncio.wait_for(coro, 60))
 
 
 def test_scan_finds_the_name_in_connectable_advertising():
