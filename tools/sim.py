@@ -32,6 +32,7 @@ def parse_args(argv=None):
     p.add_argument("--ble", default=None, help="Bumble HCI transport (default: in-process virtual controller)")
     p.add_argument("--battery-mv", type=int, default=11720)
     p.add_argument("--no-console", action="store_true", help="do not read commands from stdin")
+    p.add_argument("--exit-at-eof", action="store_true", help="stop when stdin ends (scripts)")
     p.add_argument("--hold-boot", action="store_true", help="the BOOT button is held at reset: safe mode")
     p.add_argument("--leave-safe-mode", action="store_true", help="clear the crash count before booting")
     return p.parse_args(argv)
@@ -68,7 +69,7 @@ def main(argv=None):
     args = parse_args(argv)
     signal.signal(signal.SIGTERM, _terminate)
     board = make_board(args)
-    con = board.console_io = None if args.no_console else StdioConsole()
+    con = board.console_io = None if args.no_console else StdioConsole(exit_at_eof=args.exit_at_eof)
     # Commands piped in: stdout carries only their answers, the log goes to stderr.
     out = sys.stdout if con is None or con.interactive else sys.stderr
     try:

@@ -5,14 +5,17 @@
 # prompt, one answer line per command.
 import os
 import select
+import signal
 import sys
 
 
 class StdioConsole:
-    def __init__(self, fd_in=0, out=None):
+    def __init__(self, fd_in=0, out=None, exit_at_eof=False):
         self.fd = fd_in
+        self.exit_at_eof = exit_at_eof
         self.out = out or sys.stdout
         self.interactive = os.isatty(fd_in)
+        self.newline = b"\n"  # a tty turns it into CRLF (ONLCR), like print()
         self._saved = None
         self._data = b""
         self._i = 0
@@ -39,6 +42,8 @@ class StdioConsole:
             data = b""
         if not data:
             self._eof = True
+            if self.exit_at_eof:  # the simulator's SIGTERM path: motors off, exit 0
+                os.kill(os.getpid(), signal.SIGTERM)
             return -1
         self._data, self._i = data, 0
         return self.getc()

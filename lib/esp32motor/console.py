@@ -202,6 +202,7 @@ class Console:
     #   io.interactive  a terminal: echo, prompt and redraws
     #   io.getc()       next byte, None when none is waiting, -1 when input closed
     #   io.write(bytes)
+    #   io.newline      optional: what ends a line (CRLF on a terminal, else LF)
     def __init__(self, app, io):
         from . import console_cmds
 
@@ -209,7 +210,8 @@ class Console:
         self.io = io
         self.table = console_cmds
         self.interactive = bool(io.interactive)
-        self.nl = b"\r\n" if self.interactive else b"\n"
+        # a terminal on UART0 needs CRLF; a host tty adds the CR itself
+        self.nl = getattr(io, "newline", b"\r\n" if self.interactive else b"\n")
         self.editor = LineEditor(io.write, self.interactive, console_cmds.secret_from, self.nl)
         self.busy = False  # a command is running: no prompt until it answers
 
