@@ -24,12 +24,12 @@ class Log:
         self.out = out
         self.guard = None
 
-    def __call__(self, *args):
+    def __call__(self, *args, **kw):
         g = self.guard
         if g is not None:
             g.hide()
         try:
-            self.out(*args)
+            self.out(*args, **kw)
         finally:
             if g is not None:
                 g.show()

@@ -119,7 +119,7 @@ def _reboot(app, args):
 
 def _status(app, args):
     _n(args, 0)
-    s = _snapshot(app)
+    s = app.commands.snapshot()  # the same snapshot as GET /state
     r = s["radio"]
     st = s["st"]
     servo = s["servo"]["angle"]
@@ -132,27 +132,10 @@ def _status(app, args):
         "  radio: boot mode %s, active %s, %s" % (r["mode"], r["active"] or "none", net),
         "  motors: " + " ".join("%s=%d" % (m, s["motors"][m]) for m in s["config"]["motors"]),
         "  servo: %s" % ("released" if servo is None else servo),
-        "  battery: " + _battery_line(s["battery"]),
+        "  battery: " + _battery_line(s["battery"]) + (", LOW: motors refused" if s["low_battery"] else ""),
         "  st3215: ids %s, bus %s" % (_ids(st["ids"]), _bus_name(st["bus"])),
         "  last stop: %s" % (s["last_stop"] or "none"),
     ]
-
-
-def _snapshot(app):
-    # The command layer's snapshot (as GET /state), or the same fields from the state.
-    cmd = app.commands
-    if hasattr(cmd, "snapshot"):
-        return cmd.snapshot()
-    st = app.state
-    return {
-        "config": cmd.config(),
-        "motors": st.motor_dict(),
-        "servo": {"angle": st.servo_angle},
-        "battery": cmd.battery(),
-        "radio": {"mode": st.radio_mode, "active": st.radio_active, "wifi": st.wifi_status, "ip": st.ip},
-        "st": {"ids": list(st.st_ids), "bus": st.st_impl},
-        "last_stop": st.last_stop,
-    }
 
 
 def _bus_name(impl):

@@ -127,6 +127,7 @@ class FourMotorTest(Base):
         await self.rejected("x", "error: unknown command 'x' (try help)")
         await self.rejected("MA 5", "error: unknown command 'MA' (try help)")
         await self.rejected("ma5", "error: unknown command 'ma5' (try help)")
+        await self.rejected("me 5", "error: unknown command 'me' (try help)")
         await self.rejected("\u00e9t\u00e9 1", "error: unknown command '\u00e9t\u00e9' (try help)")
         self.assertEqual(await self.say(""), [])
         self.assertEqual(await self.say("   "), [])
@@ -215,3 +216,8 @@ class TwoMotorTest(Base):
     async def test_battery_reads_the_state(self):
         self.app.state.battery_mv, self.app.state.battery_pct = 11720, 57
         self.assertEqual(await self.say("battery"), ["battery: 11.72 V (11720 mV), 57%"])
+
+    async def test_status_flags_a_low_battery(self):
+        st = self.app.state
+        st.battery_mv, st.battery_pct, st.low_battery = 9500, 14, True
+        self.assertTrue("  battery: 9.50 V (9500 mV), 14%, LOW: motors refused" in await self.say("status"))
