@@ -3,7 +3,7 @@
 # feetech-cli, LeRobot) and the firmware's own driver talk to it as to a USB
 # bus-servo adapter with servos attached. Runs until killed.
 #
-#   tools/stbus_sim.py --link /tmp/stbus --ids 1,2,3 [--echo] [--fault-rate 0.1]
+#   tools/stbus_sim.py --link ./stbus --ids 1,2,3 [--echo] [--fault-rate 0.1]
 import argparse
 import os
 import select
