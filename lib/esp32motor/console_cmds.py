@@ -182,15 +182,15 @@ def _help(app, args):
         if e is None:
             raise Usage("unknown command '%s'" % args[0])
         if args[0] == "st":
-            return ["%-44s %s" % (u, h) for u, h in ST_HELP]
+            return ["%-38s %s" % (u, h) for u, h in ST_HELP]
         return "%s  %s" % (e[1], e[2])
     lines = ["commands:"]
     for name in ORDER:
         e = TABLE[name]
         if name == "st":
-            lines.extend("  %-44s %s" % (u, h) for u, h in ST_HELP)
+            lines.extend("  %-38s %s" % (u, h) for u, h in ST_HELP)
         else:
-            lines.append("  %-44s %s" % (e[1], e[2]))
+            lines.append("  %-38s %s" % (e[1], e[2]))
     return lines
 
 
@@ -286,15 +286,15 @@ ST_VERBS = {
     "state": (_st_state, "st <id> state"),
 }
 ST_HELP = (
-    ("st list", "rescan ids 1-20 and print the servo ids"),
+    ("st list", "rescan ids 1-20, print the ids"),
     ("st scan [<from> <to>]", "rescan an id range (default 1-20)"),
     ("st all <id>=<pos> ... [speed <s>] [acc <a>]", "move discovered servos together"),
-    ("st torque <0|1>", "torque off/on for every discovered servo"),
+    ("st torque <0|1>", "torque off/on for all discovered"),
     ("st <id> pos <v> [speed <s>] [acc <a>]", "move one servo (0-4095)"),
     ("st <id> torque <0|1>", "torque off/on for one servo"),
     ("st <id> setid <new>", "change a servo's id, then rescan"),
     ("st <id> ping", "ping one servo"),
-    ("st <id> state", "read position, load, voltage, temperature"),
+    ("st <id> state", "position, load, voltage, temperature"),
 )
 
 
@@ -316,8 +316,8 @@ def _st_resolve(words):
 # name -> (handler, usage, help); ORDER is the order `help` lists them in.
 TABLE = {
     "help": (_help, "help [<command>]", "list the commands"),
-    "status": (_status, "status", "mode, IP, motors, servo, battery, servo ids, bus"),
-    "wifi": (_wifi, "wifi <ssid> [<password>]", "store WiFi credentials (no password: open network)"),
+    "status": (_status, "status", "radio, IP, motors, servo, battery, ST"),
+    "wifi": (_wifi, "wifi <ssid> [<password>]", "save WiFi; no password: open network"),
     "wi": (_radio("wifi"), "wi", "store WiFi boot mode and reboot"),
     "ble": (_radio("ble"), "ble", "store BLE boot mode and reboot"),
     "m": (_m, "m <power>", "set all motors (-100..100)"),
