@@ -120,3 +120,21 @@ def test_corrupted_or_truncated_reply_never_yields_a_wrong_value(reply, data):
         assert got == (sid, err, prm)
     else:
         assert isinstance(got, int) and got < 0, got
+
+
+@settings(max_examples=300)
+@given(s.lists(s.binary(max_size=40), max_size=6))
+def test_virtual_bus_survives_any_input(chunks):
+    # stbus_sim.py feeds whatever a client sends: it must never raise.
+    from stbus_model import VirtualBus
+
+    bus = VirtualBus((1, 2, 3))
+    for c in chunks:
+        out = bus.feed(c)
+        assert isinstance(out, bytes)
+        pos = 0
+        while pos < len(out):  # only well-formed status packets come back
+            st = p.Status()
+            r = p.parse_status(out, len(out), -1, -1, st, pos)
+            assert r > 0 and st.start == pos
+            pos = r

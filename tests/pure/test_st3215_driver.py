@@ -288,6 +288,10 @@ class BusTwinTest(unittest.TestCase):
         self.assertEqual(bus.timeout_us, 100)
         with self.assertRaises(ValueError):
             bus.set_timeout(-1)
+        bus.timeout_us = 200
+        self.assertEqual(bus.timeout_us, 200)
+        with self.assertRaises(ValueError):
+            bus.timeout_us = 60000001
         self.assertEqual(bus.write(tx[:n]), None)
         self.assertEqual(bus.transact(b"", rx, 6), 0)  # the ping's answer was flushed
         bus.echo = True

@@ -41,7 +41,7 @@ class Bus:
     def __init__(self, stream, *, echo=False, timeout_us=3000):
         self._s = stream
         self.echo = bool(echo)
-        self.timeout_us = _check_timeout(timeout_us)
+        self._timeout = _check_timeout(timeout_us)
         self._busy = False
         self._scratch = bytearray(32)
         self._smv = memoryview(self._scratch)
@@ -52,10 +52,18 @@ class Bus:
 
     def __repr__(self):
         return "Bus(%r, echo=%s, timeout_us=%d%s)" % (
-            self._s, self.echo, self.timeout_us, ", closed" if self._s is None else "")
+            self._s, self.echo, self._timeout, ", closed" if self._s is None else "")
+
+    @property
+    def timeout_us(self):
+        return self._timeout
+
+    @timeout_us.setter
+    def timeout_us(self, us):
+        self._timeout = _check_timeout(us)  # checked as the C attribute is
 
     def set_timeout(self, us):
-        self.timeout_us = _check_timeout(us)
+        self._timeout = _check_timeout(us)
 
     def close(self):
         s = self._s
@@ -133,7 +141,7 @@ class Bus:
                 if got >= n:
                     return got
                 continue
-            if ticks_diff(ticks_us(), t0) >= self.timeout_us:
+            if ticks_diff(ticks_us(), t0) >= self._timeout:
                 return got
             if _idle is not None:
                 _idle()
