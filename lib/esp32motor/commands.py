@@ -271,6 +271,7 @@ class Commands:
         sid = st_id(sid)
         pos = number(pos, "u16", 0, 4095, ST_POSITION_ERROR)
         speed, acc = _st_speed_acc(speed, acc)
+        self._st_not_wheel([sid])
         self._st_error(sid, await self._st().move(sid, pos, speed, acc))
         return {"id": sid, "position": pos, "speed": speed, "acc": acc}
 
@@ -291,6 +292,7 @@ class Commands:
             if sid not in self.state.st_ids:
                 raise CommandError("ST3215 id %d is not discovered (scan first)" % sid, 409)
         moves.sort()
+        self._st_not_wheel(seen)
         await self._st().move_many(moves)
         return {"moved": [m[0] for m in moves], "positions": [m[1] for m in moves], "speed": speed, "acc": acc}
 
@@ -298,6 +300,7 @@ class Commands:
         pos = number(pos, "u16", 0, 4095, ST_POSITION_ERROR)
         speed, acc = _st_speed_acc(speed, acc)
         ids = self._st_discovered()
+        self._st_not_wheel(ids)
         await self._st().move_many([(sid, pos, speed, acc) for sid in ids])
         return {"moved": ids, "position": pos, "speed": speed, "acc": acc}
 
@@ -350,6 +353,17 @@ class Commands:
         await self._st().set_mode(sid, 1 if m else 0)
         return {"id": sid, "mode": "wheel" if m else "servo"}
 
+    async def st_wheel(self, sid, speed, acc=None):
+        # Wheel mode only: turn at a signed speed (0 stops), WritePosEx layout.
+        sid = st_id(sid)
+        speed = number(speed, "i16", -4095, 4095, "Wheel speed must be between -4095 and 4095")
+        acc = ST_ACC_DEFAULT if acc is None else number(acc, "u8", 0, 254, ST_ACC_ERROR)
+        drv = self._st()
+        if await drv.mode(sid) != 1:
+            raise CommandError("ST3215 id %d is in servo mode: set wheel mode first" % sid, 409)
+        self._st_error(sid, await drv.move(sid, 0, speed, acc))
+        return {"id": sid, "speed": speed, "acc": acc}
+
     async def st_calibrate(self, sid):
         # The present position becomes the middle (2048).
         sid = st_id(sid)
@@ -382,6 +396,13 @@ class Commands:
                 except CommandError as e:
                     self.log("st: telemetry (%s)" % e)
             await sleep_ms(period or 1000)
+
+    def _st_not_wheel(self, ids):
+        # A position written in wheel mode would make the servo turn on and on.
+        modes = self._st().modes
+        for sid in ids:
+            if modes.get(sid) == 1:
+                raise CommandError("ST3215 id %d is in wheel mode: use st_wheel or set servo mode" % sid, 409)
 
     def _st_discovered(self):
         if not self.state.st_ids:

@@ -179,3 +179,46 @@ class NoBusTest(AsyncTestCase):
         except CommandError as e:
             self.assertEqual((e.status, e.message), (409, "ST3215 bus is not available"))
         self.assertEqual(app.commands.st_ids(), [])
+
+
+class StWheelTest(AsyncTestCase):
+    async def test_wheel_mode_guards_positions_and_spins(self):
+        app = make_app()
+        app._init_st()
+        cmd, st = app.commands, app.state
+        try:
+            for _ in range(200):
+                if st.st_ids:
+                    break
+                await asyncio.sleep(0)
+            try:
+                await cmd.st_wheel(1, 500)
+                self.fail("spun a servo in servo mode")
+            except CommandError as e:
+                self.assertEqual((e.status, e.message), (409, "ST3215 id 1 is in servo mode: set wheel mode first"))
+            await cmd.st_mode(1, "wheel")
+            self.assertEqual(await cmd.st_wheel("1", "-1200", acc=0), {"id": 1, "speed": -1200, "acc": 0})
+            servo = app.board.stbus.servo(1)
+            app.board.clock.now += 500
+            self.assertEqual((await cmd.st_state(1))["speed"], -1200)
+            for bad in ("4096", -4096, "1.5", None):
+                try:
+                    await cmd.st_wheel(1, bad)
+                    self.fail("accepted %r" % (bad,))
+                except CommandError as e:
+                    self.assertEqual(e.message, "Wheel speed must be between -4095 and 4095")
+            before = len(app.board.stbus.received)
+            for coro in (cmd.st_move(1, 100), cmd.st_move_all({1: 100}), cmd.st_move_discovered(100)):
+                try:
+                    await coro
+                    self.fail("a position in wheel mode")
+                except CommandError as e:
+                    self.assertEqual((e.status, e.message),
+                                     (409, "ST3215 id 1 is in wheel mode: use st_wheel or set servo mode"))
+            self.assertEqual(len(app.board.stbus.received), before)
+            await cmd.st_wheel(1, 0)
+            await cmd.st_mode(1, "servo")
+            self.assertEqual((await cmd.st_move(1, 100))["position"], 100)
+            self.assertEqual(servo.mode(), 0)
+        finally:
+            app.shutdown("test")

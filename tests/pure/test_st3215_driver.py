@@ -75,6 +75,12 @@ class DriverTest(AsyncTestCase):
         self.assertEqual(self.drv.stats["timeouts"], 0)  # silence is an answer in a scan
         await t
 
+    async def test_full_scan_1_to_253(self):
+        drv, vbus, stream, clock = rig(ids=(1, 100, 253), timeout_us=300)
+        self.assertEqual(await drv.scan(1, 253), [1, 100, 253])
+        self.assertTrue(drv.scan_ms >= 0)
+        self.assertEqual(drv.modes, {1: 0, 100: 0, 253: 0})
+
     async def test_state_and_motion(self):
         d = await self.drv.state(1)
         self.assertEqual((d["position"], d["speed"], d["moving"], d["error"]), (2048, 0, 0, 0))

@@ -41,6 +41,7 @@ class Driver:
         # error counters for /state; scan_ms: how long the last scan took
         self.stats = {"transactions": 0, "timeouts": 0, "bad_replies": 0, "retries": 0}
         self.scan_ms = None
+        self.modes = {}  # id -> MODE register, learnt by scans and set_mode
 
     # --- one transaction (called with the lock held) -----------------------
     def _once(self, sid, ntx, nparams, accept, count_timeout):
@@ -106,8 +107,22 @@ class Driver:
             return self._st.error
 
     async def probe(self, sid):
+        # True if sid answers a ping; then its mode is read too (for mode checks).
         async with self.lock:
-            return await self._request(sid, p.build_ping(self._tx, sid), quiet=True) > 0
+            if await self._request(sid, p.build_ping(self._tx, sid), quiet=True) < 0:
+                self.modes.pop(sid, None)
+                return False
+            o = await self._request(sid, p.build_read(self._tx, sid, p.MODE, 1), 1, quiet=True)
+            if o > 0:
+                self.modes[sid] = self._rx[o]
+            return True
+
+    async def mode(self, sid):
+        # The MODE register, from the cache or read now.
+        if sid not in self.modes:
+            err, raw = await self.read(sid, p.MODE, 1)
+            self.modes[sid] = raw[0]
+        return self.modes[sid]
 
     async def scan(self, frm=1, to=20):
         # Ping each id in turn, yielding between ids so nothing else starves.
@@ -176,7 +191,9 @@ class Driver:
 
     async def set_mode(self, sid, mode):
         async with self.lock:
+            self.modes.pop(sid, None)
             await self._eeprom_u8(sid, p.MODE, mode)
+            self.modes[sid] = mode
 
     async def set_id(self, old, new):
         async with self.lock:
@@ -184,6 +201,8 @@ class Driver:
                 raise CommandError("ST3215 id %d is already in use" % new, 409)
             await self._request(old, p.build_ping(self._tx, old))
             await self._eeprom_u8(old, p.ID, new, new)
+            if old in self.modes:
+                self.modes[new] = self.modes.pop(old)
             await asyncio.sleep(0)
             try:
                 await self._request(new, p.build_ping(self._tx, new))
