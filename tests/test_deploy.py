@@ -264,3 +264,17 @@ def test_board_overrides_are_checked_by_board_config_and_stored(tmp_path):
     r = run(b, "--port", "p", "--board", str(bad), check=False)
     assert r.returncode != 0 and "unknown board option sevro_pin" in r.stderr
     assert calls(b) == []
+
+
+def test_board_side_scripts_compile_for_micropython(tmp_path):
+    # The probe and the settings script run on the board: MicroPython's own
+    # compiler (the pinned mpy-cross) must take them.
+    for name, text in (
+        ("probe.py", deploy.PROBE % {"lib": "/lib", "root": "/", "mark": "M"}),
+        ("settings.py", deploy.SETTINGS_SCRIPT % {"root": "/", "lib": "/lib", "values": "{}", "mark": "M"}),
+    ):
+        src = tmp_path / name
+        src.write_text(text)
+        r = subprocess.run([deploy._mpy_cross(), "-o", str(tmp_path / "out.mpy"), str(src)],
+                           capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
