@@ -24,3 +24,6 @@ package(
 
 # The firmware package, every module of it.
 package("esp32motor", base_path="lib")
+
+# The controller page as bytes in flash, generated from lib/esp32motor/ui.html.
+module("esp32motor_ui.py", base_path="build/gen")

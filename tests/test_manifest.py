@@ -241,6 +241,14 @@ def test_generated_board_module_sets_the_two_motor_default(inputs):
     assert out.strip() == "four_motor"
 
 
+def test_generated_page_module_holds_the_page_bytes(inputs):
+    g = {}
+    with open(os.path.join(ROOT, "build", "gen", frozen.UI_MODULE + ".py")) as f:
+        exec(f.read(), g)
+    with open(frozen.UI_HTML, "rb") as f:
+        assert g["PAGE"] == f.read()
+
+
 @pytest.mark.parametrize("build", sorted(BUILDS))
 def test_board_definition_is_esp32_generic_with_ble_and_the_c_module(build):
     d = os.path.join(BOARDS, BUILDS[build])

@@ -46,11 +46,16 @@ def endpoints(ids):
     return e
 
 
+_REASONS = {400: "Bad Request", 404: "Not Found", 405: "Method Not Allowed", 409: "Conflict",
+            413: "Payload Too Large", 500: "Internal Server Error", 502: "Bad Gateway",
+            504: "Gateway Timeout"}
+
+
 def reply(obj, status=200, headers=None):
     h = {"Content-Type": _JSON}
     if headers:
         h.update(headers)
-    return Response(json.dumps(obj), status, h)
+    return Response(json.dumps(obj), status, h, _REASONS.get(status))
 
 
 def arg(req, name):
@@ -73,7 +78,7 @@ async def _run(req, **kw):
             r = await r
     except CommandError as e:
         return reply({"error": e.message}, e.status)
-    return reply(r) if isinstance(r, dict) else r
+    return reply(r) if isinstance(r, (dict, list)) else r
 
 
 def _ids(r):
@@ -400,7 +405,7 @@ def _st_routes(route, cmd):
 
     @route("/st/<sid>/setid/<new>")
     async def st_setid(req, sid, new):
-        return await cmd.st_setid(sid, new)
+        return _ids(await cmd.st_setid(sid, new))
 
     @route("/st/<sid>/ping")
     async def st_ping(req, sid):

@@ -166,6 +166,16 @@ class SeedFourMotorTest(Base):
         self.assertEqual(sorted(s["radio"]), ["active", "ip", "mode", "wifi"])
         self.assertEqual(sorted(s["st"]), ["bus", "ids", "telemetry"])
 
+    async def test_page_for_browsers(self):
+        r = await self.get("/", headers={"Accept": "text/html,application/xhtml+xml,*/*;q=0.8"})
+        self.assertTrue(r.headers["Content-Type"].startswith("text/html"))
+        self.assertTrue(b"<html" in r.body)
+        r2 = await self.get("/ui")
+        self.assertEqual(r2.body, r.body)
+        self.assertTrue(len(r.body) < 24 * 1024)
+        r3 = await self.get("/", headers={"Accept": "application/json"})
+        self.assertEqual(r3.json["status"], "ok")
+
 
 class SeedTwoMotorTest(Base):
     mode = "two_motor"

@@ -1,0 +1,114 @@
+# The controller page in real Chromium (Debian's package) on the simulator:
+# sliders and the drive pad move the simulated motors, hiding the page
+# releases them, and the page falls back to the GET endpoints without /ws.
+import os
+import shutil
+import time
+
+import pytest
+
+from http_sim import ROOT, Sim
+
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+         "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+ARTIFACTS = os.path.join(ROOT, "tests", "artifacts")
+
+pytestmark = pytest.mark.skipif(not os.path.exists(CHROMIUM), reason="needs Debian's chromium (.ci/run installs it)")
+
+
+@pytest.fixture(scope="module")
+def sim(tmp_path_factory):
+    s = Sim(tmp_path_factory.mktemp("sim"))
+    yield s
+    s.stop()
+
+
+@pytest.fixture
+def page(tmp_path):
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        ctx = p.chromium.launch_persistent_context(
+            str(tmp_path / "profile"), executable_path=CHROMIUM, headless=True, args=FLAGS,
+            viewport={"width": 390, "height": 844}, is_mobile=True, has_touch=True,
+        )
+        pg = ctx.new_page()
+        pg.errors = []
+        pg.on("pageerror", lambda e: pg.errors.append(str(e)))
+        yield pg
+        ctx.close()
+
+
+def until(fn, timeout=10):
+    end = time.monotonic() + timeout
+    while True:
+        v = fn()
+        if v or time.monotonic() > end:
+            return v
+        time.sleep(0.05)
+
+
+def motors(sim):
+    return sim.json("/state")["motors"]
+
+
+def click_at(page, selector, fx, fy=0.5):
+    box = page.locator(selector).bounding_box()
+    page.mouse.click(box["x"] + box["width"] * fx, box["y"] + box["height"] * fy)
+
+
+def test_slider_pad_and_hide_move_the_simulated_motors(sim, page):
+    page.goto(sim.url + "ui")
+    page.wait_for_selector("#m-d")  # four_motor: one slider per motor from /config
+    assert page.locator("#motors input[type=range]").count() == 4
+    page.wait_for_function("document.getElementById('conntext').textContent === 'live'")
+
+    click_at(page, "#m-a", 0.9)  # motor A's slider, near its right end
+    assert until(lambda: motors(sim)["a"] > 50), motors(sim)
+    assert motors(sim)["b"] == 0
+    os.makedirs(ARTIFACTS, exist_ok=True)
+    page.screenshot(path=os.path.join(ARTIFACTS, "controller.png"), full_page=True)
+
+    # drive pad: hold straight ahead, A/B (and C/D following) forward; let go: 0
+    page.locator("#stopall").click()
+    assert until(lambda: not any(motors(sim).values()))
+    box = page.locator("#pad").bounding_box()
+    page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] * 0.1)
+    page.mouse.down()
+    m = until(lambda: (lambda m: m if m["a"] > 50 else None)(motors(sim)))
+    assert m and m["a"] == m["b"] == m["c"] == m["d"], m
+    page.mouse.up()
+    assert until(lambda: not any(motors(sim).values())), motors(sim)
+
+    # a hidden page releases the motors
+    click_at(page, "#m-b", 0.1)
+    assert until(lambda: motors(sim)["b"] < -50)
+    page.evaluate("Object.defineProperty(document, 'hidden', {value: true, configurable: true});"
+                  "document.dispatchEvent(new Event('visibilitychange'))")
+    assert until(lambda: not any(motors(sim).values())), motors(sim)
+
+    # servo and battery show up
+    click_at(page, "#servo", 0.25)
+    assert until(lambda: sim.json("/state")["servo"]["angle"] in range(30, 61)), sim.json("/state")["servo"]
+    assert "no battery" in page.locator("#batt").text_content()  # four_motor reads zero
+    assert page.errors == []
+
+
+def test_falls_back_to_get_without_websocket(sim, page):
+    page.route_web_socket("**/ws", lambda ws: ws.close())
+    page.goto(sim.url)  # the browser's Accept header gets the page at /
+    page.wait_for_selector("#m-a")
+    page.wait_for_function("document.getElementById('conntext').textContent === 'HTTP'")
+    click_at(page, "#m-c", 0.95)
+    assert until(lambda: motors(sim)["c"] > 50), motors(sim)
+    page.locator("#stopall").click()
+    assert until(lambda: not any(motors(sim).values()))
+    # ST3215 list: scan and move through the GET endpoints
+    page.locator("#st-scan").click()
+    page.wait_for_function("document.getElementById('msg').textContent === '3 servo(s) found'")
+    page.fill("#st-pos-2", "1000")
+    page.locator("#stlist .srv").nth(1).locator("button[data-a=move]").click()
+    until(lambda: "1000" in page.locator("#st-info-2").text_content())
+    assert "moving to 1000" in page.locator("#st-info-2").text_content(), page.locator("#msg").text_content()
+    assert page.errors == []

@@ -1,0 +1,126 @@
+# The simulator as a subprocess, driven over real sockets on 127.0.0.1:
+# the seed's examples, hostile input, and the WebSocket.
+import json
+
+import pytest
+from websockets.sync.client import connect
+
+from http_sim import Sim
+
+
+@pytest.fixture(scope="module")
+def sim(tmp_path_factory):
+    s = Sim(tmp_path_factory.mktemp("sim"))
+    yield s
+    s.stop()
+
+
+def test_listens_with_one_line(sim):
+    assert sum(1 for ln in sim.lines if ln.startswith("HTTP on ")) == 1
+    assert sim.json("/health") == {"healthy": True}
+
+
+def test_seed_examples_over_sockets(sim):
+    assert sim.json("/config") == {"motor_mode": "four_motor", "motor_count": 4, "motors": ["a", "b", "c", "d"]}
+    assert sim.json("/motors?a=75&b=75&c=-50&d=-50") == {"a": 75, "b": 75, "c": -50, "d": -50}
+    assert sim.json("/motors?a=60") == {"a": 60, "b": None, "c": None, "d": None}
+    assert sim.json("/motor/b/-50") == {"motor": "b", "power": -50}
+    assert sim.json("/motor/a?power=80") == {"motor": "a", "power": 80}
+    assert sim.json("/servo/90") == {"angle": 90}
+    assert sim.json("/servo?angle=45") == {"angle": 45}
+    assert sim.json("/servo/181", 400) == {"error": "Angle must be between 0 and 180"}
+    assert sim.json("/battery") == {"voltage": "0.00", "voltage_mv": 0, "percentage": 0}
+    s = sim.json("/state")
+    assert s["motors"] == {"a": 80, "b": -50, "c": -50, "d": -50}
+    assert s["servo"] == {"angle": 45}
+    assert s["radio"]["active"] == "wifi" and s["radio"]["ip"] == "127.0.0.1"
+    sim.json("/motors?a=0&b=0&c=0&d=0")
+
+
+def test_browser_gets_the_page(sim):
+    st, headers, body = sim.get("/", headers={"Accept": "text/html,*/*"})
+    assert st == 200 and headers["Content-Type"].startswith("text/html")
+    assert body.startswith(b"<!doctype html>") and len(body) < 24 * 1024
+    assert sim.get("/ui")[2] == body
+    assert json.loads(sim.get("/", headers={"Accept": "*/*"})[2])["status"] == "ok"
+
+
+HOSTILE = [
+    b"GET /" + b"a" * 100000 + b" HTTP/1.1\r\n\r\n",
+    b"GET /motors?a=%FF%FE HTTP/1.1\r\n\r\n",
+    b"GET /motors?a=%zz HTTP/1.1\r\n\r\n",
+    b"GET /motor/a/5 HTTP/1.1\r\n" + b"X-Junk: " + b"j" * 5000 + b"\r\n\r\n",
+    b"GET /motor/a/5 HTTP/1.1\r\n" + b"H: v\r\n" * 2000 + b"\r\n",
+    b"GET /motor/a/5 HTTP/1.1\r\nContent-Length: -1\r\n\r\n",
+    b"GET /motor/a/5 HTTP/1.1\r\nContent-Length: 1000000\r\n\r\n",
+    b"GET /motor/a/5 HTTP/1.1\r\nContent-Length: abc\r\n\r\n",
+    b"\x00\x01\x02\x03\xff\r\n\r\n",
+    b"GET\r\n\r\n",
+    b"POST /motor/a/5 HTTP/1.1\r\nContent-Length: 4\r\n\r\nabcd",
+    b"HEAD /motor/a/5 HTTP/1.1\r\n\r\n",
+    b"OPTIONS /motor/a/5 HTTP/1.1\r\n\r\n",
+    b"DELETE /servo/10 HTTP/1.1\r\n\r\n",
+    b"GET /motor/a/99999999999999999999999999999999 HTTP/1.1\r\n\r\n",
+    b"GET /motor/a/%2B%2B5 HTTP/1.1\r\n\r\n",
+    b"GET /servo?angle=1&angle=2 HTTP/1.1\r\n\r\n",
+    b"GET /motors?a=1&a=2 HTTP/1.1\r\n\r\n",
+    b"GET /motor/../../etc/passwd HTTP/1.1\r\n\r\n",
+    b"GET /ui/../../boot.py HTTP/1.1\r\n\r\n",
+    b"GET /st/999 HTTP/1.1\r\n\r\n",
+    b"GET /st/1/pos/5000 HTTP/1.1\r\n\r\n",
+    b"GET /ws HTTP/1.1\r\n\r\n",
+]
+
+
+@pytest.mark.parametrize("data", HOSTILE, ids=lambda d: repr(d[:30]))
+def test_hostile_input_is_a_clean_4xx(sim, data):
+    before = sim.json("/state")
+    out = sim.raw(data)
+    head, _, body = out.partition(b"\r\n\r\n")
+    status = int(head.split()[1])
+    assert 400 <= status < 500, out[:200]
+    assert b"Content-Type: application/json" in head
+    if not data.startswith(b"HEAD"):
+        assert "error" in json.loads(body)
+    after = sim.json("/state")
+    for key in ("motors", "servo", "st"):
+        assert after[key] == before[key]
+
+
+def test_no_traceback_and_still_serving(sim):
+    assert sim.p.poll() is None
+    assert sim.json("/health") == {"healthy": True}
+    text = "\n".join(sim.lines)
+    assert "Traceback" not in text and "Error" not in text, text
+
+
+def test_websocket(sim):
+    with connect("ws://127.0.0.1:%d/ws" % sim.port, open_timeout=10) as ws:
+        first = json.loads(ws.recv(timeout=5))
+        assert first["type"] == "state"
+        assert first["state"]["config"]["motor_count"] == 4
+        ws.send(json.dumps({"cmd": "motors", "a": 30, "c": -30, "id": 1}))
+        got = [json.loads(ws.recv(timeout=5)) for _ in range(2)]
+        reply = [m for m in got if m["type"] == "reply"][0]
+        assert reply == {"type": "reply", "cmd": "motors", "id": 1, "result": {"a": 30, "b": None, "c": -30, "d": None}}
+        push = [m for m in got if m["type"] == "state"][0]
+        assert push["state"]["motors"]["a"] == 30
+        ws.send(json.dumps({"cmd": "motors", "a": 500}))
+        err = json.loads(ws.recv(timeout=5))
+        assert err == {"type": "error", "cmd": "motors", "status": 400, "error": "Power must be between -100 and 100"}
+        ws.send(b"\xff\xfe")  # binary junk: an error, the socket stays up
+        assert json.loads(ws.recv(timeout=5))["type"] == "error"
+        ws.send(json.dumps({"cmd": "heartbeat"}))
+        assert json.loads(ws.recv(timeout=5))["type"] == "reply"
+        ws.send(json.dumps({"cmd": "motors", "a": 0, "c": 0}))
+    assert sim.json("/state")["motors"] == {"a": 0, "b": 0, "c": 0, "d": 0}
+
+
+def test_websocket_oversize_message_closes_only_that_socket(sim):
+    with connect("ws://127.0.0.1:%d/ws" % sim.port, open_timeout=10) as ws:
+        ws.recv(timeout=5)
+        ws.send("x" * 5000)
+        with pytest.raises(Exception):
+            for _ in range(5):
+                ws.recv(timeout=5)
+    assert sim.json("/health") == {"healthy": True}
