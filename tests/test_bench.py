@@ -13,13 +13,13 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RUN = os.path.join(ROOT, "tools", "bench", "run.py")
 NUM = r"-?\d+(\.\d+)?[kM]?"
 ROW = re.compile(r"^\| (?P<section>\w+) +\| (?P<name>.+?) +\| (?P<value>%s)(?: (?P<unit>[\w/]+))? +\| "
-                 r"(?P<base_name>.+?) +\| (?P<base>%s)(?: [\w/]+)? +\| (?P<ratio>\d+\.\d\dx) +\| "
+                 r"(?P<base_name>.+?) +\| (?P<base>%s|-)(?: [\w/]+)? +\| (?P<ratio>\d+\.\d\dx|-) +\| "
                  r"(?P<target>.*?) *\|$" % (NUM, NUM))
 HAVE_VM = os.path.isdir(os.path.join(ROOT, "tests", "vm", "node_modules")) and shutil.which("node")
 
 # bench -> (rows it prints, a figure name every run must contain)
 EXPECT = {
-    "http": (5, "GET /motors req/s"),
+    "http": (6, "GET /motors req/s"),
     "codec": (4, "parse SYNC_READ, 16 replies"),
     "bus": (6, "16-servo telemetry loop"),
     "heap": (7, "whole app running"),
@@ -65,4 +65,4 @@ def test_table_rows_carry_ratio_and_target():
     lines = table([r, low, Row("x", "no baseline", 1.0, "", "none", None)]).splitlines()
     assert ROW.match(lines[2]).group("target") == ">= 0.8x met"
     assert ROW.match(lines[3]).group("target") == "<= 64 KiB MISSED"
-    assert lines[4].split("|")[6].strip() == "-"  # no ratio without a baseline
+    assert ROW.match(lines[4]).group("ratio") == "-"  # no ratio without a baseline

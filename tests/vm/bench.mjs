@@ -1,8 +1,9 @@
 // Runs one benchmark script (tools/bench/vm_*.py) in a fresh MicroPython VM
-// (WebAssembly port): heap and import time of the device package.
-//   node tests/vm/heap.mjs SCRIPT CONFIG_JSON LIB_DIR...
+// (WebAssembly port): heap, import time and speed of the device package.
+//   node tests/vm/bench.mjs SCRIPT CONFIG_JSON LIB_DIR...
 // Each LIB_DIR's .py/.mpy files go under /proj/lib (mpy-cross output or the
-// sources); the simulated board and its virtual servos under /proj/tools.
+// sources); the simulated board and its virtual servos under /proj/tools,
+// the benchmarks' shared cases (tools/bench/cases.py) under /proj/bench.
 // The script reads CONFIG (a JSON string), defines async main() (awaited
 // here) and prints its result lines.
 import { loadMicroPython } from "@micropython/micropython-webassembly-pyscript";
@@ -13,7 +14,7 @@ import { fileURLToPath } from "node:url";
 const root = path.resolve(path.dirname(fileURLToPath(import.meta.url)), "../..");
 const [script, config, ...libs] = process.argv.slice(2);
 if (!script || !config) {
-  console.error("usage: node tests/vm/heap.mjs SCRIPT CONFIG_JSON LIB_DIR...");
+  console.error("usage: node tests/vm/bench.mjs SCRIPT CONFIG_JSON LIB_DIR...");
   process.exit(2);
 }
 
@@ -43,6 +44,8 @@ for (const lib of libs) copyTree(lib, "/proj/lib");
 mkdirp("/proj/tools");
 for (const t of ["simboard.py", "stbus_model.py"])
   mp.FS.writeFile("/proj/tools/" + t, fs.readFileSync(path.join(root, "tools", t)));
+mkdirp("/proj/bench");
+mp.FS.writeFile("/proj/bench/cases.py", fs.readFileSync(path.join(root, "tools", "bench", "cases.py")));
 mkdirp("/tmp/vm");
 mp.globals.set("CONFIG", config);
 try {

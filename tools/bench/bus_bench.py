@@ -1,13 +1,15 @@
 # Bus timing: per operation, the wire time at 1 Mbit/s (8N1: 10 us a byte)
 # of its request and reply against the driver's own time per transaction on
-# the in-process virtual bus (end to end, minus the time the virtual servos
-# spend answering, which a real servo spends on its own CPU); and the cycle
-# rate of a 16-servo sync-read telemetry loop on the host.
+# the in-process virtual bus (driver and Python bus twin end to end, the
+# virtual servos' replies replayed as recorded: a real servo answers on its
+# own CPU), on CPython and under the MicroPython VM; and the cycle rate of a
+# 16-servo sync-read telemetry loop on the host (live virtual servos).
 import asyncio
 import os
 import sys
-import time
 
+import codec_bench
+from cases import bus_times
 from common import ROOT, Row
 
 sys.path.insert(0, os.path.join(ROOT, "lib"))
@@ -20,73 +22,31 @@ from stbus_model import VirtualBus, VirtualStream  # noqa: E402
 
 SECTION = "bus"
 US_PER_BYTE = 10.0
-N_SERVOS = 16
-_STATE = 15  # the driver's state block: 15 bytes from address 56
+notes = []
 
 
-class TimedStream(VirtualStream):
-    # Accounts the time the virtual servos take to answer (their model).
-    model_s = 0.0
-
-    def write(self, buf):
-        t0 = time.perf_counter()
-        n = VirtualStream.write(self, buf)
-        self.model_s += time.perf_counter() - t0
-        return n
-
-
-def _sizes():
-    # (label, request bytes, reply bytes, coroutine factory) per operation.
-    b = bytearray(p.MAX_PACKET)
-    ids = list(range(1, N_SERVOS + 1))
-    moves = [(sid, 2048 + sid, 1000, 50) for sid in ids]
-    return [
-        ("ping", p.build_ping(b, 1), 6, lambda d, i: d.ping(1)),
-        ("read state (15 B)", p.build_read(b, 1, 56, _STATE), 6 + _STATE, lambda d, i: d.state(1)),
-        ("move with ack", p.build_move(b, 1, 2048, 1000, 50), 6, lambda d, i: d.move(1, 1000 + i % 2000, 1000, 50)),
-        ("sync move, 16 servos", p.build_sync_move(b, moves), 0, lambda d, i: d.move_many(moves)),
-        ("sync read state, 16", p.build_sync_read(b, 56, _STATE, ids), N_SERVOS * (6 + _STATE),
-         lambda d, i: d.sync_state(ids)),
-    ]
-
-
-async def _time_op(drv, stream, op, seconds):
-    # -> (seconds per call end to end, of which in the servo model)
-    n = 0
-    stream.model_s = 0.0
-    t0 = time.perf_counter()
-    while True:
-        for _ in range(10):
-            await op(drv, n)
-            n += 1
-        t = time.perf_counter() - t0
-        if t >= seconds:
-            return t / n, stream.model_s / n
-
-
-async def _run(seconds):
-    vbus = VirtualBus(range(1, N_SERVOS + 1))
-    stream = TimedStream(vbus)
-    drv = Driver(Bus(stream), log=lambda *a: None)
-    out = []
-    for label, ntx, nrx, op in _sizes():
-        e2e, model = await _time_op(drv, stream, op, seconds)
-        out.append((label, ntx, nrx, e2e, model))
-    if drv.stats["timeouts"] or drv.stats["bad_replies"]:
-        raise RuntimeError("virtual bus errors: %r" % drv.stats)
-    return out
+def _rows(res, where, loop=True):
+    us = 1e6
+    rows = []
+    for label, ntx, nrx, t in res["ops"]:
+        wire = (ntx + nrx) * US_PER_BYTE
+        rows.append(Row(SECTION, "%s: driver us/txn, %s" % (label, where), t * us, "us",
+                        "wire %d+%d B" % (ntx, nrx), wire))
+    if loop:
+        wire = (ntx + nrx) * US_PER_BYTE  # the last op: the 16-servo sync read
+        rows.append(Row(SECTION, "16-servo telemetry loop, %s" % where, 1 / res["loop"], "Hz", "wire limit", us / wire))
+    return rows
 
 
 def run(quick=False, seconds=0.5):
     if quick:
         seconds = 0.02
-    us = 1e6
-    rows = []
-    for label, ntx, nrx, e2e, model in asyncio.run(_run(seconds)):
-        wire = (ntx + nrx) * US_PER_BYTE
-        rows.append(Row(SECTION, "%s: driver us/txn" % label, (e2e - model) * us, "us",
-                        "wire %d+%d B" % (ntx, nrx), wire))
-        if label.startswith("sync read"):
-            cycle = Row(SECTION, "16-servo telemetry loop", 1 / e2e, "Hz", "wire limit", us / wire)
-    rows.append(cycle)
-    return rows
+    rows = _rows(asyncio.run(bus_times(p, Driver, Bus, VirtualBus, VirtualStream, seconds)), "CPython")
+    try:
+        _, mpy = codec_bench.vm_rates(seconds)
+    except RuntimeError as e:
+        notes.append("bus: no MicroPython VM rows (%s)" % e)
+        return rows
+    notes.append("bus: in the MicroPython VM the driver's asyncio.sleep(0) does not yield (the VM yields"
+                 " through JavaScript timers, a board in microseconds), hence no VM telemetry loop rate")
+    return rows + _rows(mpy, "MicroPython VM", loop=False)

@@ -58,22 +58,38 @@ async def _load(port, seconds, concurrency):
     return lat, time.perf_counter() - t0, errors[0]
 
 
+def _cpu_s(pid):
+    # User + system CPU seconds of a process (Linux), or None elsewhere.
+    try:
+        with open("/proc/%d/stat" % pid) as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return None
+
+
 def _measure(servers, seconds, concurrency, rounds):
     # Short rounds, alternating between the servers, so the drift of a busy
-    # machine hits both alike; each gets `seconds` in all.
+    # machine hits both alike; each gets `seconds` in all. The server's CPU
+    # time per request is steadier than req/s when the client is the
+    # bottleneck (a loaded machine).
     res = {}
-    for name, port in servers.items():
-        asyncio.run(_load(port, 0.1, 2))  # warm up
-        res[name] = ([], 0.0, 0)
+    for name, srv in servers.items():
+        asyncio.run(_load(srv.port, 0.1, 2))  # warm up
+        res[name] = ([], 0.0, 0, 0.0)
     for _ in range(rounds):
-        for name, port in servers.items():
-            lat, t, err = asyncio.run(_load(port, seconds / rounds, concurrency))
+        for name, srv in servers.items():
+            c0 = _cpu_s(srv.proc.pid)
+            lat, t, err = asyncio.run(_load(srv.port, seconds / rounds, concurrency))
+            c1 = _cpu_s(srv.proc.pid)
             old = res[name]
-            res[name] = (old[0] + lat, old[1] + t, old[2] + err)
+            cpu = old[3] + (c1 - c0 if c0 is not None and c1 is not None else float("nan"))
+            res[name] = (old[0] + lat, old[1] + t, old[2] + err, cpu)
     out = {}
-    for name, (lat, t, err) in res.items():
+    for name, (lat, t, err, cpu) in res.items():
         lat.sort()
-        out[name] = (len(lat) / t, percentile(lat, 0.5), percentile(lat, 0.99), err)
+        per = cpu / len(lat) if lat and cpu == cpu else None
+        out[name] = (len(lat) / t, percentile(lat, 0.5), percentile(lat, 0.99), err, per)
     return out
 
 
@@ -177,7 +193,7 @@ def run(quick=False, seconds=4.0, concurrency=8, ws_count=60):
     state = tempfile.mkdtemp(prefix="bench-sim-")
     try:
         with sim_server(state, free_port()) as sim, bare_server(free_port()) as bare:
-            res = _measure({"sim": sim.port, "bare": bare.port}, seconds, concurrency, max(1, int(seconds / 0.5)))
+            res = _measure({"sim": sim, "bare": bare}, seconds, concurrency, max(1, int(seconds / 0.25)))
             reply, state_push = asyncio.run(_ws_sim(sim.port, ws_count))
             echo = asyncio.run(_ws_echo(bare.port, ws_count))
     finally:
@@ -188,6 +204,7 @@ def run(quick=False, seconds=4.0, concurrency=8, ws_count=60):
         Row(SECTION, "GET /motors req/s (c=%d)" % concurrency, s[0], "req/s", "bare microdot route", b[0]).at_least(0.8),
         Row(SECTION, "GET /motors p50", s[1] * ms, "ms", "bare p50", b[1] * ms),
         Row(SECTION, "GET /motors p99", s[2] * ms, "ms", "bare p99", b[2] * ms),
+        Row(SECTION, "GET /motors server CPU/req", s[4] and s[4] * ms, "ms", "bare CPU/req", b[4] and b[4] * ms),
         Row(SECTION, "WS motors cmd -> reply p50", percentile(reply, 0.5) * ms, "ms", "bare WS echo p50",
             percentile(echo, 0.5) * ms),
         Row(SECTION, "WS motors cmd -> state push p50", percentile(state_push, 0.5) * ms, "ms", "bare WS echo p50",

@@ -7,7 +7,7 @@ import shutil
 import sys
 import tempfile
 
-import heap_bench
+import vm
 from common import ROOT, Row, bare_server, free_port, sim_server
 
 sys.path.insert(0, os.path.join(ROOT, "tools"))
@@ -35,11 +35,11 @@ def _launch(quick):
 
 def _import_ms(kind, quick):
     # Package modules in dependency order; microdot loads first, untimed.
-    lib = heap_bench.compile_tree(kind)
+    lib = vm.compile_tree(kind)
     best = None
     for _ in range(1 if quick else 3):
-        r = heap_bench.vm_run({"mode": "import_time", "untimed": list(heap_bench.MICRODOT_MODULES),
-                               "modules": heap_bench.import_order()}, [lib])[0]
+        r = vm.run("vm_heap.py", {"mode": "import_time", "untimed": list(vm.MICRODOT_MODULES),
+                                  "modules": vm.import_order()}, [lib])[0]
         ms = r["import_us"] / 1000.0
         best = ms if best is None else min(best, ms)
     return best, r["modules"]
@@ -48,10 +48,10 @@ def _import_ms(kind, quick):
 def run(quick=False):
     sim, bare = _launch(quick)
     rows = [Row(SECTION, "sim launch -> HTTP on", sim * 1000, "ms", "bare microdot app", bare * 1000)]
-    heap_bench.check_node()
+    vm.check_node()
     mpy, n = _import_ms("mpy", quick)
     py, _ = _import_ms("py", quick)
-    rows.append(Row(SECTION, "VM: import %s (%d modules, .mpy)" % (heap_bench.PACKAGE, n), mpy, "ms",
+    rows.append(Row(SECTION, "VM: import %s (%d modules, .mpy)" % (vm.PACKAGE, n), mpy, "ms",
                     "same from .py sources", py))
     wifi_ms = inspect.signature(SimWLAN).parameters["connect_ms"].default
     notes.append("startup: the sim's figure includes the %d ms its simulated station takes to get an IP" % wifi_ms)

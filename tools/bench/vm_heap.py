@@ -1,4 +1,4 @@
-# Runs inside the MicroPython VM (tests/vm/heap.mjs loads it, then awaits
+# Runs inside the MicroPython VM (tests/vm/bench.mjs loads it, then awaits
 # main()): heap taken after gc.collect() and import times, one
 # "BENCH <json>" line per result.
 # CONFIG (JSON) = {"mode": "modules" | "app" | "bare" | "import_time",
@@ -9,7 +9,7 @@ import sys
 import time
 
 sys.path[:0] = ["/proj/lib", "/proj/tools"]
-cfg = json.loads(CONFIG)  # noqa: F821 (set by heap.mjs)
+cfg = json.loads(CONFIG)  # noqa: F821 (set by bench.mjs)
 
 
 def used():
@@ -41,9 +41,12 @@ def per_module():
 
 
 def import_time():
+    # The VM's ticks_us counts milliseconds; JavaScript's clock does better.
+    from js import performance
+
     for name in cfg.get("untimed", ()):
         __import__(name)
-    t0 = time.ticks_us()
+    t0 = performance.now()
     done = []
     for name in cfg["modules"]:
         try:
@@ -51,7 +54,7 @@ def import_time():
             done.append(name)
         except ImportError:
             pass
-    emit(import_us=time.ticks_diff(time.ticks_us(), t0), modules=len(done))
+    emit(import_us=int((performance.now() - t0) * 1000), modules=len(done))
 
 
 def bare():
@@ -143,7 +146,7 @@ async def whole_app():
 
 
 async def main():
-    # heap.mjs awaits this after loading the file.
+    # bench.mjs awaits this after loading the file.
     mode = cfg["mode"]
     if mode == "modules":
         per_module()
