@@ -112,3 +112,29 @@ def test_falls_back_to_get_without_websocket(sim, page):
     until(lambda: "1000" in page.locator("#st-info-2").text_content())
     assert "moving to 1000" in page.locator("#st-info-2").text_content(), page.locator("#msg").text_content()
     assert page.errors == []
+
+
+def test_two_motor_page_battery_and_switch_to_ble(tmp_path, page):
+    s = Sim(tmp_path / "sim2", "--motors", "two")
+    try:
+        page.goto(s.url + "ui")
+        page.wait_for_selector("#m-b")
+        assert page.locator("#motors input[type=range]").count() == 2  # only A and B
+        page.wait_for_function("document.getElementById('batt').textContent === '11.72 V 57%'")
+        answers = []
+
+        def answer(d):
+            answers.append(d.message)
+            d.accept() if len(answers) > 1 else d.dismiss()
+
+        page.on("dialog", answer)
+        page.locator("#toble").click()  # asked, and declined: nothing happens
+        time.sleep(0.5)
+        assert s.json("/state")["radio"]["mode"] == "wifi"
+        assert len(answers) == 1 and "BLE" in answers[0]
+        page.locator("#toble").click()
+        page.wait_for_function("document.getElementById('msg').textContent.indexOf('rebooting') === 0")
+        s.wait_for("rebooting: radio mode ble")
+        assert page.errors == []
+    finally:
+        s.stop()
