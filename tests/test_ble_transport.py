@@ -108,3 +108,16 @@ def test_simulator_on_virtual_controllers(tmp_path):
             sim.stop()
         ctl.stop()
     assert "simulator stopped, motors off" in sim.text()
+
+
+def test_unreachable_transport_leaves_the_rest_running(tmp_path):
+    port = free_port()  # nothing listens there
+    http = free_port()
+    sim = Proc([sys.executable, "tools/sim.py", "--radio", "ble", "--ble", "tcp-client:127.0.0.1:%d" % port,
+                "--state-dir", str(tmp_path / "state"), "--http-port", str(http), "--no-console"], logdir=tmp_path)
+    try:
+        sim.wait_for("ble: cannot open Bumble transport tcp-client:127.0.0.1:%d" % port)
+        time.sleep(0.5)
+        assert sim.p.poll() is None  # still running: console and motors keep working
+    finally:
+        sim.stop()

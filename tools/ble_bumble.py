@@ -83,7 +83,11 @@ class Binding:
         return Device(name=ble_gatt.NAME, address=Address(ADDRESS), host=Host(ctl, AsyncPipeSink(ctl)))
 
     async def run(self, gatt):
-        device = self.device = await self._open_device()
+        try:
+            device = self.device = await self._open_device()
+        except (OSError, ValueError) as e:  # e.g. the controllers are not running yet
+            gatt.log("ble: cannot open Bumble transport %s (%s); BLE is off for this run" % (self.transport_name, e))
+            return
         service, self.chars = build_service(gatt)
         device.add_service(service)
         gatt.update = self._update

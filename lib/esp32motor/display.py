@@ -10,7 +10,7 @@ _REFRESH_MS = const(250)
 def status_lines(state, has_battery):
     # Pure: the text of the status screen, one string per 8-pixel row.
     if state.radio_active == "wifi":
-        radio = "WiFi " + (state.ip or "")
+        radio = "WiFi " + (state.ip or "lost")  # no IP while reconnecting after a drop
     elif state.radio_active in ("ble", "ble-fallback"):
         radio = "BLE" + (" (no WiFi)" if state.radio_active == "ble-fallback" else "")
     else:

@@ -115,6 +115,7 @@ class RadioTest(AsyncTestCase):
         self.assertTrue(await until(lambda: app.state.wifi_status == "reconnecting"))
         self.assertTrue("wifi: connection lost, reconnecting" in app.logs)
         self.assertEqual((app.state.radio_active, app.state.ip), ("wifi", None))
+        self.assertEqual(self.screen(), "WiFi lost")
         t_drop = app.board.ticks_ms()
         await until(lambda: app.board.ticks_ms() > t_drop + 3 * RETRY_MS)
         self.assertEqual(app.state.wifi_status, "reconnecting")
