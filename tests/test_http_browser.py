@@ -1,6 +1,7 @@
 # The controller page in real Chromium (Debian's package) on the simulator:
 # sliders and the drive pad move the simulated motors, hiding the page
 # releases them, and the page falls back to the GET endpoints without /ws.
+import json
 import os
 import shutil
 import time
@@ -135,6 +136,25 @@ def test_two_motor_page_battery_and_switch_to_ble(tmp_path, page):
         page.locator("#toble").click()
         page.wait_for_function("document.getElementById('msg').textContent.indexOf('rebooting') === 0")
         s.wait_for("rebooting: radio mode ble")
+        assert page.errors == []
+    finally:
+        s.stop()
+
+
+def test_page_with_an_api_token(tmp_path, page):
+    s = Sim(tmp_path / "sim3", "--motors", "two")
+    try:
+        assert s.json("/settings?api_token=page-secret")["api_token"] != "page-secret"  # masked
+        assert s.get("/ui")[0] == 401
+        page.goto(s.url + "ui?token=page-secret")
+        page.wait_for_selector("#m-b")
+        page.wait_for_function("document.getElementById('conntext').textContent === 'live'")
+        click_at(page, "#m-a", 0.9)
+
+        def power_a():
+            return json.loads(s.get("/state", headers={"Authorization": "Bearer page-secret"})[2])["motors"]["a"]
+
+        assert until(lambda: power_a() > 50), power_a()
         assert page.errors == []
     finally:
         s.stop()
