@@ -7,7 +7,7 @@ BUILD ?= build
 SIM_ARGS ?=
 DEVICE_FILES = $(shell find lib -name '*.py') boot.py main.py
 
-.PHONY: venv node sim test test-py test-vm test-mpy clean frozen-deps firmware package-json
+.PHONY: venv node sim test test-py test-vm test-mpy clean fuzz frozen-deps firmware package-json
 
 venv: $(VENV)/.installed
 $(VENV)/.installed: requirements.txt requirements-test.txt requirements.lock
@@ -28,6 +28,10 @@ test: venv node
 	$(BIN)/python -m pytest -q tests
 	$(MAKE) test-vm
 	$(MAKE) c-test
+
+# Every input surface under hypothesis, 10 000 examples each (tests/test_fuzz.py).
+fuzz: venv
+	HYPOTHESIS_PROFILE=fuzz $(BIN)/python -m pytest -q tests/test_fuzz.py
 
 test-py: venv
 	$(BIN)/python -m pytest -q tests

@@ -1,0 +1,110 @@
+# The simulator as a subprocess for end-to-end tests: stdin is a pipe (the
+# serial console), stdout carries console answers, stderr the log; both
+# are kept, every byte, so a test can search all the simulator printed.
+import json
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+import urllib.error
+import urllib.request
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Sim:
+    def __init__(self, state_dir, *args, http=True):
+        self.port = free_port()
+        cmd = [sys.executable, os.path.join(ROOT, "tools", "sim.py"), "--state-dir", str(state_dir),
+               "--http-port", str(self.port)] + list(args)
+        self.p = subprocess.Popen(cmd, cwd=ROOT, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                  stderr=subprocess.PIPE)
+        self.out = bytearray()   # console answers
+        self.err = bytearray()   # log lines
+        self._lines = []
+        self._lock = threading.Lock()
+        for stream, buf in ((self.p.stdout, self.out), (self.p.stderr, self.err)):
+            threading.Thread(target=self._pump, args=(stream, buf), daemon=True).start()
+        if http:
+            self.wait_for("HTTP on http://127.0.0.1:%d/" % self.port)
+
+    def _pump(self, stream, buf):
+        while True:
+            b = stream.read1(4096) if hasattr(stream, "read1") else stream.read(1)
+            if not b:
+                return
+            with self._lock:
+                buf.extend(b)
+
+    def printed(self):
+        with self._lock:
+            return bytes(self.out) + bytes(self.err)
+
+    def log(self):
+        return self.printed().decode("utf-8", "replace")
+
+    def wait_for(self, needle, timeout=20, where="log"):
+        end = time.time() + timeout
+        while time.time() < end:
+            text = self.log() if where == "log" else bytes(self.out).decode("utf-8", "replace")
+            if needle in text:
+                return text
+            if self.p.poll() is not None:
+                time.sleep(0.2)
+                if needle in self.log():
+                    return self.log()
+                raise AssertionError("simulator exited (%s) before %r:\n%s" % (self.p.returncode, needle, self.log()))
+            time.sleep(0.02)
+        raise AssertionError("%r not seen in:\n%s" % (needle, self.log()))
+
+    def answers(self):
+        with self._lock:
+            return bytes(self.out).decode("utf-8", "replace").splitlines()
+
+    def say(self, line, timeout=10):
+        # One console line -> its one-line answer.
+        n = len(self.answers())
+        self.p.stdin.write(line.encode() + b"\n")
+        self.p.stdin.flush()
+        end = time.time() + timeout
+        while time.time() < end:
+            a = self.answers()
+            if len(a) > n:
+                return a[n]
+            time.sleep(0.01)
+        raise AssertionError("no answer to %r:\n%s" % (line, self.log()))
+
+    def get(self, path, headers=None):
+        # -> (status, JSON body)
+        req = urllib.request.Request("http://127.0.0.1:%d%s" % (self.port, path), headers=headers or {})
+        try:
+            with urllib.request.urlopen(req, timeout=10) as r:
+                return r.status, json.loads(r.read())
+        except urllib.error.HTTPError as e:
+            return e.code, json.loads(e.read())
+
+    def stop(self, sig=None):
+        if self.p.poll() is None:
+            if sig is None:
+                self.p.terminate()
+            else:
+                self.p.send_signal(sig)
+            try:
+                self.p.wait(10)
+            except subprocess.TimeoutExpired:
+                self.p.kill()
+                self.p.wait()
+        time.sleep(0.1)  # the pumps drain what is left
+        return self.log()
+
+    def kill(self):
+        self.p.kill()
+        self.p.wait()

@@ -1,0 +1,108 @@
+# Every stop condition on the simulator (a subprocess, over real sockets and
+# its console pipe), each with the reason in the log and in /state.
+import json
+import signal
+import time
+
+from sim_proc import Sim
+
+
+def test_motor_timeout_and_heartbeat(tmp_path):
+    sim = Sim(tmp_path)
+    try:
+        assert sim.get("/settings?motor_timeout_ms=400")[1]["motor_timeout_ms"] == 400
+        sim.get("/motors?a=50&b=-50")
+        for _ in range(6):  # heartbeats keep it driving
+            time.sleep(0.2)
+            assert sim.get("/heartbeat")[0] == 200
+        assert sim.get("/state")[1]["motors"]["a"] == 50
+        time.sleep(0.8)  # control lost
+        s = sim.get("/state")[1]
+        assert (s["motors"], s["last_stop"]) == ({"a": 0, "b": 0, "c": 0, "d": 0}, "timeout")
+        sim.wait_for("motors stopped: timeout")
+        # 0 turns it off again: set and hold, as the API reference has it
+        sim.get("/settings?motor_timeout_ms=0")
+        sim.get("/motor/a/30")
+        time.sleep(0.8)
+        assert sim.get("/state")[1]["motors"]["a"] == 30
+    finally:
+        sim.stop()
+
+
+def test_websocket_driver_disconnect(tmp_path):
+    from websockets.sync.client import connect
+
+    sim = Sim(tmp_path)
+    try:
+        with connect("ws://127.0.0.1:%d/ws" % sim.port) as ws:
+            ws.send(json.dumps({"cmd": "heartbeat", "timeout_ms": 5000}))
+            ws.send(json.dumps({"cmd": "motors", "a": 40, "b": 40}))
+            for _ in range(10):
+                m = json.loads(ws.recv(5))
+                if m.get("cmd") == "motors":
+                    break
+            assert sim.get("/state")[1]["motors"]["a"] == 40
+        sim.wait_for("motors stopped: websocket disconnect")
+        assert sim.get("/state")[1]["last_stop"] == "websocket disconnect"
+    finally:
+        sim.stop()
+
+
+def test_low_battery_cutoff(tmp_path):
+    sim = Sim(tmp_path, "--motors", "two", "--battery-mv", "9400")
+    try:
+        assert sim.get("/motors?a=60&b=60")[0] == 200  # within the 5 s grace
+        sim.wait_for("motors stopped: low battery", timeout=15)
+        s = sim.get("/state")[1]
+        assert (s["low_battery"], s["last_stop"], s["motors"]) == (True, "low battery", {"a": 0, "b": 0})
+        status, body = sim.get("/motor/a/20")
+        assert status == 409
+        assert body == {"error": "Battery low (9.40 V, cutoff 9.60 V): motors stay off until it reads 9.90 V"}
+        assert sim.get("/motor/a/0")[0] == 200  # stopping is always allowed
+        assert sim.get("/battery")[1] == {"voltage": "9.40", "voltage_mv": 9400, "percentage": 1}
+        assert sim.say("ma 10") == "error: Battery low (9.40 V, cutoff 9.60 V): motors stay off until it reads 9.90 V (usage: ma <power>)"
+    finally:
+        sim.stop()
+
+
+def test_ctrl_c_and_sigterm_stop_the_motors(tmp_path):
+    for sig, reason in ((signal.SIGINT, "ctrl-c"), (signal.SIGTERM, "terminated")):
+        sim = Sim(tmp_path)
+        sim.get("/motors?a=70")
+        log = sim.stop(sig)
+        assert "motors stopped: " + reason in log, log
+        assert "simulator stopped, motors off" in log
+
+
+def test_reboot_stops_the_motors(tmp_path):
+    sim = Sim(tmp_path)
+    try:
+        sim.get("/motor/b/-20")
+        assert sim.say("reboot") == "rebooting"
+        sim.wait_for("motors stopped: reboot")
+    finally:
+        sim.stop()
+
+
+def test_boot_button_safe_mode(tmp_path):
+    sim = Sim(tmp_path, "--hold-boot", http=False)
+    sim.p.wait(20)
+    log = sim.stop()
+    assert "SAFE MODE: the BOOT button was held at reset." in log
+    assert "--leave-safe-mode" in log
+    assert "HTTP on" not in log
+
+
+def test_console_settings_on_the_simulator(tmp_path):
+    sim = Sim(tmp_path)
+    try:
+        assert sim.say("set motor_timeout_ms 250") == "settings: motor_timeout_ms = 250"
+        assert sim.get("/settings")[1]["motor_timeout_ms"] == 250
+        assert sim.say("get ble_disconnect_stop") == "ble_disconnect_stop = 1"
+        assert sim.say("set api_token t0ken") == "settings: api_token = ********"
+        assert sim.get("/state")[0] == 401
+        assert sim.get("/health")[0] == 200
+        assert sim.get("/state", {"Authorization": "Bearer t0ken"})[0] == 200
+        assert "t0ken" not in sim.log().replace("set api_token t0ken", "")
+    finally:
+        sim.stop()
