@@ -348,7 +348,7 @@ class VirtualBus:
             s = self.servos[old]
             if s.id != old:
                 del self.servos[old]
-                if s.id in self.servos:  # two servos on one id: both keep answering
+                if s.id in self.servos:  # one servo per id here: the write does not take
                     s.t[5] = old
                     self.servos[old] = s
                 else:

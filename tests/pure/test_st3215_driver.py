@@ -190,6 +190,17 @@ class DriverTest(AsyncTestCase):
         self.assertEqual((got[1]["position"], got[3]["position"]), (2048, 2048))
         self.assertEqual(self.drv.stats["timeouts"], 1)
 
+    async def test_a_packet_that_cannot_be_built_is_never_sent(self):
+        before = len(self.vbus.received)
+        for coro in (self.drv.ping(255), self.drv.move_many([(1, 0, 0, 0)] * 40),
+                     self.drv.sync_state([254]), self.drv.torque_many([], True)):
+            try:
+                await coro
+                self.fail("sent")
+            except CommandError as e:
+                self.assertTrue(e.message.startswith("ST3215 packet not built"), e.message)
+        self.assertEqual((len(self.vbus.received), self.stream.writes), (before, 0))
+
     async def test_many_callers_never_interleave(self):
         jobs = []
         for i in range(10):

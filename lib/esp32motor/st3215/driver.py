@@ -29,6 +29,12 @@ def decode_state(buf, o):
     }
 
 
+def _built(n):
+    # A builder's E_* code must never become a slice of the last packet.
+    if n <= 0:
+        raise CommandError("ST3215 packet not built (%s)" % ("too big" if n == p.E_SPACE else "bad arguments"))
+
+
 class Driver:
     def __init__(self, bus, log=print):
         self.bus = bus
@@ -45,6 +51,7 @@ class Driver:
 
     # --- one transaction (called with the lock held) -----------------------
     def _once(self, sid, ntx, nparams, accept, count_timeout):
+        _built(ntx)
         self.stats["transactions"] += 1
         try:
             n = self.bus.transact(self._txmv[:ntx], self._rx, _STATUS + nparams)
@@ -88,6 +95,7 @@ class Driver:
 
     def _send(self, ntx):
         # Broadcast (SYNC_WRITE): no reply comes; the bus drops the echo.
+        _built(ntx)
         self.stats["transactions"] += 1
         try:
             self.bus.write(self._txmv[:ntx])
@@ -157,10 +165,7 @@ class Driver:
     async def move_many(self, moves):
         # moves: [(id, pos, speed, acc), ...] in one SYNC_WRITE: they start together.
         async with self.lock:
-            n = p.build_sync_move(self._tx, moves)
-            if n < 0:
-                raise CommandError("Too many servos for one sync write")
-            self._send(n)
+            self._send(p.build_sync_move(self._tx, moves))
 
     async def torque(self, sid, on):
         async with self.lock:
@@ -169,10 +174,7 @@ class Driver:
     async def torque_many(self, ids, on):
         async with self.lock:
             v = 1 if on else 0
-            n = p.build_sync_write(self._tx, p.TORQUE, 1, ids, bytes([v] * len(ids)))
-            if n < 0:
-                raise CommandError("Too many servos for one sync write")
-            self._send(n)
+            self._send(p.build_sync_write(self._tx, p.TORQUE, 1, ids, bytes([v] * len(ids))))
 
     async def calibrate(self, sid):
         # Torque register = 128: the present position becomes the middle (2048).
@@ -217,6 +219,7 @@ class Driver:
             chunk = ids[k:k + _CHUNK]
             async with self.lock:
                 n = p.build_sync_read(self._tx, _STATE_ADDR, _STATE_LEN, chunk)
+                _built(n)
                 self.stats["transactions"] += 1
                 try:
                     got = self.bus.transact(self._txmv[:n], self._rx, len(chunk) * (_STATUS + _STATE_LEN))
