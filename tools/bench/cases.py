@@ -47,17 +47,22 @@ def codec_cases(p):
             "parse_sync_read_16": sync_read}
 
 
-def rate(fn, seconds):
-    # Calls per second, in batches so the clock is read rarely.
-    count = 0
-    t0 = now()
-    while True:
-        for k in range(100):
-            fn(count + k)
-        count += 100
-        t = elapsed(t0)
-        if t >= seconds:
-            return count / t
+def rate(fn, seconds, rounds=3):
+    # Calls per second, best of `rounds`: interference only ever slows a run.
+    # Batches of 100 so the clock is read rarely.
+    best = 0.0
+    for _ in range(rounds):
+        count = 0
+        t0 = now()
+        while True:
+            for k in range(100):
+                fn(count + k)
+            count += 100
+            t = elapsed(t0)
+            if t >= seconds / rounds:
+                break
+        best = max(best, count / t)
+    return best
 
 
 def bus_ops(p):
@@ -99,17 +104,23 @@ def replay_stream(base):
     return ReplayStream
 
 
-async def per_call(drv, op, seconds):
-    # Seconds per call, timed in bulk (the VM's clock counts milliseconds).
-    n = 0
-    t0 = now()
-    while True:
-        for _ in range(10):
-            await op(drv, n)
-            n += 1
-        t = elapsed(t0)
-        if t >= seconds:
-            return t / n
+async def per_call(drv, op, seconds, rounds=3):
+    # Seconds per call, best of `rounds`, each timed in bulk (the VM's clock
+    # counts milliseconds).
+    best = None
+    for _ in range(rounds):
+        n = 0
+        t0 = now()
+        while True:
+            for _ in range(10):
+                await op(drv, n)
+                n += 1
+            t = elapsed(t0)
+            if t >= seconds / rounds:
+                break
+        if best is None or t / n < best:
+            best = t / n
+    return best
 
 
 def no_yield(asyncio):

@@ -47,13 +47,20 @@ def vm_rates(seconds, _done={}):
 
 
 def run(quick=False, c_bench=None, seconds=0.5):
+    # C and Python alternate, best of three each: the machine's load only
+    # ever slows a run down.
     if quick:
         seconds = 0.02
     py = codec_cases(p)
-    c = c_rates(c_bench, seconds)
+    c, cpy = {}, {}
+    for _ in range(1 if quick else 3):
+        for key, value in c_rates(c_bench, seconds / 3).items():
+            c[key] = max(c.get(key, 0.0), value)
+        for key in py:
+            cpy[key] = max(cpy.get(key, 0.0), rate(py[key], seconds / 3, 1))
     rows = []
     for key, label in CASES:
-        rows.append(Row(SECTION, label, c[key], "pkt/s", "Python codec, CPython", rate(py[key], seconds)).at_least(10))
+        rows.append(Row(SECTION, label, c[key], "pkt/s", "Python codec, CPython", cpy[key]).at_least(10))
     try:
         mpy, _ = vm_rates(seconds)
     except RuntimeError as e:
