@@ -46,7 +46,7 @@ def endpoints(ids):
     return e
 
 
-_REASONS = {400: "Bad Request", 404: "Not Found", 405: "Method Not Allowed", 409: "Conflict",
+_REASONS = {400: "Bad Request", 401: "Unauthorized", 404: "Not Found", 405: "Method Not Allowed", 409: "Conflict",
             413: "Payload Too Large", 500: "Internal Server Error", 502: "Bad Gateway",
             504: "Gateway Timeout"}
 
@@ -107,12 +107,11 @@ class _AfterSend:
 
 class _Head:
     # Wraps the client stream: reads the request head in bounded chunks
-    # (see _expire for the timeout) and checks it parses before microdot sees it, so no
-    # client can make the board buffer unbounded lines or log a traceback.
-    # After the head, reads pass through (WebSocket frames).
-    def __init__(self, stream, server):
+    # (_expire times it out) and checks it parses before microdot sees it,
+    # so no client can make the board buffer unbounded lines or log a
+    # traceback. After the head, reads pass through (WebSocket frames).
+    def __init__(self, stream):
         self.s = stream
-        self.server = server
         self.lines = None
         self.rest = b""
 
@@ -222,7 +221,7 @@ class Server(Microdot):
             self.errorhandler(code)(fn)
 
     async def handle_request(self, reader, writer):
-        head = _Head(reader, self)
+        head = _Head(reader)
         timer = asyncio.create_task(_expire(head, writer))
         try:
             await Microdot.handle_request(self, head, writer)
