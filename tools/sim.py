@@ -28,6 +28,8 @@ def parse_args(argv=None):
                    help="boot mode when the state dir holds none")
     p.add_argument("--wifi-fail", action="store_true", help="the station never gets an IP")
     p.add_argument("--servos", type=_ids, default=(1, 2, 3), help="ids of in-process virtual ST3215 servos")
+    p.add_argument("--fault-rate", type=float, default=0.0,
+                   help="fraction of the in-process servos' replies dropped or corrupted")
     p.add_argument("--stbus", default=None, help="pyserial port or URL of a real or virtual ST3215 bus")
     p.add_argument("--ble", default=None, help="Bumble HCI transport (default: in-process virtual controller)")
     p.add_argument("--battery-mv", type=int, default=11720)
@@ -50,6 +52,7 @@ def make_board(args):
         stbus=args.stbus,
     )
     board.ble_transport = args.ble
+    board.st_fault_rate = args.fault_rate
     board.boot_held = args.hold_boot
     if args.leave_safe_mode:
         from esp32motor.safemode import Boot

@@ -329,7 +329,7 @@ class SimBoard:
         from stbus_model import VirtualBus, VirtualStream
 
         if self.stbus is None:  # the servos keep their state across app reboots
-            self.stbus = VirtualBus(self.servo_ids, clock=self.clock.ticks_ms)
+            self.stbus = VirtualBus(self.servo_ids, clock=self.clock.ticks_ms, fault_rate=self.st_fault_rate)
         self.stbus_stream = VirtualStream(self.stbus, echo=cfg.st_echo)
         # The virtual servos answer within write(); on a manual clock (tests)
         # a silent id is known at the first poll, so no real time is spent.
@@ -337,6 +337,7 @@ class SimBoard:
         return Bus(self.stbus_stream, echo=cfg.st_echo, timeout_us=us), "python"
 
     stbus = None         # the in-process VirtualBus (tests reach the servos here)
+    st_fault_rate = 0.0  # fraction of its replies dropped or corrupted
     stbus_stream = None
 
     def ble(self):

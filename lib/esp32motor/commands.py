@@ -191,7 +191,7 @@ class Commands:
             "battery": self.battery(),
             "radio": {"mode": st.radio_mode, "active": st.radio_active,
                       "wifi": st.wifi_status, "ip": st.ip},
-            "st": {"ids": list(st.st_ids), "bus": st.st_impl, "telemetry": tele},
+            "st": {"ids": list(st.st_ids), "bus": st.st_impl, "telemetry": tele, "errors": dict(st.st_errors)},
             "last_stop": st.last_stop,
             "low_battery": getattr(st, "low_battery", False),
             "uptime_ms": ticks_diff(ticks_ms(), self.boot_ms),

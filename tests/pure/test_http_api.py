@@ -164,7 +164,7 @@ class SeedFourMotorTest(Base):
         for key in ("radio", "st", "last_stop", "uptime_ms", "free_heap"):
             self.assertTrue(key in s)
         self.assertEqual(sorted(s["radio"]), ["active", "ip", "mode", "wifi"])
-        self.assertEqual(sorted(s["st"]), ["bus", "ids", "telemetry"])
+        self.assertEqual(sorted(s["st"]), ["bus", "errors", "ids", "telemetry"])
 
     async def test_page_for_browsers(self):
         r = await self.get("/", headers={"Accept": "text/html,application/xhtml+xml,*/*;q=0.8"})
@@ -228,6 +228,9 @@ class EdgeTableTest(Base):
             ("/servo/+90", {"angle": 90}),
             ("/servo/007", {"angle": 7}),
             ("/servo?angle=180&other=1", {"angle": 180}),
+            ("/health?x=1", {"healthy": True}),
+            ("/config?motors=zz", {"motor_mode": "four_motor", "motor_count": 4, "motors": ["a", "b", "c", "d"]}),
+            ("/battery?v=9", {"voltage": "0.00", "voltage_mv": 0, "percentage": 0}),
         ):
             self.assertEqual(await self.json(path), body, path)
 
@@ -248,6 +251,7 @@ class EdgeTableTest(Base):
             ("/motor/a/" + long_number, 400, POWER_ERROR),
             ("/motor/a/99999999999999999999999", 400, POWER_ERROR),
             ("/motor/a?power=", 400, POWER_ERROR),
+            ("/motor/a?power=+5", 400, POWER_ERROR),  # URL encoding: '+' is a space
             ("/motor/a?power=1&power=2", 400, "Parameter 'power' given more than once"),
             ("/motor/e/5", 400, None),
             ("/motor/ab/5", 400, None),

@@ -217,3 +217,20 @@ class WatchdogFeedTest(AsyncTestCase):
                 await yield_now()
             self.assertTrue(wdt.feeds >= 5)
             self.assertEqual(board.clock.now, wdt.feeds * period)  # feed, sleep, feed...
+
+
+class BleDisconnectTest(unittest.TestCase):
+    def test_setting_decides_live(self):
+        from esp32motor.ble_gatt import Gatt
+
+        app = make_app("two_motor")
+        gatt = Gatt(app)
+        app.commands.set_motors({"a": 30, "b": 30})
+        app.commands.set_setting("ble_disconnect_stop", "0")
+        gatt.disconnected("central")
+        self.assertEqual(app.state.motors, [30, 30])  # turned off: keeps driving
+        app.commands.set_setting("ble_disconnect_stop", "1")
+        gatt.disconnected("central")
+        self.assertEqual(app.state.motors, [0, 0])
+        self.assertEqual(app.state.last_stop, "ble disconnect")
+        gatt.close()
