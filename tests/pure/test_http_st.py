@@ -62,6 +62,14 @@ class StHttpTest(AsyncTestCase):
         self.assertEqual(await self.json("/st/3/setid/9"), {"ids": [1, 2, 9]})
         self.assertEqual(await self.json("/st"), {"ids": [1, 2, 9]})
 
+    async def test_accepted_integers(self):
+        await self.ready()
+        self.assertEqual((await self.json("/st/+1/ping"))["id"], 1)
+        r = await self.json("/st/001/pos/0010?speed=%2B7&acc=000")
+        self.assertEqual(r, {"id": 1, "position": 10, "speed": 7, "acc": 0})
+        self.assertEqual(await self.json("/st/scan?from=%2B2&to=003&other=x"), {"ids": [2, 3]})
+        self.assertEqual(await self.json("/st?junk=1"), {"ids": [2, 3]})
+
     async def test_rejections_send_nothing(self):
         await self.ready()
         sent = len(self.vbus.received)
@@ -70,6 +78,12 @@ class StHttpTest(AsyncTestCase):
             ("/st/254/ping", 400, ST_ID_ERROR),
             ("/st/x/ping", 400, ST_ID_ERROR),
             ("/st/-1", 400, ST_ID_ERROR),
+            ("/st/-0/ping", 400, ST_ID_ERROR),
+            ("/st/1.0/ping", 400, ST_ID_ERROR),
+            ("/st/%s/ping" % ("9" * 1500), 400, ST_ID_ERROR),
+            ("/st/1/pos/-0", 400, ST_POSITION_ERROR),
+            ("/st/1/pos/10?acc=256", 400, None),
+            ("/st/1/pos/10?speed=", 400, None),
             ("/st/1/pos/4096", 400, ST_POSITION_ERROR),
             ("/st/1/pos/1.5", 400, ST_POSITION_ERROR),
             ("/st/1/pos/", 404, None),
@@ -101,6 +115,16 @@ class StHttpTest(AsyncTestCase):
         self.assertEqual(body, {"error": "ST3215 id 7: no reply"})
         body = await self.json("/st/7", 504)
         self.assertTrue("7" in body["error"])
+        self.vbus.fault_rate = 1.0  # every reply dropped or corrupted on the wire
+        seen = set()
+        for sid in (1, 2, 3, 1, 2, 3):
+            r = await self.client.get("/st/%d" % sid)
+            seen.add(r.status_code)
+            self.assertTrue(r.json["error"].startswith("ST3215 id %d: " % sid), r.json)
+            if r.status_code == 502:
+                self.assertTrue("bad reply" in r.json["error"], r.json)
+        self.assertTrue(502 in seen and seen <= {502, 504}, seen)
+        self.vbus.fault_rate = 0.0
         self.app.commands.st.bus.close()  # the wire is gone: a bus error
         self.assertEqual((await self.json("/st/1/ping", 502))["error"][:15], "ST3215 bus erro")
 
