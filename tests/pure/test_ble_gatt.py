@@ -237,3 +237,57 @@ class TwoMotorHandlerTest(AsyncTestCase):
     async def test_battery_frame_from_state(self):
         self.app.state.battery_mv, self.app.state.battery_pct = 11720, 57
         self.assertEqual(self.gatt.read(g.BATTERY), bytes([57, 0x2D, 0xC8]))
+
+
+class StHandlerTest(AsyncTestCase):
+    # ST Cmd frames on the simulated board's virtual servos.
+    async def ready(self):
+        import asyncio
+
+        self.app = make_app("four_motor")
+        self.gatt = g.Gatt(self.app)
+        self.updates = []
+        self.gatt.update = lambda key, frame, notify: self.updates.append((key, frame, notify))
+        self.app._init_st()  # the app's wiring: driver and boot scan
+        for _ in range(500):
+            if self.app.state.st_ids:
+                break
+            await asyncio.sleep(0)
+
+    def tearDown(self):
+        if getattr(self, "app", None):
+            self.gatt.close()
+            self.app.shutdown("test")
+
+    async def test_rescan_defaults_and_st_list_notify(self):
+        await self.ready()
+        self.updates = []
+        self.assertTrue(await self.gatt.write(g.ST_CMD, bytes([6, 0, 0, 0, 0, 0])))
+        self.assertTrue(any("scan 1-20" in x for x in self.app.logs))
+        self.assertEqual(self.updates, [(g.ST_LIST, bytes([1, 2, 3] + [0] * 13), True)])
+        self.assertTrue(await self.gatt.write(g.ST_CMD, bytes([6, 2, 0, 0, 0, 0])))
+        self.assertTrue(any("scan 2-20" in x for x in self.app.logs))
+        self.assertEqual(self.gatt.read(g.ST_LIST), bytes([2, 3] + [0] * 14))
+
+    async def test_state_frame_and_no_answer(self):
+        await self.ready()
+        self.assertTrue(await self.gatt.write(g.ST_CMD, bytes([5, 1, 0, 0, 0, 0])))
+        frame = self.gatt.read(g.ST_STATE)
+        self.assertEqual(frame[:2], bytes([1, 0]))
+        self.assertEqual(frame, g.st_state_frame(self.app.state.st_state))
+        self.assertFalse(await self.gatt.write(g.ST_CMD, bytes([5, 9, 0, 0, 0, 0])))
+        self.assertEqual(self.gatt.read(g.ST_STATE), bytes([9, 0xFF, 0, 0, 0, 0, 0, 0]))
+        self.assertTrue("ST Cmd write failed" in self.app.logs[-1], self.app.logs[-1])
+
+    async def test_writes_are_serialized(self):
+        # A Motors write queued behind a rescan is applied after the rescan.
+        import asyncio
+
+        await self.ready()
+        order = []
+        self.app.state.subscribe(lambda t: order.append(t) if t in ("st_ids", "motors") else None)
+        t1 = asyncio.create_task(self.gatt.write(g.ST_CMD, bytes([6, 0, 0, 0, 0, 0])))
+        t2 = asyncio.create_task(self.gatt.write(g.MOTORS, bytes([5, 5, 5, 5])))
+        self.assertTrue(await t1)
+        self.assertTrue(await t2)
+        self.assertEqual(order, ["st_ids", "motors"])
