@@ -66,3 +66,16 @@ def test_table_rows_carry_ratio_and_target():
     assert ROW.match(lines[2]).group("target") == ">= 0.8x met"
     assert ROW.match(lines[3]).group("target") == "<= 64 KiB MISSED"
     assert ROW.match(lines[4]).group("ratio") == "-"  # no ratio without a baseline
+
+
+def test_import_order_puts_dependencies_first():
+    # The heap figures are per module only if each module's imports load first.
+    sys.path.insert(0, os.path.join(ROOT, "tools", "bench"))
+    import vm
+
+    order = vm.import_order()
+    assert sorted(order) == sorted(vm.package_sources())
+    at = {name: i for i, name in enumerate(order)}
+    assert at["esp32motor"] < at["esp32motor.st3215"] < at["esp32motor.st3215.protocol"]
+    assert at["esp32motor.compat"] < at["esp32motor.st3215.protocol"] < at["esp32motor.st3215.driver"]
+    assert at["esp32motor.errors"] < at["esp32motor.commands"] < at["esp32motor.app"]

@@ -46,7 +46,7 @@ for (const t of ["simboard.py", "stbus_model.py"])
   mp.FS.writeFile("/proj/tools/" + t, fs.readFileSync(path.join(root, "tools", t)));
 mkdirp("/proj/bench");
 mp.FS.writeFile("/proj/bench/cases.py", fs.readFileSync(path.join(root, "tools", "bench", "cases.py")));
-mkdirp("/tmp/vm");
+mkdirp("/proj/state");  // the simulated flash (settings)
 mp.globals.set("CONFIG", config);
 try {
   await mp.runPythonAsync(fs.readFileSync(script, "utf8"));

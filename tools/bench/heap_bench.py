@@ -43,11 +43,11 @@ def per_module(modules, libs):
 def run(quick=False):
     lib = vm.compile_tree("mpy")
     per = per_module(list(vm.MICRODOT_MODULES) + vm.import_order(), [lib])
-    run_ms = 300 if quick else 1500
+    run_ms = 300 if quick else 3000
     app = vm.run(SCRIPT, {"mode": "app", "run_ms": run_ms}, [lib])[0]
     bare = vm.run(SCRIPT, {"mode": "bare"}, [lib])[0]["bare"]
-    if app.get("failure"):
-        raise RuntimeError("the app failed in the VM: %s" % app["failure"])
+    if app.get("failure") or app.get("app") is None:
+        raise RuntimeError("the app failed in the VM: %s" % app.get("failure"))
     mods = [r for r in per if "bytes" in r and r["module"].startswith(vm.PACKAGE)]
     md = sum(r["bytes"] for r in per if "bytes" in r and not r["module"].startswith(vm.PACKAGE))
     pkg = sum(r["bytes"] for r in mods)
@@ -62,6 +62,6 @@ def run(quick=False):
         rows.append(Row(SECTION, "  %s, KiB" % r["module"], r["bytes"] / KIB, "", "share of package", pkg / KIB))
     if skipped:
         notes.append("heap: not loadable in the VM (hardware or aioble): %s" % ", ".join(skipped))
-    notes.append("heap: the app ran %d ms with its tasks, served %d requests; per-module figures: own code"
-                 " and data, dependencies loaded first" % (run_ms, len(app["served"])))
+    notes.append("heap: the app ran %d ms with its tasks and served %d requests; whole app = median of samples"
+                 " every 100 ms, %.1f-%.1f KiB" % (run_ms, len(app["served"]), app["low"] / KIB, app["high"] / KIB))
     return rows

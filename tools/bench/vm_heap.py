@@ -96,7 +96,7 @@ async def whole_app():
     import simboard
     import stbus_model
 
-    board = simboard.SimBoard("/tmp/vm", servos=(1, 2, 3))
+    board = simboard.SimBoard("/proj/state", servos=(1, 2, 3))
     board.factory_settings = {"radio_mode": "wifi", "wifi_ssid": "simulated"}
     board.stbus = stbus_model.VirtualBus((1, 2, 3), clock=board.clock.ticks_ms)
     uart = getattr(simboard, "SimUart0", None)
@@ -132,14 +132,19 @@ async def whole_app():
     a.start_http = start_http
     task = asyncio.create_task(a.run())
     t0 = time.ticks_ms()
+    samples = []  # what the tasks hold in flight varies: sampled while they run
     while len(served) < 2 or time.ticks_diff(time.ticks_ms(), t0) < cfg.get("run_ms", 1500):
-        await asyncio.sleep(0.05)
+        await asyncio.sleep(0.1)
         if task.done() or time.ticks_diff(time.ticks_ms(), t0) > 20000:
             break
-    if hasattr(board.console_io, "take"):
-        board.console_io.take()
-    del logs[:]
-    emit(app=used() - before, served=served, failure=repr(a.failure) if a.failure else None)
+        if len(served) == 2:
+            if hasattr(board.console_io, "take"):
+                board.console_io.take()
+            del logs[:]
+            samples.append(used() - before)
+    samples.sort()
+    emit(app=samples[len(samples) // 2] if samples else None, low=samples[0] if samples else None,
+         high=samples[-1] if samples else None, served=served, failure=repr(a.failure) if a.failure else None)
     a.stop("shutdown")
     await asyncio.sleep(0.05)
     a.shutdown()
