@@ -157,5 +157,6 @@ def test_stop_while_advertising_ends_cleanly(stack):
         async with Rig() as rig:
             assert await rig.until(lambda: ble.advertising is not None)
         assert ble.advertising is None  # advertising stopped with the app
+        assert not ble.active()  # and the radio is off
 
     run(main())

@@ -53,6 +53,7 @@ class Binding:
         finally:
             for t in tasks:
                 t.cancel()
+            aioble.stop()  # radio off: after Ctrl-C nothing answers that cannot act
 
 
 async def _writes(gatt, key, ch):

@@ -179,6 +179,12 @@ async def advertise(interval_us, adv_data=None, resp_data=None, connectable=True
         ble.gap_advertise(None)  # like aioble: stops advertising and returns None
 
 
+def stop():
+    ble.active(False)
+    ble.advertising = None
+    _chars.clear()
+
+
 def _reset():
     # Between tests: a fresh stack, as after a reboot.
     global _connect_event
