@@ -172,7 +172,7 @@ def test_http_requests(method, path, query, headers, tail, token):
     if token and status not in (401, 400, 413) and status is not None:
         # Only /health (and head errors) get past a wrong or missing token.
         sent = [v for k, v in query if k == "token"] + [v[7:] for k, v in headers if k == "Authorization"]
-        assert path.split("?")[0] == "/health" or "s3cret" in sent or status in (404, 405), (path, status)
+        assert path in ("/health", "/ui") or "html" in ctype or "s3cret" in sent or status in (404, 405), (path, status)
     assert "hunter" not in body.decode("utf-8", "replace")
 
 

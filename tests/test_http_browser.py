@@ -145,7 +145,8 @@ def test_page_with_an_api_token(tmp_path, page):
     s = Sim(tmp_path / "sim3", "--motors", "two")
     try:
         assert s.json("/settings?api_token=page-secret")["api_token"] != "page-secret"  # masked
-        assert s.get("/ui")[0] == 401
+        assert s.get("/ui")[0] == 200  # the page holds no data: it loads, then needs the token
+        assert s.get("/state")[0] == 401
         page.goto(s.url + "ui?token=page-secret")
         page.wait_for_selector("#m-b")
         page.wait_for_function("document.getElementById('conntext').textContent === 'live'")

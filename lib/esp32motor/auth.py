@@ -2,7 +2,8 @@
 # reference has it). Front ends pass what the client sent; the comparison
 # takes the same time whatever the client guessed.
 
-OPEN_PATHS = ("/health",)
+# /health for monitors; the controller page (static, no data) so it can ask for the token.
+OPEN_PATHS = ("/health", "/ui")
 UNAUTHORIZED = "Missing or wrong API token (send Authorization: Bearer <token> or ?token=<token>)"
 
 

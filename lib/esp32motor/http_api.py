@@ -243,7 +243,10 @@ class Server(Microdot):
 
     def _authorized(self, req):
         query = req.args.getlist("token") if "token" in req.args else None
-        return auth.allowed(self.app.settings.get("api_token"), req.path,
+        path = req.path
+        if path == "/" and "text/html" in req.headers.get("Accept", ""):
+            path = "/ui"  # a browser at the board's address gets the page
+        return auth.allowed(self.app.settings.get("api_token"), path,
                             req.headers.get("Authorization"), query)
 
 

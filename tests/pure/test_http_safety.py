@@ -45,6 +45,9 @@ class TokenTest(Base):
 
     async def test_health_stays_open_the_rest_needs_the_token(self):
         await self.json("/health")
+        # the controller page itself holds no data: it loads, then asks for the token
+        self.assertEqual((await self.get("/ui")).headers["Content-Type"], "text/html; charset=UTF-8")
+        await self.get("/", headers={"Accept": "text/html"})
         for path in ("/", "/config", "/state", "/settings", "/motor/a/50", "/motors?a=5", "/nope",
                      "/settings?api_token=", "/radio/ble", "/st/all?1=100", "/ws"):
             before = (self.outputs(), self.app.settings.public(), len(self.reboots))
