@@ -95,7 +95,8 @@ def test_sixty_seconds_clear_the_count(tmp_path):
     b.exited(True, 10, ValueError())
     b.start("soft", False)
     b.exited(True, 10, ValueError())
-    board = StopAt(str(tmp_path), at_ms=61000)
+    # The manual clock jumps by every task's sleep: 120 s leaves many rounds past 60 s.
+    board = StopAt(str(tmp_path), at_ms=120000)
     with pytest.raises(KeyboardInterrupt):
         app_mod.run(board, log=lambda *a: None)
     assert boot_record(tmp_path)["crashes"] == 0
