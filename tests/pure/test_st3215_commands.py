@@ -26,13 +26,17 @@ class StCommandsTest(AsyncTestCase):
         if getattr(self, "app", None):
             self.app.shutdown("test")
 
+    def sent(self):
+        # What went on the bus apart from the telemetry task's SYNC_READs.
+        return [pk for pk in self.vbus.received if pk[4] != 0x82]
+
     async def rejected(self, status, message, coro):
-        before = len(self.vbus.received)
+        before = len(self.sent())
         try:
             await coro
         except CommandError as e:
             self.assertEqual((e.status, e.message), (status, message))
-            self.assertEqual(len(self.vbus.received), before)  # nothing went on the bus
+            self.assertEqual(len(self.sent()), before)  # nothing went on the bus
             return
         self.fail("accepted: " + message)
 
@@ -118,14 +122,14 @@ class StCommandsTest(AsyncTestCase):
 
     async def test_move_all_and_discovered_are_one_sync_write(self):
         await self.ready()
-        before = len(self.vbus.received)
+        before = len(self.sent())
         r = await self.cmd.st_move_all({"3": "3000", 1: 1000}, speed="500", acc=20)
         self.assertEqual(r["moved"], [1, 3])
-        self.assertEqual(len(self.vbus.received), before + 1)
-        self.assertEqual(self.vbus.received[-1][4], 0x83)
+        self.assertEqual(len(self.sent()), before + 1)
+        self.assertEqual(self.sent()[-1][4], 0x83)
         r = await self.cmd.st_move_discovered(1234, 800, 10)
         self.assertEqual(r["moved"], [1, 2, 3])
-        self.assertEqual(len(self.vbus.received), before + 2)
+        self.assertEqual(len(self.sent()), before + 2)
         for sid in (1, 2, 3):
             s = self.vbus.servo(sid)
             self.assertEqual(s.t[42] | s.t[43] << 8, 1234)
@@ -207,7 +211,8 @@ class StWheelTest(AsyncTestCase):
                     self.fail("accepted %r" % (bad,))
                 except CommandError as e:
                     self.assertEqual(e.message, "Wheel speed must be between -4095 and 4095")
-            before = len(app.board.stbus.received)
+            moves = lambda: [pk for pk in app.board.stbus.received if pk[4] != 0x82]
+            before = len(moves())
             for coro in (cmd.st_move(1, 100), cmd.st_move_all({1: 100}), cmd.st_move_discovered(100)):
                 try:
                     await coro
@@ -215,7 +220,7 @@ class StWheelTest(AsyncTestCase):
                 except CommandError as e:
                     self.assertEqual((e.status, e.message),
                                      (409, "ST3215 id 1 is in wheel mode: use st_wheel or set servo mode"))
-            self.assertEqual(len(app.board.stbus.received), before)
+            self.assertEqual(len(moves()), before)
             await cmd.st_wheel(1, 0)
             await cmd.st_mode(1, "servo")
             self.assertEqual((await cmd.st_move(1, 100))["position"], 100)

@@ -72,12 +72,15 @@ class Driver:
     async def _request(self, sid, ntx, nparams=0, accept=None, quiet=False):
         # Request + status reply, one retry. Returns the params offset in _rx.
         # quiet: silence is an answer (scans), not an error to count or raise.
+        # The loop runs before every transaction, so none follows another unbroken.
+        await asyncio.sleep(0)
         r, n = self._once(sid, ntx, nparams, accept, not quiet)
         if r < 0:
             self.stats["retries"] += 1
-            await asyncio.sleep(0)
             if n and not quiet:
+                await asyncio.sleep(0)
                 self._drain()  # let a late or broken reply die out before retrying
+            await asyncio.sleep(0)
             r, n = self._once(sid, ntx, nparams, accept, not quiet)
         if r >= 0:
             return self._st.params
@@ -165,6 +168,7 @@ class Driver:
     async def move_many(self, moves):
         # moves: [(id, pos, speed, acc), ...] in one SYNC_WRITE: they start together.
         async with self.lock:
+            await asyncio.sleep(0)
             self._send(p.build_sync_move(self._tx, moves))
 
     async def torque(self, sid, on):
@@ -174,6 +178,7 @@ class Driver:
     async def torque_many(self, ids, on):
         async with self.lock:
             v = 1 if on else 0
+            await asyncio.sleep(0)
             self._send(p.build_sync_write(self._tx, p.TORQUE, 1, ids, bytes([v] * len(ids))))
 
     async def calibrate(self, sid):
@@ -184,10 +189,8 @@ class Driver:
     async def _eeprom_u8(self, sid, addr, value, new_id=None):
         # Unlock, write, lock again (at the new id after an id change).
         await self._write_u8(sid, p.LOCK, 0)
-        await asyncio.sleep(0)
         accept = None if new_id is None else (sid, new_id)
         await self._write_u8(sid, addr, value, accept)
-        await asyncio.sleep(0)
         at = sid if new_id is None else new_id
         await self._write_u8(at, p.LOCK, 1)
 
@@ -205,7 +208,6 @@ class Driver:
             await self._eeprom_u8(old, p.ID, new, new)
             if old in self.modes:
                 self.modes[new] = self.modes.pop(old)
-            await asyncio.sleep(0)
             try:
                 await self._request(new, p.build_ping(self._tx, new))
             except CommandError:
@@ -218,6 +220,7 @@ class Driver:
         for k in range(0, len(ids), _CHUNK):
             chunk = ids[k:k + _CHUNK]
             async with self.lock:
+                await asyncio.sleep(0)
                 n = p.build_sync_read(self._tx, _STATE_ADDR, _STATE_LEN, chunk)
                 _built(n)
                 self.stats["transactions"] += 1
