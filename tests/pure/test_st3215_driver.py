@@ -194,6 +194,12 @@ class DriverTest(AsyncTestCase):
 
     async def test_a_packet_that_cannot_be_built_is_never_sent(self):
         before = len(self.vbus.received)
+        for bad in (0, 400):
+            try:
+                await self.drv.read(1, 56, bad)
+                self.fail("read %d bytes" % bad)
+            except CommandError as e:
+                self.assertEqual(e.message, "ST3215 read of 1-330 bytes only")
         for coro in (self.drv.ping(255), self.drv.move_many([(1, 0, 0, 0)] * 40),
                      self.drv.sync_state([254]), self.drv.torque_many([], True)):
             try:

@@ -147,6 +147,8 @@ class Driver:
         return found
 
     async def read(self, sid, addr, count):
+        if count < 1 or count > len(self._rx) - _STATUS:
+            raise CommandError("ST3215 read of 1-%d bytes only" % (len(self._rx) - _STATUS))
         async with self.lock:
             o = await self._request(sid, p.build_read(self._tx, sid, addr, count), count)
             return self._st.error, bytes(self._rx[o:o + count])
