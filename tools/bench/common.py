@@ -132,29 +132,30 @@ class Server:
     # the time from launch to its "HTTP on" line.
     def __init__(self, argv, port, timeout=30.0):
         self.port = port
+        self.lines = []
+        self._up = None  # the time "HTTP on" was read; "exited" at EOF before it
+        self._seen = threading.Event()
         t0 = time.perf_counter()
         self.proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                      text=True, cwd=ROOT)
-        self.lines = []
-        while True:
-            line = self.proc.stdout.readline()
-            if not line:
-                self.stop()
-                raise RuntimeError("server exited before listening:\n" + "".join(self.lines))
-            self.lines.append(line)
-            if line.startswith("HTTP on "):
-                break
-            if time.perf_counter() - t0 > timeout:
-                self.stop()
-                raise RuntimeError("server not listening after %g s" % timeout)
-        self.started_s = time.perf_counter() - t0
-        # Keep reading: a full pipe would stall the server mid-benchmark.
-        threading.Thread(target=self._drain, daemon=True).start()
+        # Read on a thread until the end: a full pipe would stall the server.
+        threading.Thread(target=self._read, daemon=True).start()
+        if not self._seen.wait(timeout) or self._up == "exited":
+            self.stop()
+            why = "exited before listening" if self._up == "exited" else "not listening after %g s" % timeout
+            raise RuntimeError("server %s:\n%s" % (why, "".join(self.lines[-20:])))
+        self.started_s = self._up - t0
 
-    def _drain(self):
+    def _read(self):
         for line in self.proc.stdout:
             if len(self.lines) < 1000:
                 self.lines.append(line)
+            if self._up is None and line.startswith("HTTP on "):
+                self._up = time.perf_counter()
+                self._seen.set()
+        if self._up is None:
+            self._up = "exited"
+            self._seen.set()
 
     def stop(self):
         if self.proc.poll() is None:

@@ -15,9 +15,14 @@ import time
 from common import Row, bare_server, free_port, percentile, sim_server
 
 SECTION = "http"
+TIMEOUT_S = 10.0  # a server that stops answering fails the benchmark, never hangs it
 
 
 async def _get(port, path):
+    return await asyncio.wait_for(_get1(port, path), TIMEOUT_S)
+
+
+async def _get1(port, path):
     # One request on its own connection -> (status, body).
     r, w = await asyncio.open_connection("127.0.0.1", port)
     try:
@@ -45,7 +50,7 @@ async def _load(port, seconds, concurrency):
             t0 = time.perf_counter()
             try:
                 status, _ = await _get(port, path)
-            except OSError:
+            except (OSError, asyncio.TimeoutError):
                 status = 0
             if status == 200:
                 lat.append(time.perf_counter() - t0)
@@ -87,6 +92,8 @@ def _measure(servers, seconds, concurrency, rounds):
             res[name] = (old[0] + lat, old[1] + t, old[2] + err, cpu)
     out = {}
     for name, (lat, t, err, cpu) in res.items():
+        if not lat:
+            raise RuntimeError("%s: no request answered 200 (%d failed)" % (name, err))
         lat.sort()
         per = cpu / len(lat) if lat and cpu == cpu else None
         out[name] = (len(lat) / t, percentile(lat, 0.5), percentile(lat, 0.99), err, per)
@@ -101,12 +108,12 @@ class WS:
 
     @classmethod
     async def connect(cls, port, path="/ws"):
-        r, w = await asyncio.open_connection("127.0.0.1", port)
+        r, w = await asyncio.wait_for(asyncio.open_connection("127.0.0.1", port), TIMEOUT_S)
         key = base64.b64encode(os.urandom(16))
         w.write(b"GET %s HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
                 b"Sec-WebSocket-Key: %s\r\nSec-WebSocket-Version: 13\r\n\r\n" % (path.encode(), key))
         await w.drain()
-        head = await r.readuntil(b"\r\n\r\n")
+        head = await asyncio.wait_for(r.readuntil(b"\r\n\r\n"), TIMEOUT_S)
         if b" 101 " not in head.split(b"\r\n", 1)[0]:
             raise RuntimeError("no WebSocket upgrade: %r" % head[:80])
         return cls(r, w)
@@ -126,6 +133,9 @@ class WS:
         await self.w.drain()
 
     async def receive(self):
+        return await asyncio.wait_for(self._receive(), TIMEOUT_S)
+
+    async def _receive(self):
         b0, b1 = await self.r.readexactly(2)
         n = b1 & 0x7F
         if n == 126:
