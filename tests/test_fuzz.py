@@ -227,9 +227,9 @@ def test_ble_writes(data):
     if not applied:
         assert len([l for l in new if "write rejected" in l or "write refused" in l or "write failed" in l]) == 1, new
         assert fingerprint(app) == before, (key, payload)
-    for k in _KEYS:
-        frame = gatt.read(k)
-        assert isinstance(frame, bytes) and len(frame) == ble_gatt.label_len(k)
+    for c in ble_gatt.CHARACTERISTICS:
+        frame = gatt.read(c[0])
+        assert isinstance(frame, bytes) and len(frame) == c[4]  # the table's value length
 
 
 # --- console ---------------------------------------------------------------------------

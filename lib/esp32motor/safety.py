@@ -37,10 +37,12 @@ class Safety:
 
     def _check_timeout(self, now):
         limit = self.cmd.motor_timeout_ms()
-        if not limit or not any(self.state.motors):
+        if not limit or ticks_diff(now, self.cmd.last_control_ms) < limit:
             return
-        if ticks_diff(now, self.cmd.last_control_ms) >= limit:
-            self.cmd.lease_ms = 0  # a client's request ends with its stop
+        # A client's request ends with its stop, or when it went quiet while
+        # the motors were idle, so it never outlives the client.
+        self.cmd.lease_ms = 0
+        if any(self.state.motors):
             self.cmd.stop_motors("timeout")
 
     def _check_battery(self, now):

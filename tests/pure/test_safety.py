@@ -74,6 +74,15 @@ class TimeoutTest(unittest.TestCase):
         self.assertEqual(self.cmd.motor_timeout_ms(), 1000)
 
 
+    def test_lease_of_a_client_that_went_quiet_ends(self):
+        self.cmd.heartbeat(timeout_ms=2000)  # a page over HTTP, then closed
+        self.later(2000)
+        self.assertEqual(self.cmd.motor_timeout_ms(), 0)
+        self.cmd.set_motor("a", 30)  # a curl user afterwards: set and hold again
+        self.later(60000)
+        self.assertEqual(self.st.motors[0], 30)
+
+
 class LowBatteryTest(unittest.TestCase):
     def setUp(self):
         self.app = make_app("two_motor")
