@@ -5,6 +5,7 @@
 import asyncio
 
 from . import state as topics
+from .compat import const
 from .errors import CommandError
 
 NAME = "ESP32 Motor"
@@ -35,10 +36,10 @@ ST_CMD_LEN = 6
 SCAN_FROM = 1  # opcode 0x06 defaults for a 0 byte
 SCAN_TO = 20
 
-_ADV_FLAGS = 0x01
-_ADV_NAME = 0x09        # complete local name
-_ADV_UUID128 = 0x07     # complete list of 128-bit service UUIDs
-_LE_GENERAL_NO_BREDR = 0x06
+_ADV_FLAGS = const(0x01)
+_ADV_NAME = const(0x09)             # complete local name
+_ADV_UUID128 = const(0x07)          # complete list of 128-bit service UUIDs
+_LE_GENERAL_NO_BREDR = const(0x06)  # LE General Discoverable | BR/EDR not supported
 ADV_MAX = 31
 _OUTCOME = {400: "rejected", 409: "refused"}
 
