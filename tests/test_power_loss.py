@@ -39,7 +39,7 @@ def test_sigkill_during_settings_writes(tmp_path):
             sim.p.stdin.write(("set hostname %s\n" % in_flight).encode())
             sim.p.stdin.flush()
             written += 1
-            time.sleep(rng.random() * 0.004)
+            time.sleep(rng.random() * 0.05)  # before, while or after the console handles it
         finally:
             sim.kill()
         restarts += 1
