@@ -24,9 +24,10 @@ class App:
         self.settings = Settings(board.storage, log, getattr(board, "factory_settings", None))
         try:
             cfg = board_mod.from_settings(self.settings, board.motor_mode)
-        except ValueError as e:
+        except (ValueError, TypeError) as e:  # e.g. a hand-edited "board" of the wrong shape
             log("board: invalid configuration (%s), using defaults" % e)
-            cfg = board_mod.BoardConfig(board_mod.default_mode())
+            # the build's motor mode stays; only the pin overrides are dropped
+            cfg = board_mod.BoardConfig(self.settings.get("motor_mode") or board.motor_mode or board_mod.default_mode())
         self.cfg = cfg
         self.state = DeviceState(cfg.motor_ids)
         self.state.radio_mode = self.settings.get("radio_mode")

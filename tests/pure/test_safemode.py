@@ -94,3 +94,19 @@ class BootFileTest(unittest.TestCase):
         b.healthy()
         b.start("soft", False)
         self.assertTrue(safemode.FILE in os.listdir(d))
+
+
+class BadBoardSettingTest(unittest.TestCase):
+    def test_wrong_shape_falls_back_instead_of_a_boot_loop(self):
+        from esp32motor.settings import Settings
+        from support import make_app
+
+        for bad in ({"motor_pins": 5}, {"servo_pin": None, "motor_pins": [[1]]}, {"nope": 1}):
+            app = make_app("two_motor")
+            Settings(app.board.storage).update({"board": bad})
+            from esp32motor.app import App
+
+            logs = []
+            again = App(app.board, log=logs.append)
+            self.assertEqual(again.cfg.motor_pins, ((25, 21, 17), (26, 22, 23)))  # two_motor defaults
+            self.assertTrue(logs[0].startswith("board: invalid configuration"), logs)
