@@ -30,6 +30,7 @@ class App:
             cfg = board_mod.BoardConfig(self.settings.get("motor_mode") or board.motor_mode or board_mod.default_mode())
         self.cfg = cfg
         self.state = DeviceState(cfg.motor_ids)
+        self.state.log = log
         self.state.radio_mode = self.settings.get("radio_mode")
         self.motors = Motors(board.motor_bank(cfg))
         self.servo = Servo(board.servo_output(cfg), cfg.servo_min_us, cfg.servo_max_us)

@@ -35,6 +35,7 @@ class DeviceState:
         self.low_battery = False       # cutoff active: non-zero motor commands refused
         self.flash_message = None
         self._observers = []
+        self.log = print  # the app puts its log here (the console redraws around it)
 
     def subscribe(self, fn):
         self._observers.append(fn)
@@ -48,7 +49,7 @@ class DeviceState:
             try:
                 fn(topic)
             except Exception as e:  # one bad observer must not stop the rest
-                print("observer error:", repr(e))
+                self.log("observer error: " + repr(e))
 
     def motor_dict(self):
         d = {}

@@ -58,7 +58,7 @@ E_ID = const(-6)             # a valid packet from another id
 E_CHECKSUM = const(-7)
 
 _REASONS = {
-    E_NONE: "no reply",
+    E_NONE: "no status packet",  # bytes came, but no FF FF header among them
     E_LENGTH: "bad length",
     E_INCOMPLETE: "truncated",
     E_ID: "wrong id",
