@@ -19,6 +19,14 @@ ST_SCAN_TO = 20
 # Settings read only at boot; the rest (motor_timeout_ms, low_battery_mv,
 # ble_disconnect_stop, api_token, ...) apply at once.
 AT_BOOT = ("wifi_ssid", "wifi_password", "radio_mode", "motor_mode", "hostname", "watchdog_s")
+# Settings with a command of their own, whose rules (an SSID of 1-32 bytes, a
+# reboot into the new radio mode) must not be bypassed by `set`.
+OWN_COMMAND = {
+    "wifi_ssid": "wifi <ssid> <password>",
+    "wifi_password": "wifi <ssid> <password>",
+    "radio_mode": "wi / ble",
+    "motor_mode": "the deploy tool (tools/deploy.py --motors)",
+}
 
 
 def number(value, kind, lo, hi, message):
@@ -138,6 +146,8 @@ class Commands:
         # {name: text} from the console or HTTP: all valid, then one write.
         values = {}
         for name, text in texts.items():
+            if name in OWN_COMMAND:
+                raise CommandError("%s is set with: %s" % (name, OWN_COMMAND[name]))
             values[name] = settings_mod.from_text(name, text)
         if not values:
             raise CommandError("No setting given")

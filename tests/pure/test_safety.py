@@ -243,3 +243,15 @@ class BleDisconnectTest(unittest.TestCase):
         self.assertEqual(app.state.motors, [0, 0])
         self.assertEqual(app.state.last_stop, "ble disconnect")
         gatt.close()
+
+
+class OwnCommandSettingsTest(unittest.TestCase):
+    # WiFi credentials and modes keep their own commands' rules.
+    def test_refused_by_set(self):
+        app = make_app()
+        for name in ("wifi_ssid", "wifi_password", "radio_mode", "motor_mode"):
+            with self.assertRaises(CommandError) as cm:
+                app.commands.set_setting(name, "x")
+            self.assertTrue(cm.exception.message.startswith(name + " is set with: "))
+        self.assertEqual(app.settings.get("wifi_ssid"), "")
+        self.assertEqual(app.settings.get("radio_mode"), "ble")
