@@ -40,6 +40,39 @@ def _lead(c):
     return (c & 0xC0) != 0x80
 
 
+# Words shown as '*' while typed and kept out of the history:
+# name -> index of the first secret word (0 is the command itself).
+SECRET = {"wifi": 2, "set": 2}
+
+
+def secret_from(buf):
+    # Byte offset in a typed line from which it is secret, or -1.
+    i = 0
+    n = len(buf)
+    word = 0
+    limit = -1
+    while i < n:
+        while i < n and buf[i] == 0x20:
+            i += 1
+        if i >= n:
+            break
+        if word == limit:
+            return i
+        j = i
+        while j < n and buf[j] != 0x20:
+            j += 1
+        if word == 0:
+            try:
+                limit = SECRET.get(bytes(buf[i:j]).decode(), -1)
+            except UnicodeError:
+                return -1
+            if limit < 0:
+                return -1
+        word += 1
+        i = j
+    return -1
+
+
 class LineEditor:
     # feed(byte) -> None while a line is being typed, the line as bytes when
     # it ends (CR, LF or CRLF), or TOO_LONG. Echo, backspace, history and
@@ -204,15 +237,13 @@ class Console:
     #   io.write(bytes)
     #   io.newline      optional: what ends a line (CRLF on a terminal, else LF)
     def __init__(self, app, io):
-        from . import console_cmds
-
         self.app = app
         self.io = io
-        self.table = console_cmds
+        self.table = None  # console_cmds, loaded by the first line typed
         self.interactive = bool(io.interactive)
         # a terminal on UART0 needs CRLF; a host tty adds the CR itself
         self.nl = getattr(io, "newline", b"\r\n" if self.interactive else b"\n")
-        self.editor = LineEditor(io.write, self.interactive, console_cmds.secret_from, self.nl)
+        self.editor = LineEditor(io.write, self.interactive, secret_from, self.nl)
         self.busy = False  # a command is running: no prompt until it answers
 
     # Log guard (see Log).
@@ -235,6 +266,10 @@ class Console:
             if result == TOO_LONG:
                 lines = ["error: line longer than %d bytes, discarded" % MAX_LINE]
             else:
+                if self.table is None:
+                    from . import console_cmds
+
+                    self.table = console_cmds
                 lines = await self.table.execute(self.app, result)
             self.answer(lines)
         finally:

@@ -336,9 +336,9 @@ TABLE = {
 ORDER = ["help", "status", "wifi", "wi", "ble", "m", "ma", "mb", "mc", "md", "servo", "battery", "config",
          "st", "get", "set", "reboot"]
 
-# Words shown as '*' while typed and kept out of the history:
-# name -> index of the first secret word (0 is the command itself).
-SECRET = {"wifi": 2, "set": 2}
+# Secret words live in console (the editor needs them before this module
+# loads); the same dict and function, here for add() and old callers.
+from .console import SECRET, secret_from  # noqa: E402
 
 
 def add(name, handler, usage, help_text, secret=None):
@@ -347,34 +347,6 @@ def add(name, handler, usage, help_text, secret=None):
         ORDER.append(name)
     if secret is not None:
         SECRET[name] = secret
-
-
-def secret_from(buf):
-    # Byte offset in a typed line from which it is secret, or -1.
-    i = 0
-    n = len(buf)
-    word = 0
-    limit = -1
-    while i < n:
-        while i < n and buf[i] == 0x20:
-            i += 1
-        if i >= n:
-            break
-        if word == limit:
-            return i
-        j = i
-        while j < n and buf[j] != 0x20:
-            j += 1
-        if word == 0:
-            try:
-                limit = SECRET.get(bytes(buf[i:j]).decode(), -1)
-            except UnicodeError:
-                return -1
-            if limit < 0:
-                return -1
-        word += 1
-        i = j
-    return -1
 
 
 async def execute(app, line):
