@@ -218,9 +218,7 @@ def test_unix_port_target_uses_its_root_and_never_resets(tmp_path):
 
 def test_package_json_is_in_mips_format_and_names_real_files():
     # mip's package.json: "urls" [board path, source], "deps" [name, version],
-    # "version". Relative sources are files of this repository. (A module added
-    # since the last `make package-json` is not caught here, so that adding a
-    # file never turns CI red after the fact; the README says to regenerate.)
+    # "version". Relative sources are files of this repository.
     with open(os.path.join(ROOT, "package.json")) as f:
         pj = json.load(f)
     assert set(pj) == {"urls", "deps", "version"}
@@ -237,6 +235,14 @@ def test_package_json_is_in_mips_format_and_names_real_files():
     import esp32motor
 
     assert pj["version"] == esp32motor.VERSION
+
+
+def test_package_json_lists_every_file_of_the_package():
+    # A module missing from package.json is a board that fails to import it
+    # after `mip install`; regenerate it whenever the package changes.
+    with open(os.path.join(ROOT, "package.json")) as f:
+        on_disk = f.read()
+    assert on_disk == deploy.package_json_text(), "package.json is stale: run make package-json"
 
 
 def test_package_json_generator_lists_every_file_it_is_given(tmp_path, monkeypatch):
