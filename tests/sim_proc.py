@@ -20,6 +20,31 @@ def free_port():
         return s.getsockname()[1]
 
 
+def wait_port(port, timeout=20):
+    end = time.time() + timeout
+    while time.time() < end:
+        try:
+            socket.create_connection(("127.0.0.1", port), 0.2).close()
+            return
+        except OSError:
+            time.sleep(0.1)
+    raise AssertionError("port %d never opened" % port)
+
+
+def end_process(p, sig=None):
+    # Ask politely (SIGTERM or `sig`), then insist.
+    if p.poll() is None:
+        if sig is None:
+            p.terminate()
+        else:
+            p.send_signal(sig)
+        try:
+            p.wait(10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
 class Sim:
     def __init__(self, state_dir, *args, http=True):
         self.port = free_port()
@@ -92,16 +117,7 @@ class Sim:
             return e.code, json.loads(e.read())
 
     def stop(self, sig=None):
-        if self.p.poll() is None:
-            if sig is None:
-                self.p.terminate()
-            else:
-                self.p.send_signal(sig)
-            try:
-                self.p.wait(10)
-            except subprocess.TimeoutExpired:
-                self.p.kill()
-                self.p.wait()
+        end_process(self.p, sig)
         time.sleep(0.1)  # the pumps drain what is left
         return self.log()
 

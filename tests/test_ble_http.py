@@ -2,17 +2,11 @@
 # BLE subscribers are notified), and the radio decides which is reachable.
 import asyncio
 import json
-import socket
 import urllib.error
 import urllib.request
 
 from ble_central import Rig, run
-
-
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from sim_proc import free_port
 
 
 async def get(rig, path):

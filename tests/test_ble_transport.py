@@ -4,7 +4,6 @@
 # gatt-dump tool and a central that writes the Motors characteristic.
 import asyncio
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -14,26 +13,8 @@ from bumble.hci import Address
 from bumble.transport import open_transport
 
 from ble_central import Central
-
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from sim_proc import ROOT, end_process, free_port, wait_port
 BIN = os.path.dirname(sys.executable)
-
-
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def wait_port(port, timeout=20):
-    end = time.time() + timeout
-    while time.time() < end:
-        try:
-            socket.create_connection(("127.0.0.1", port), 0.2).close()
-            return
-        except OSError:
-            time.sleep(0.1)
-    raise AssertionError("port %d never opened" % port)
 
 
 class Proc:
@@ -58,13 +39,7 @@ class Proc:
         raise AssertionError("%r not seen in:\n%s" % (needle, self.text()))
 
     def stop(self):
-        if self.p.poll() is None:
-            self.p.terminate()
-            try:
-                self.p.wait(10)
-            except subprocess.TimeoutExpired:
-                self.p.kill()
-                self.p.wait()
+        end_process(self.p)
         self.log.close()
 
 

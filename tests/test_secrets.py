@@ -5,7 +5,6 @@ import asyncio
 import os
 import subprocess
 import sys
-import time
 import uuid
 
 from bumble.device import Device
@@ -13,20 +12,7 @@ from bumble.hci import Address
 from bumble.transport import open_transport
 
 from ble_central import Central
-from sim_proc import ROOT, Sim, free_port
-
-
-def _wait_port(port):
-    import socket
-
-    end = time.time() + 20
-    while time.time() < end:
-        try:
-            socket.create_connection(("127.0.0.1", port), 0.2).close()
-            return
-        except OSError:
-            time.sleep(0.1)
-    raise AssertionError("controllers never listened")
+from sim_proc import ROOT, Sim, free_port, wait_port
 
 
 def test_password_is_never_shown(tmp_path):
@@ -40,8 +26,8 @@ def test_password_is_never_shown(tmp_path):
     seen = []  # every answer a client got
     sim = None
     try:
-        _wait_port(board_port)
-        _wait_port(client_port)
+        wait_port(board_port)
+        wait_port(client_port)
         sim = Sim(tmp_path, "--radio", "ble", "--ble", "tcp-client:127.0.0.1:%d" % board_port, http=False)
         sim.wait_for("radio: BLE mode")
         # over serial: the password, then every command that shows settings or state
