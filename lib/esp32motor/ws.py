@@ -3,13 +3,10 @@
 import asyncio
 import json
 
-from microdot.websocket import WebSocket, with_websocket
-
 from .compat import const
 from .errors import CommandError
 
 PUSH_MS = const(50)                  # at most 20 state messages a second
-WebSocket.max_message_length = 512   # a command is a few dozen bytes
 
 
 class Hub:
@@ -161,9 +158,20 @@ def add_routes(api, app):
     hub = app.ws_hub = Hub(app)
     hub.on_last_driver_gone = lambda c: app.commands.stop_motors("websocket disconnect")
 
+    served = []  # the route microdot.websocket wraps, built on first use
+
     @api.get("/ws")
-    @with_websocket
-    async def ws_route(req, ws):
-        await run_client(hub, ws)
+    async def ws_route(req):
+        # microdot.websocket costs ~12 KiB of heap: loaded by the first client
+        if not served:
+            from microdot.websocket import WebSocket, with_websocket
+
+            WebSocket.max_message_length = 512  # a command is a few dozen bytes
+
+            async def run(req, ws):
+                await run_client(hub, ws)
+
+            served.append(with_websocket(run))
+        return await served[0](req)
 
     return hub
