@@ -30,17 +30,17 @@ CHARACTERISTICS = (
     (ST_STATE, "ST State", "E3910013-4567-4321-ABCD-ABCDEF012345", "R", 8, 0),
 )
 
-WIFI_MAX = 97  # 32 SSID + separator + 64 password
-ST_LIST_LEN = 16
-ST_CMD_LEN = 6
-SCAN_FROM = 1  # opcode 0x06 defaults for a 0 byte
-SCAN_TO = 20
+_WIFI_MAX = const(97)  # 32 SSID + separator + 64 password
+_ST_LIST_LEN = const(16)
+_ST_CMD_LEN = const(6)
+_SCAN_FROM = const(1)  # opcode 0x06 defaults for a 0 byte
+_SCAN_TO = const(20)
 
 _ADV_FLAGS = const(0x01)
 _ADV_NAME = const(0x09)             # complete local name
 _ADV_UUID128 = const(0x07)          # complete list of 128-bit service UUIDs
 _LE_GENERAL_NO_BREDR = const(0x06)  # LE General Discoverable | BR/EDR not supported
-ADV_MAX = 31
+_ADV_MAX = const(31)
 _OUTCOME = {400: "rejected", 409: "refused"}
 
 
@@ -104,8 +104,8 @@ def decode_wifi(data):
     # SSID\0PASSWORD -> (ssid, password) bytes; trailing NULs are padding,
     # no separator means an empty password. Sizes and UTF-8 are checked by
     # the command layer.
-    if len(data) > WIFI_MAX:
-        raise CommandError("WiFi Config write is %d bytes, at most %d" % (len(data), WIFI_MAX))
+    if len(data) > _WIFI_MAX:
+        raise CommandError("WiFi Config write is %d bytes, at most %d" % (len(data), _WIFI_MAX))
     data = bytes(data)
     end = len(data)
     while end and data[end - 1] == 0:
@@ -137,8 +137,8 @@ def battery_frame(pct, mv):
 
 
 def st_list_frame(ids):
-    out = bytearray(ST_LIST_LEN)
-    for i in range(min(ST_LIST_LEN, len(ids))):
+    out = bytearray(_ST_LIST_LEN)
+    for i in range(min(_ST_LIST_LEN, len(ids))):
         out[i] = ids[i] & 0xFF
     return bytes(out)
 
@@ -152,8 +152,8 @@ def st_state_frame(st):
 
 def decode_st_cmd(data):
     # -> (command-layer method name, positional args, description)
-    if len(data) != ST_CMD_LEN:
-        raise CommandError("ST Cmd write must be exactly %d bytes, got %d" % (ST_CMD_LEN, len(data)))
+    if len(data) != _ST_CMD_LEN:
+        raise CommandError("ST Cmd write must be exactly %d bytes, got %d" % (_ST_CMD_LEN, len(data)))
     op, a, b, c, d, e = data
     if op == 0x01:
         return "st_move", (a, b | c << 8, d | e << 8), "move %d to %d speed %d" % (a, b | c << 8, d | e << 8)
@@ -166,7 +166,7 @@ def decode_st_cmd(data):
     if op == 0x05:
         return "st_state", (a,), "state %d" % a
     if op == 0x06:
-        frm, to = a or SCAN_FROM, b or SCAN_TO
+        frm, to = a or _SCAN_FROM, b or _SCAN_TO
         return "st_scan", (frm, to), "scan %d-%d" % (frm, to)
     if op == 0x07:
         pos, speed = a | b << 8, c | d << 8

@@ -2,7 +2,7 @@
 # these, and validation lives only here. A rejected command changes nothing.
 from . import battery, state as topics
 from . import settings as settings_mod
-from .compat import ticks_ms
+from .compat import const, ticks_ms
 from .errors import CommandError
 from .parse import parse_int
 
@@ -14,8 +14,8 @@ ST_SPEED_ERROR = "Speed must be between 0 and 4095"
 ST_ACC_ERROR = "Acceleration must be between 0 and 254"
 ST_SPEED_DEFAULT = 1000  # steps/s when a move gives none
 ST_ACC_DEFAULT = 50      # x100 steps/s^2, as the seed's app examples
-ST_SCAN_FROM = 1
-ST_SCAN_TO = 20
+_ST_SCAN_FROM = const(1)
+_ST_SCAN_TO = const(20)
 # Settings read only at boot; the rest (motor_timeout_ms, low_battery_mv,
 # ble_disconnect_stop, api_token, ...) apply at once.
 AT_BOOT = ("wifi_ssid", "wifi_password", "radio_mode", "motor_mode", "hostname", "watchdog_s")
@@ -257,8 +257,8 @@ class Commands:
 
     async def st_scan(self, frm=None, to=None):
         # The discovered list becomes what this scan found.
-        lo = ST_SCAN_FROM if frm is None else number(frm, "u8", 1, 253, ST_ID_ERROR)
-        hi = ST_SCAN_TO if to is None else number(to, "u8", 1, 253, ST_ID_ERROR)
+        lo = _ST_SCAN_FROM if frm is None else number(frm, "u8", 1, 253, ST_ID_ERROR)
+        hi = _ST_SCAN_TO if to is None else number(to, "u8", 1, 253, ST_ID_ERROR)
         if lo > hi:
             raise CommandError("Scan range must run from the lower id to the higher")
         drv = self._st()

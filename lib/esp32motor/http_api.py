@@ -11,9 +11,9 @@ from .errors import CommandError
 
 # Limits, set deliberately: every endpoint is a short GET, so a request
 # head is small and a body is never needed.
-HEAD_MAX = const(2048)            # request line + headers, bytes
+_HEAD_MAX = const(2048)            # request line + headers, bytes
 _HEAD_TIMEOUT_S = const(10)       # a client that never finishes its head
-Request.max_readline = HEAD_MAX
+Request.max_readline = _HEAD_MAX
 Request.max_content_length = 256  # larger bodies: 413
 Request.max_body_length = 256
 _EDROP = const(104)  # a socket errno microdot mutes: it answers 400, no traceback
@@ -125,8 +125,8 @@ class _Head:
             end = _head_end(data)
             if end >= 0:
                 break
-            if len(data) > HEAD_MAX:
-                self._bad("Request head too large (max %d bytes)" % HEAD_MAX)
+            if len(data) > _HEAD_MAX:
+                self._bad("Request head too large (max %d bytes)" % _HEAD_MAX)
             chunk = await self.s.read(512)
             if not chunk:
                 if data:
@@ -134,8 +134,8 @@ class _Head:
                 self.lines = []
                 return
             data += chunk
-        if end > HEAD_MAX:
-            self._bad("Request head too large (max %d bytes)" % HEAD_MAX)
+        if end > _HEAD_MAX:
+            self._bad("Request head too large (max %d bytes)" % _HEAD_MAX)
         self.rest = data[end:]
         self.lines = [ln + b"\n" for ln in data[:end].split(b"\n")[:-1]]
         try:
@@ -149,7 +149,7 @@ class _Head:
         if self.lines:
             return self.lines.pop(0)
         line = b""  # past the head (microdot reads none there)
-        while len(line) <= HEAD_MAX:
+        while len(line) <= _HEAD_MAX:
             c = await self.read(1)
             line += c
             if not c or c == b"\n":
@@ -361,10 +361,51 @@ def create_app(app):
         return cmd.heartbeat(arg(req, "timeout_ms"))
 
     _st_routes(route, cmd)
-    from . import ws
+    hub = app.ws_hub = Hub(app)
+    hub.on_last_driver_gone = lambda c: cmd.stop_motors("websocket disconnect")
+    served = []  # ws.py and microdot.websocket (~15 KiB) load with the first client
 
-    ws.add_routes(api, app)
+    @route("/ws")
+    async def ws_route(req):
+        if not served:
+            from . import ws
+
+            served.append(ws.route(hub))
+        return await served[0](req)
+
     return api
+
+
+class Hub:
+    # Every open /ws socket (ws.py serves them). `drivers` are the clients
+    # that set a motor: when the last one leaves, on_last_driver_gone(client)
+    # runs (the seam for stopping the motors on loss of control).
+    def __init__(self, app):
+        self.app = app
+        self.clients = []
+        self.drivers = []
+        self.on_last_driver_gone = None
+
+    def join(self, c):
+        self.clients.append(c)
+
+    def drove(self, c):
+        if c not in self.drivers:
+            self.drivers.append(c)
+
+    def leave(self, c):
+        if c in self.clients:
+            self.clients.remove(c)
+        if c in self.drivers:
+            self.drivers.remove(c)
+            if not self.drivers and self.on_last_driver_gone:
+                self.on_last_driver_gone(c)
+        if not self.clients:
+            self.app.commands.lease_ms = 0  # a page's timeout request ends with it
+
+    def close_all(self):
+        for c in list(self.clients):
+            c.close()
 
 
 def _st_routes(route, cmd):

@@ -6,7 +6,7 @@ import json
 from .compat import const
 
 CRASH_WINDOW_MS = const(60000)  # a crash later than this is not a boot loop
-CRASH_LIMIT = const(3)
+_CRASH_LIMIT = const(3)
 FILE = "boot.json"
 LEAVE_HINT = "import esp32motor.main as m; m.leave_safe_mode()"
 
@@ -28,7 +28,7 @@ def on_boot(rec, cause, button):
         new["last"] = last
     if button:
         return new, "the BOOT button was held at reset"
-    if crashes >= CRASH_LIMIT:
+    if crashes >= _CRASH_LIMIT:
         return new, "the app crashed within 60 s of boot on %d boots in a row (last: %s)" % (crashes, last)
     new["running"] = True
     return new, None

@@ -4,8 +4,8 @@ from . import battery, state as topics
 from .compat import const, ticks_diff
 from .errors import CommandError
 
-LOW_FOR_MS = const(5000)     # below the threshold this long -> cutoff
-RECOVER_MV = const(300)      # back above threshold + this -> motors allowed
+_LOW_FOR_MS = const(5000)     # below the threshold this long -> cutoff
+_RECOVER_MV = const(300)      # back above threshold + this -> motors allowed
 _PERIOD_MS = const(100)      # resolution of the motor timeout
 
 
@@ -26,7 +26,7 @@ class Safety:
             raise CommandError(
                 "Battery low (%s V, cutoff %s V): motors stay off until it reads %s V"
                 % (battery.format_volts(self.state.battery_mv), battery.format_volts(th),
-                   battery.format_volts(th + RECOVER_MV)),
+                   battery.format_volts(th + _RECOVER_MV)),
                 409,
             )
 
@@ -56,7 +56,7 @@ class Safety:
                 self._set_low(False)
             return
         if st.low_battery:
-            if mv >= th + RECOVER_MV:
+            if mv >= th + _RECOVER_MV:
                 self._set_low(False)
                 self.app.log("battery: %s V, motors allowed again" % battery.format_volts(mv))
             return
@@ -64,7 +64,7 @@ class Safety:
             self._low_since = None
         elif self._low_since is None:
             self._low_since = now
-        elif ticks_diff(now, self._low_since) >= LOW_FOR_MS:
+        elif ticks_diff(now, self._low_since) >= _LOW_FOR_MS:
             self._low_since = None
             self._set_low(True)
             self.app.log("battery: %s V below %s V for 5 s" % (battery.format_volts(mv), battery.format_volts(th)))

@@ -1,4 +1,4 @@
-# WebSocket /ws: JSON commands in, through the same command layer as HTTP;
+# WebSocket /ws (loaded by the first client): JSON commands in, through the same command layer as HTTP;
 # the state snapshot out whenever it changes, at most 20 times a second.
 import asyncio
 import json
@@ -7,38 +7,6 @@ from .compat import const
 from .errors import CommandError
 
 PUSH_MS = const(50)                  # at most 20 state messages a second
-
-
-class Hub:
-    # Every open socket. `drivers` are the clients that set a motor: when
-    # the last one leaves, on_last_driver_gone(client) runs (the seam for
-    # stopping the motors on loss of control).
-    def __init__(self, app):
-        self.app = app
-        self.clients = []
-        self.drivers = []
-        self.on_last_driver_gone = None
-
-    def join(self, c):
-        self.clients.append(c)
-
-    def drove(self, c):
-        if c not in self.drivers:
-            self.drivers.append(c)
-
-    def leave(self, c):
-        if c in self.clients:
-            self.clients.remove(c)
-        if c in self.drivers:
-            self.drivers.remove(c)
-            if not self.drivers and self.on_last_driver_gone:
-                self.on_last_driver_gone(c)
-        if not self.clients:
-            self.app.commands.lease_ms = 0  # a page's timeout request ends with it
-
-    def close_all(self):
-        for c in list(self.clients):
-            c.close()
 
 
 class Client:
@@ -154,24 +122,13 @@ async def run_client(hub, ws):
         hub.leave(c)
 
 
-def add_routes(api, app):
-    hub = app.ws_hub = Hub(app)
-    hub.on_last_driver_gone = lambda c: app.commands.stop_motors("websocket disconnect")
+def route(hub):
+    # The /ws handler http_api loads with the first client (Hub lives there).
+    from microdot.websocket import WebSocket, with_websocket
 
-    served = []  # the route microdot.websocket wraps, built on first use
+    WebSocket.max_message_length = 512  # a command is a few dozen bytes
 
-    @api.get("/ws")
-    async def ws_route(req):
-        # microdot.websocket costs ~12 KiB of heap: loaded by the first client
-        if not served:
-            from microdot.websocket import WebSocket, with_websocket
+    async def run(req, ws):
+        await run_client(hub, ws)
 
-            WebSocket.max_message_length = 512  # a command is a few dozen bytes
-
-            async def run(req, ws):
-                await run_client(hub, ws)
-
-            served.append(with_websocket(run))
-        return await served[0](req)
-
-    return hub
+    return with_websocket(run)

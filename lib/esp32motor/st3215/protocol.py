@@ -6,7 +6,7 @@ from ..compat import const
 
 BROADCAST = const(0xFE)
 MAX_ID = const(0xFD)         # highest id a servo answers from
-MAX_PARAMS = const(253)      # LEN byte = params + 2
+_MAX_PARAMS = const(253)      # LEN byte = params + 2
 MAX_PACKET = const(259)      # FF FF ID LEN + LEN bytes
 
 PING = const(0x01)
@@ -18,30 +18,30 @@ SYNC_READ = const(0x82)
 SYNC_WRITE = const(0x83)
 
 # Control table (STS3215). Words are little-endian.
-MODEL = const(3)             # 2, read-only, 777 = STS3215
+_MODEL = const(3)             # 2, read-only, 777 = STS3215
 ID = const(5)
-BAUD = const(6)
-RETURN_DELAY = const(7)
-MIN_ANGLE = const(9)         # 2
-MAX_ANGLE = const(11)        # 2
+_BAUD = const(6)
+_RETURN_DELAY = const(7)
+_MIN_ANGLE = const(9)         # 2
+_MAX_ANGLE = const(11)        # 2
 OFFSET = const(31)           # 2, sign bit 11
 MODE = const(33)             # 0 servo (position), 1 wheel (speed)
-EEPROM_END = const(40)       # addresses below are EEPROM (need the lock at 0)
+_EEPROM_END = const(40)       # addresses below are EEPROM (need the lock at 0)
 TORQUE = const(40)           # 0 / 1; 128 = take the present position as 2048
 ACC = const(41)
 GOAL_POSITION = const(42)    # 2
-GOAL_TIME = const(44)        # 2
+_GOAL_TIME = const(44)        # 2
 GOAL_SPEED = const(46)       # 2, sign bit 15 in wheel mode
-TORQUE_LIMIT = const(48)     # 2
+_TORQUE_LIMIT = const(48)     # 2
 LOCK = const(55)
 PRESENT_POSITION = const(56)  # 2, sign bit 15
-PRESENT_SPEED = const(58)    # 2, sign bit 15
+_PRESENT_SPEED = const(58)    # 2, sign bit 15
 PRESENT_LOAD = const(60)     # 2, sign bit 10, 0.1 %
-PRESENT_VOLTAGE = const(62)  # 0.1 V
-PRESENT_TEMPERATURE = const(63)  # deg C
-MOVING = const(66)
-PRESENT_CURRENT = const(69)  # 2, sign bit 15, 6.5 mA per count
-TABLE_SIZE = const(71)       # one past the last register
+_PRESENT_VOLTAGE = const(62)  # 0.1 V
+_PRESENT_TEMPERATURE = const(63)  # deg C
+_MOVING = const(66)
+_PRESENT_CURRENT = const(69)  # 2, sign bit 15, 6.5 mA per count
+_TABLE_SIZE = const(71)       # one past the last register
 
 MOVE_LEN = const(7)          # WritePosEx at ACC: acc, pos, time, speed
 MODE_SERVO = const(0)
@@ -107,7 +107,7 @@ def put_u16(buf, off, v):
 
 # --- building: each returns the packet length, or E_ARG / E_SPACE ----------
 def _begin(buf, sid, inst, n_params):
-    if sid < 0 or sid > BROADCAST or n_params < 0 or n_params > MAX_PARAMS:
+    if sid < 0 or sid > BROADCAST or n_params < 0 or n_params > _MAX_PARAMS:
         return E_ARG
     if len(buf) < n_params + 6:
         return E_SPACE
@@ -151,7 +151,7 @@ def build_read(buf, sid, addr, count):
 
 
 def build_write(buf, sid, addr, data, inst=WRITE):
-    if len(data) > MAX_PARAMS - 1:
+    if len(data) > _MAX_PARAMS - 1:
         return E_ARG
     n = _begin(buf, sid, inst, len(data) + 1)
     if n < 0:
@@ -197,7 +197,7 @@ def build_move(buf, sid, pos, speed, acc, inst=WRITE):
 def build_sync_write(buf, addr, dlen, ids, data):
     # data: len(ids) rows of dlen bytes, row k for ids[k].
     k = len(ids)
-    if k == 0 or dlen == 0 or k > (MAX_PARAMS - 2) // (dlen + 1) or len(data) != k * dlen:
+    if k == 0 or dlen == 0 or k > (_MAX_PARAMS - 2) // (dlen + 1) or len(data) != k * dlen:
         return E_ARG
     n = _begin(buf, BROADCAST, SYNC_WRITE, 2 + k * (dlen + 1))
     if n < 0:
@@ -219,7 +219,7 @@ def build_sync_write(buf, addr, dlen, ids, data):
 def build_sync_move(buf, moves):
     # One SYNC_WRITE of WritePosEx rows; moves: [(id, pos, speed, acc), ...].
     k = len(moves)
-    if k == 0 or k > (MAX_PARAMS - 2) // (MOVE_LEN + 1):
+    if k == 0 or k > (_MAX_PARAMS - 2) // (MOVE_LEN + 1):
         return E_ARG
     n = _begin(buf, BROADCAST, SYNC_WRITE, 2 + k * (MOVE_LEN + 1))
     if n < 0:
@@ -238,7 +238,7 @@ def build_sync_move(buf, moves):
 
 def build_sync_read(buf, addr, dlen, ids):
     k = len(ids)
-    if k == 0 or dlen == 0 or k > MAX_PARAMS - 2:
+    if k == 0 or dlen == 0 or k > _MAX_PARAMS - 2:
         return E_ARG
     n = _begin(buf, BROADCAST, SYNC_READ, 2 + k)
     if n < 0:
