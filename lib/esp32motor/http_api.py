@@ -217,6 +217,7 @@ class Server(Microdot):
         self.app = app
         self.cmd = app.commands
         self.options_handler = None  # OPTIONS is a method other than GET: 405
+        self.routes = []  # (slashes, pattern, handler), in order; see _match
         for code, fn in ((400, _e400), (404, _e404), (405, _e405), (413, _e413), (500, _e500)):
             self.errorhandler(code)(fn)
 
@@ -228,8 +229,25 @@ class Server(Microdot):
         finally:
             timer.cancel()
 
+    def get(self, pattern):
+        # Routes are kept as their pattern text: microdot's table would hold a
+        # compiled regex and segment dicts per route (~9 KiB for this API).
+        def add(f):
+            self.routes.append((pattern.count("/"), pattern, f))
+            return f
+
+        return add
+
     def find_route(self, req):
-        f, prefix, sub = Microdot.find_route(self, req)
+        f, prefix, sub = 404, "", None
+        parts = req.path.split("/")
+        n = len(parts) - 1
+        req.url_args = None
+        for c, pattern, h in self.routes:
+            args = _match(pattern, parts) if c == n else None
+            if args is not None:
+                f, req.url_args = h, args
+                break
         if not self._authorized(req):  # before any route, so nothing changes
             req.g.handler = _denied
             req.url_args = {}
@@ -248,6 +266,23 @@ class Server(Microdot):
             path = "/ui"  # a browser at the board's address gets the page
         return auth.allowed(self.app.settings.get("api_token"), path,
                             req.headers.get("Authorization"), query)
+
+
+def _match(pattern, parts):
+    # {name: segment} when the path's parts fit the pattern, else None: what
+    # microdot's regex for it does (a <name> is one non-empty segment).
+    ps = pattern.split("/")
+    if len(ps) != len(parts):
+        return None
+    args = {}
+    for p, s in zip(ps, parts):
+        if p[:1] == "<":
+            if not s:
+                return None
+            args[p[1:-1]] = s
+        elif p != s:
+            return None
+    return args
 
 
 def _denied(req):
