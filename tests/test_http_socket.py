@@ -83,8 +83,12 @@ def test_hostile_input_is_a_clean_4xx(sim, data):
     if not data.startswith(b"HEAD"):
         assert "error" in json.loads(body)
     after = sim.json("/state")
-    for key in ("motors", "servo", "st"):
+    for key in ("motors", "servo"):
         assert after[key] == before[key]
+    # bus counters and temperatures move with telemetry; ids and goals must not
+    assert after["st"]["ids"] == before["st"]["ids"]
+    pos = lambda s: {k: v.get("position") for k, v in s["st"]["telemetry"].items()}  # noqa: E731
+    assert pos(after) == pos(before)
 
 
 def test_no_traceback_and_still_serving(sim):
