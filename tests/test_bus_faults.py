@@ -2,12 +2,9 @@
 # --fault-rate 0.1 behind a pty and by the simulator's in-process servos
 # (--fault-rate 0.1). The driver retries, telemetry keeps coming, failures
 # are the documented 502/504 errors, and the counters are in /state.
-import os
-import subprocess
-import sys
 import time
 
-from sim_proc import ROOT, Sim
+from sim_proc import Sim
 
 READS = 60
 
@@ -53,15 +50,10 @@ def test_in_process_fault_rate(tmp_path):
         sim.stop()
 
 
-def test_stbus_sim_fault_rate(tmp_path):
-    link = str(tmp_path / "stbus")
-    bus = subprocess.Popen([sys.executable, os.path.join(ROOT, "tools", "stbus_sim.py"), "--link", link,
-                            "--ids", "1,2,3", "--fault-rate", "0.1"], stdout=subprocess.PIPE,
-                           stderr=subprocess.DEVNULL, text=True)
-    sim = None
+def test_stbus_sim_fault_rate(tmp_path, stbus):
+    link = stbus("--ids", "1,2,3", "--fault-rate", "0.1")
+    sim = Sim(tmp_path / "state", "--stbus", link)
     try:
-        assert bus.stdout.readline().startswith("/dev/")
-        sim = Sim(tmp_path / "state", "--stbus", link)
         sim.wait_for("st: scan 1-20 found")
         ids = sim.get("/st")[1]["ids"]
         if ids != [1, 2, 3]:  # a boot scan can miss an id when both tries fail
@@ -69,8 +61,4 @@ def test_stbus_sim_fault_rate(tmp_path):
         assert ids == [1, 2, 3], ids
         _check(sim, "tools/stbus_sim.py --fault-rate 0.1")
     finally:
-        if sim:
-            sim.stop()
-        bus.terminate()
-        bus.wait(5)
-        bus.stdout.close()
+        sim.stop()

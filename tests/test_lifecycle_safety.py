@@ -43,6 +43,21 @@ def no_radio(monkeypatch):
     monkeypatch.setattr(app_mod.App, "start_http", lambda self: None)
 
 
+@pytest.fixture
+def on_new_app(monkeypatch):
+    # on_new_app(fn): fn(app) runs after every App the run loop builds.
+    hooks = []
+    orig = app_mod.App.__init__
+
+    def init(self, *a, **kw):
+        orig(self, *a, **kw)
+        for fn in hooks:
+            fn(self)
+
+    monkeypatch.setattr(app_mod.App, "__init__", init)
+    return hooks.append
+
+
 def boot_record(path):
     return safemode.Boot(str(path)).rec
 
@@ -67,23 +82,14 @@ def test_three_early_crashes_then_safe_mode(tmp_path):
         app_mod.run(stop, log=logs.append)
 
 
-def test_ctrl_c_stops_motors_and_is_not_a_crash(tmp_path):
+def test_ctrl_c_stops_motors_and_is_not_a_crash(tmp_path, on_new_app):
     logs = []
+    on_new_app(lambda app: app.commands.set_motor("a", 70))  # a client drives
     for _ in range(4):
         board = StopAt(str(tmp_path), at_ms=2000)
         board.cause = "soft"  # mpremote soft reset
-        orig = app_mod.App.__init__
-
-        def init(self, *a, **kw):
-            orig(self, *a, **kw)
-            self.commands.set_motor("a", 70)  # a client drives
-
-        app_mod.App.__init__ = init
-        try:
-            with pytest.raises(KeyboardInterrupt):
-                app_mod.run(board, log=logs.append)
-        finally:
-            app_mod.App.__init__ = orig
+        with pytest.raises(KeyboardInterrupt):
+            app_mod.run(board, log=logs.append)
         assert board.bank.reading(0) == (0, 0, 0)
         assert "motors stopped: ctrl-c" in logs
     assert boot_record(tmp_path) == {"crashes": 0, "running": False}
@@ -110,21 +116,12 @@ def test_boot_button_enters_safe_mode(tmp_path):
     assert logs[0] == "SAFE MODE: the BOOT button was held at reset."
 
 
-def test_unhandled_task_error_stops_motors(tmp_path):
+def test_unhandled_task_error_stops_motors(tmp_path, on_new_app):
     logs = []
     board = StopAt(str(tmp_path), at_ms=300, exc=RuntimeError)
-    orig = app_mod.App.__init__
-
-    def init(self, *a, **kw):
-        orig(self, *a, **kw)
-        self.commands.set_motor("b", -40)
-
-    app_mod.App.__init__ = init
-    try:
-        with pytest.raises(RuntimeError):
-            app_mod.run(board, log=logs.append)
-    finally:
-        app_mod.App.__init__ = orig
+    on_new_app(lambda app: app.commands.set_motor("b", -40))
+    with pytest.raises(RuntimeError):
+        app_mod.run(board, log=logs.append)
     assert board.bank.reading(1) == (0, 0, 0)
     assert "motors stopped: error" in logs
     assert boot_record(tmp_path)["crashes"] == 1
@@ -151,29 +148,24 @@ def test_watchdog_armed_and_fed_by_the_loop(tmp_path):
     assert any("watchdog: still armed" in line for line in logs)
 
 
-def test_reboot_is_not_a_crash(tmp_path):
+def test_reboot_is_not_a_crash(tmp_path, on_new_app):
     # A requested reboot restarts in-process; the record stays clean.
     board = StopAt(str(tmp_path), at_ms=5000)
-    orig = app_mod.App.__init__
-    count = []
+    apps = []
 
-    def init(self, *a, **kw):
-        orig(self, *a, **kw)
-        count.append(1)
-        if len(count) == 1:
-            orig_run = self.run
+    def first_reboots(app):
+        apps.append(app)
+        if len(apps) == 1:
+            orig_run = app.run
 
             async def run_then_reboot():
-                self.commands.reboot("test")
+                app.commands.reboot("test")
                 return await orig_run()
 
-            self.run = run_then_reboot
+            app.run = run_then_reboot
 
-    app_mod.App.__init__ = init
-    try:
-        with pytest.raises(KeyboardInterrupt):
-            app_mod.run(board, log=lambda *a: None)
-    finally:
-        app_mod.App.__init__ = orig
-    assert len(count) == 2 and board.resets == 1
+    on_new_app(first_reboots)
+    with pytest.raises(KeyboardInterrupt):
+        app_mod.run(board, log=lambda *a: None)
+    assert len(apps) == 2 and board.resets == 1
     assert boot_record(tmp_path)["crashes"] == 0

@@ -1,39 +1,9 @@
 # The official Feetech Python SDK (ftservo-python-sdk, import scservo_sdk) and
 # the firmware's own driver against tools/stbus_sim.py over a real pty.
 import asyncio
-import os
-import subprocess
-import sys
 import time
 
-import pytest
-
-scs = pytest.importorskip("scservo_sdk")
-
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-SIM = os.path.join(ROOT, "tools", "stbus_sim.py")
-
-
-@pytest.fixture
-def stbus(tmp_path):
-    procs = []
-
-    def start(*args):
-        link = str(tmp_path / ("stbus%d" % len(procs)))
-        p = subprocess.Popen([sys.executable, SIM, "--link", link] + list(args),
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        procs.append(p)
-        pty = p.stdout.readline().strip()
-        assert pty.startswith("/dev/"), p.stderr.read()
-        assert os.path.realpath(link) == os.path.realpath(pty)
-        return link
-
-    yield start
-    for p in procs:
-        p.terminate()
-        p.wait(5)
-        p.stdout.close()
-        p.stderr.close()
+import scservo_sdk as scs  # a test dependency: missing means a broken setup, not a skip
 
 
 def sdk(link):

@@ -1,22 +1,15 @@
 # tools/sim.py --stbus PORT: the simulator drives servos behind a serial port
 # (here tools/stbus_sim.py's pty, as it would a USB bus-servo adapter) with the
 # firmware's own driver, reachable over the REST API on loopback.
-import os
-import subprocess
-import sys
 import time
 
-from http_sim import ROOT, Sim
+from http_sim import Sim
 
 
-def test_simulator_on_a_serial_bus(tmp_path):
-    link = str(tmp_path / "stbus")
-    bus = subprocess.Popen([sys.executable, os.path.join(ROOT, "tools", "stbus_sim.py"), "--link", link,
-                            "--ids", "4,6"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-    sim = None
+def test_simulator_on_a_serial_bus(tmp_path, stbus):
+    link = stbus("--ids", "4,6")
+    sim = Sim(tmp_path / "state", "--stbus", link)
     try:
-        assert bus.stdout.readline().startswith("/dev/")
-        sim = Sim(tmp_path / "state", "--stbus", link)
         sim.wait_for("st3215: Python bus")
         sim.wait_for("st: scan 1-20 found [4, 6]")
         assert sim.json("/st") == {"ids": [4, 6]}
@@ -32,8 +25,4 @@ def test_simulator_on_a_serial_bus(tmp_path):
         assert st["bus"] == "python" and sorted(st["telemetry"]) == ["4", "6"]
         assert sim.json("/st/9/ping", 504)["error"] == "ST3215 id 9: no reply"
     finally:
-        if sim:
-            sim.stop()
-        bus.terminate()
-        bus.wait(5)
-        bus.stdout.close()
+        sim.stop()
