@@ -201,10 +201,9 @@ class Gatt:
         st = self.state
         if key == MOTORS:
             return motors_frame(st.motors)
-        if key == BATTERY:
-            if not self.app.cfg.has_battery:
-                return bytes(3)  # four_motor builds read [0, 0, 0]
-            return battery_frame(st.battery_pct, st.battery_mv)
+        if key == BATTERY:  # the same reading as HTTP /battery
+            b = self.app.commands.battery()
+            return battery_frame(b["percentage"], b["voltage_mv"])
         if key == ST_LIST:
             return st_list_frame(st.st_ids)
         if key == ST_STATE:

@@ -176,8 +176,9 @@ class Commands:
 
     # --- battery ------------------------------------------------------
     def battery(self):
-        mv = self.state.battery_mv
-        return {"voltage": battery.format_volts(mv), "voltage_mv": mv, "percentage": self.state.battery_pct}
+        # Every interface's reading; zeroes in four_motor builds, as the seed says.
+        mv, pct = (self.state.battery_mv, self.state.battery_pct) if self.cfg.has_battery else (0, 0)
+        return {"voltage": battery.format_volts(mv), "voltage_mv": mv, "percentage": pct}
 
     def config(self):
         return {

@@ -153,3 +153,10 @@ class TwoMotorTest(unittest.TestCase):
         self.app.shutdown("test")
         self.assertEqual(pins.get(self.stby, "value"), 0)
         self.assertEqual(self.bank.reading(0), (0, 0, 0))
+
+
+class FourMotorBatteryTest(unittest.TestCase):
+    def test_zeroes_whatever_the_state_holds(self):
+        app = make_app("four_motor")
+        app.state.battery_mv, app.state.battery_pct = 11720, 57
+        self.assertEqual(app.commands.battery(), {"voltage": "0.00", "voltage_mv": 0, "percentage": 0})
