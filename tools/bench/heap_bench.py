@@ -58,6 +58,9 @@ def run(quick=False):
         Row(SECTION, "%s imported (%d modules), KiB" % (vm.PACKAGE, len(mods)), pkg / KIB, "",
             "microdot imported", md / KIB).at_most(PACKAGE_BUDGET / KIB, "32 KiB"),
     ]
+    loaded = [r for r in mods if r["module"] in app.get("loaded", ())]
+    rows.append(Row(SECTION, "  of which the running app loads (%d modules), KiB" % len(loaded),
+                    sum(r["bytes"] for r in loaded) / KIB, "", "whole app running", app["app"] / KIB))
     for r in sorted(mods, key=lambda r: -r["bytes"])[:5]:
         rows.append(Row(SECTION, "  %s, KiB" % r["module"], r["bytes"] / KIB, "", "share of package", pkg / KIB))
     if skipped:

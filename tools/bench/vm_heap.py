@@ -12,7 +12,14 @@ sys.path[:0] = ["/proj/lib", "/proj/tools"]
 cfg = json.loads(CONFIG)  # noqa: F821 (set by bench.mjs)
 
 
-def used():
+async def used():
+    # Measured once the JavaScript event loop has turned: right after an
+    # import, the VM's conservative scan of the WebAssembly stack still finds
+    # the loader's buffers (~20 KiB for this package). A board's scan starts
+    # at the live stack pointer and never sees them.
+    import asyncio
+
+    await asyncio.sleep_ms(2)
     gc.collect()
     gc.collect()
     return gc.mem_alloc()
@@ -22,7 +29,7 @@ def emit(**kw):
     print("BENCH " + json.dumps(kw))
 
 
-def per_module():
+async def per_module():
     # Dependencies first, so each delta is the module's own cost. The qstr
     # table's line follows each result: the host spreads the table's growth
     # (it doubles, landing on whichever module fills it) over all qstrs.
@@ -30,13 +37,13 @@ def per_module():
 
     qstr_info()
     for name in cfg["modules"]:
-        before = used()
+        before = await used()
         try:
             __import__(name)
         except ImportError as e:
             emit(module=name, skipped=str(e))
         else:
-            emit(module=name, bytes=used() - before)
+            emit(module=name, bytes=await used() - before)
         qstr_info()
 
 
@@ -57,9 +64,9 @@ def import_time():
     emit(import_us=int((performance.now() - t0) * 1000), modules=len(done))
 
 
-def bare():
+async def bare():
     # The baseline: microdot and one trivial route, as tools/bench/bare_app.py.
-    before = used()
+    before = await used()
     from microdot import Microdot
 
     app = Microdot()
@@ -68,7 +75,7 @@ def bare():
     async def motors(req):
         return {"a": 0}
 
-    emit(bare=used() - before)
+    emit(bare=await used() - before)
     return app
 
 
@@ -103,7 +110,7 @@ async def whole_app():
     if uart is not None:
         board.console_io = uart()
     logs = []
-    before = used()
+    before = await used()
     from esp32motor import app as app_mod
     from esp32motor.safemode import Boot
 
@@ -141,9 +148,10 @@ async def whole_app():
             if hasattr(board.console_io, "take"):
                 board.console_io.take()
             del logs[:]
-            samples.append(used() - before)
+            samples.append(await used() - before)
     samples.sort()
-    emit(app=samples[len(samples) // 2] if samples else None, low=samples[0] if samples else None,
+    loaded = [k for k in sys.modules if k.startswith("esp32motor")]
+    emit(loaded=loaded, app=samples[len(samples) // 2] if samples else None, low=samples[0] if samples else None,
          high=samples[-1] if samples else None, served=served, failure=repr(a.failure) if a.failure else None)
     a.stop("shutdown")
     await asyncio.sleep(0.05)
@@ -154,10 +162,10 @@ async def main():
     # bench.mjs awaits this after loading the file.
     mode = cfg["mode"]
     if mode == "modules":
-        per_module()
+        await per_module()
     elif mode == "import_time":
         import_time()
     elif mode == "bare":
-        bare()
+        await bare()
     elif mode == "app":
         await whole_app()
