@@ -40,7 +40,11 @@ function copyTree(src, dst) {
   }
 }
 
-for (const lib of libs) copyTree(lib, "/proj/lib");
+// A LIB_DIR ending in .romfs is a ROM filesystem image (vm_heap.py mounts it).
+for (const lib of libs) {
+  if (lib.endsWith(".romfs")) mkdirp("/proj"), mp.FS.writeFile("/proj/app.romfs", fs.readFileSync(lib));
+  else copyTree(lib, "/proj/lib");
+}
 mkdirp("/proj/tools");
 for (const t of ["simboard.py", "stbus_model.py"])
   mp.FS.writeFile("/proj/tools/" + t, fs.readFileSync(path.join(root, "tools", t)));

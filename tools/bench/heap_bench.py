@@ -18,11 +18,11 @@ notes = []
 _QSTR = re.compile(r"qstr pool: n_pool=\d+, n_qstr=(\d+), n_str_data_bytes=(\d+), n_total_bytes=(\d+)")
 
 
-def per_module(modules, libs):
+def per_module(modules, libs, rom=False):
     # -> [{"module", "bytes"} | {"module", "skipped"}], the qstr table's growth
     # spread evenly over the qstrs each module added.
     res, qs = [], []
-    for line in vm.lines(SCRIPT, {"mode": "modules", "modules": modules}, libs):
+    for line in vm.lines(SCRIPT, {"mode": "modules", "modules": modules, "rom": rom}, libs):
         m = _QSTR.match(line)
         if m:
             n, data, total = (int(x) for x in m.groups())
@@ -38,6 +38,22 @@ def per_module(modules, libs):
         if "bytes" in r:
             r["bytes"] = int(round(r["bytes"] - t + n * per_qstr))
     return res
+
+
+def rom_image(lib):
+    # build/bench/app.romfs: the compiled tree as a ROM filesystem image,
+    # made by mpremote's own builder.
+    import contextlib
+    import io
+
+    from mpremote.romfs import make_romfs
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        image = make_romfs(lib, mpy_cross=False)
+    path = lib.rstrip("/") + ".romfs"
+    with open(path, "wb") as f:
+        f.write(image)
+    return path
 
 
 def run(quick=False):
@@ -63,6 +79,13 @@ def run(quick=False):
                     sum(r["bytes"] for r in loaded) / KIB, "", "whole app running", app["app"] / KIB))
     for r in sorted(mods, key=lambda r: -r["bytes"])[:5]:
         rows.append(Row(SECTION, "  %s, KiB" % r["module"], r["bytes"] / KIB, "", "share of package", pkg / KIB))
+    rom = rom_image(lib)
+    rom_app = vm.run(SCRIPT, {"mode": "app", "run_ms": run_ms, "rom": True}, [rom])[0]
+    rom_mods = [r for r in per_module(vm.import_order(), [rom], rom=True) if "bytes" in r]
+    rows.append(Row(SECTION, "whole app running, bytecode in flash (ROM image), KiB", rom_app["app"] / KIB, "",
+                    "loaded into RAM", app["app"] / KIB))
+    rows.append(Row(SECTION, "%s imported, bytecode in flash, KiB" % vm.PACKAGE,
+                    sum(r["bytes"] for r in rom_mods) / KIB, "", "loaded into RAM", pkg / KIB))
     if skipped:
         notes.append("heap: not loadable in the VM (hardware or aioble): %s" % ", ".join(skipped))
     notes.append("heap: the app ran %d ms with its tasks and served %d requests; whole app = median of samples"

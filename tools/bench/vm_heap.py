@@ -10,6 +10,15 @@ import time
 
 sys.path[:0] = ["/proj/lib", "/proj/tools"]
 cfg = json.loads(CONFIG)  # noqa: F821 (set by bench.mjs)
+if cfg.get("rom"):
+    # The modules in a ROM filesystem image: their bytecode runs in place, as
+    # a frozen image's does in flash. The image itself is not counted.
+    import vfs
+
+    with open("/proj/app.romfs", "rb") as f:
+        _IMAGE = f.read()
+    vfs.mount(vfs.VfsRom(_IMAGE), "/rom")
+    sys.path[0] = "/rom"
 
 
 async def used():
