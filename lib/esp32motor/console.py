@@ -1,20 +1,20 @@
-# Serial console: a line editor fed one byte at a time, so the event loop
-# never blocks on input, and the loop that runs each line through the
-# command table (console_cmds). The board gives the byte stream: UART0 on
-# the ESP32, stdin/stdout in the simulator.
+# Serial console: the loop that feeds the line editor (line_editor) one byte
+# at a time, so the event loop never blocks on input, and runs each line
+# through the command table (console_cmds). The board gives the byte stream:
+# UART0 on the ESP32, stdin/stdout in the simulator. The editor loads with
+# the first byte typed, the table with the first line: a console nobody uses
+# costs little heap.
 import asyncio
 
 from .compat import const
 
 MAX_LINE = const(256)   # bytes; longer lines are rejected whole
-_HISTORY = const(8)
 _POLL_MS = const(20)
 _BURST = const(64)      # bytes handled before yielding to other tasks
 TOO_LONG = -1           # LineEditor.feed() result for an overlong line
 
 PROMPT = b"> "
-_ERASE = b"\r\x1b[K"    # to column 0, clear to end of line
-_RUBOUT = b"\x08 \x08"
+ERASE = b"\r\x1b[K"      # to column 0, clear to end of line
 
 
 class Log:
@@ -35,201 +35,6 @@ class Log:
                 g.show()
 
 
-def _lead(c):
-    # True for a byte that starts a character (not a UTF-8 continuation).
-    return (c & 0xC0) != 0x80
-
-
-# Words shown as '*' while typed and kept out of the history:
-# name -> index of the first secret word (0 is the command itself).
-SECRET = {"wifi": 2, "set": 2}
-
-
-def secret_from(buf):
-    # Byte offset in a typed line from which it is secret, or -1.
-    i = 0
-    n = len(buf)
-    word = 0
-    limit = -1
-    while i < n:
-        while i < n and buf[i] == 0x20:
-            i += 1
-        if i >= n:
-            break
-        if word == limit:
-            return i
-        j = i
-        while j < n and buf[j] != 0x20:
-            j += 1
-        if word == 0:
-            try:
-                limit = SECRET.get(bytes(buf[i:j]).decode(), -1)
-            except UnicodeError:
-                return -1
-            if limit < 0:
-                return -1
-        word += 1
-        i = j
-    return -1
-
-
-class LineEditor:
-    # feed(byte) -> None while a line is being typed, the line as bytes when
-    # it ends (CR, LF or CRLF), or TOO_LONG. Echo, backspace, history and
-    # redraws go to write() only when echo is on (a terminal on the line).
-    # secret(buf) -> byte offset from which the line is shown as '*', or -1.
-    def __init__(self, write, echo=True, secret=None, nl=b"\r\n", prompt=PROMPT, max_len=MAX_LINE):
-        self.write = write
-        self.echo = echo
-        self.secret = secret
-        self.nl = nl
-        self.prompt = prompt
-        self.max_len = max_len
-        self._b = bytearray(max_len)  # the line, allocated once
-        self._mv = memoryview(self._b)
-        self.n = 0
-        self.history = []
-        self._hpos = 0        # 0: the line being typed; n: n-th most recent
-        self._draft = b""
-        self._over = False    # the line passed max_len: discard to its end
-        self._cr = False      # last byte was CR: a following LF is swallowed
-        self._esc = 0         # 1 after ESC, 2 inside ESC [ ... or ESC O ...
-        self._one = bytearray(1)
-
-    def feed(self, c):
-        if self._esc:
-            if self._escape(c):
-                return None
-        if c == 0x0A and self._cr:
-            self._cr = False
-            return None
-        self._cr = c == 0x0D
-        if c == 0x0D or c == 0x0A:
-            return self._enter()
-        if c == 0x1B:
-            self._esc = 1
-        elif c == 0x08 or c == 0x7F:
-            self._backspace()
-        elif c == 0x15:  # Ctrl-U: clear the line
-            self._set(b"")
-        elif c == 0x09:
-            self._insert(0x20)
-        elif c >= 0x20:
-            self._insert(c)
-        # other control bytes are ignored
-        return None
-
-    def text(self):
-        return bytes(self._mv[:self.n])
-
-    def _secret(self):
-        return self.secret(self._mv[:self.n]) if self.secret else -1
-
-    # --- display ------------------------------------------------------
-    def visible(self):
-        k = self._secret()
-        if k < 0 or k >= self.n:
-            return self.text()
-        stars = 0
-        for i in range(k, self.n):
-            if _lead(self._b[i]):
-                stars += 1
-        return bytes(self._mv[:k]) + b"*" * stars
-
-    def show(self):
-        # The prompt and the partial line, on a fresh line.
-        if self.echo:
-            self.write(self.prompt + self.visible())
-
-    def hide(self):
-        if self.echo:
-            self.write(_ERASE)
-
-    # --- editing ------------------------------------------------------
-    def _insert(self, c):
-        if self._over:
-            return
-        if self.n >= self.max_len:
-            self._over = True
-            if self.echo:
-                self.write(b"\x07")  # bell: the rest of the line is dropped
-            return
-        self._b[self.n] = c
-        self.n += 1
-        if not self.echo:
-            return
-        k = self._secret()
-        if 0 <= k < self.n:
-            if _lead(c):
-                self.write(b"*")
-        else:
-            self._one[0] = c
-            self.write(self._one)
-
-    def _backspace(self):
-        if self._over or not self.n:
-            return
-        i = self.n - 1
-        while i > 0 and not _lead(self._b[i]):
-            i -= 1
-        self.n = i
-        if self.echo:
-            self.write(_RUBOUT)
-
-    def _set(self, text):
-        for i in range(len(text)):
-            self._b[i] = text[i]
-        self.n = len(text)
-        self._over = False
-        if self.echo:
-            self.write(_ERASE)
-            self.show()
-
-    def _enter(self):
-        if self.echo:
-            self.write(self.nl)
-        line = self.text()
-        over = self._over
-        self.n = 0
-        self._over = False
-        self._hpos = 0
-        if over:
-            return TOO_LONG
-        if line.strip() and not (self.secret and self.secret(line) >= 0):
-            h = self.history
-            if not h or h[-1] != line:
-                h.append(line)
-                if len(h) > _HISTORY:
-                    h.pop(0)
-        return line
-
-    def _escape(self, c):
-        # Returns True when c was part of an escape sequence.
-        if c < 0x20:  # a control byte (Enter) ends a broken sequence
-            self._esc = 0
-            return False
-        if self._esc == 1:
-            self._esc = 2 if c == 0x5B or c == 0x4F else 0  # '[' or 'O'
-            return True
-        if 0x40 <= c <= 0x7E:  # final byte
-            self._esc = 0
-            if c == 0x41:
-                self._recall(1)
-            elif c == 0x42:
-                self._recall(-1)
-        return True
-
-    def _recall(self, step):
-        h = self.history
-        pos = self._hpos + step
-        if pos < 0 or pos > len(h):
-            return
-        if self._hpos == 0:
-            self._draft = self.text()
-        self._hpos = pos
-        self._set(h[-pos] if pos else self._draft)
-
-
 class Console:
     # One console on one byte stream `io`:
     #   io.interactive  a terminal: echo, prompt and redraws
@@ -243,17 +48,33 @@ class Console:
         self.interactive = bool(io.interactive)
         # a terminal on UART0 needs CRLF; a host tty adds the CR itself
         self.nl = getattr(io, "newline", b"\r\n" if self.interactive else b"\n")
-        self.editor = LineEditor(io.write, self.interactive, secret_from, self.nl)
+        self.editor = None  # a LineEditor from the first byte typed
         self.busy = False  # a command is running: no prompt until it answers
+
+    def edit(self, c):
+        # The editor's feed(c); an empty editor draws what hide/show do here.
+        if self.editor is None:
+            from .line_editor import LineEditor, secret_from
+
+            self.editor = LineEditor(self.io.write, self.interactive, secret_from, self.nl)
+        return self.editor.feed(c)
 
     # Log guard (see Log).
     def hide(self):
-        if not self.busy:
+        if self.busy:
+            pass
+        elif self.editor:
             self.editor.hide()
+        elif self.interactive:
+            self.io.write(ERASE)
 
     def show(self):
-        if not self.busy:
+        if self.busy:
+            pass
+        elif self.editor:
             self.editor.show()
+        elif self.interactive:
+            self.io.write(PROMPT)
 
     def answer(self, lines):
         for line in lines:
@@ -274,12 +95,12 @@ class Console:
             self.answer(lines)
         finally:
             self.busy = False
-        self.editor.show()
+        self.show()
 
     async def feed(self, data):
         # Bytes as they arrive (tests feed whole scripts this way).
         for c in data:
-            r = self.editor.feed(c)
+            r = self.edit(c)
             if r is not None:
                 await self.line(r)
 
@@ -287,7 +108,7 @@ class Console:
         io = self.io
         if self.interactive:
             self.answer(("console ready, type help",))
-            self.editor.show()
+            self.show()
         n = 0
         while True:
             c = io.getc()
@@ -297,7 +118,7 @@ class Console:
                 continue
             if c < 0:
                 return
-            r = self.editor.feed(c)
+            r = self.edit(c)
             if r is not None:
                 await self.line(r)
             n += 1

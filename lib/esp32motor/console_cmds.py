@@ -338,7 +338,7 @@ ORDER = ["help", "status", "wifi", "wi", "ble", "m", "ma", "mb", "mc", "md", "se
 
 # Secret words live in console (the editor needs them before this module
 # loads); the same dict and function, here for add() and old callers.
-from .console import SECRET, secret_from  # noqa: E402
+from .line_editor import SECRET, secret_from  # noqa: E402
 
 
 def add(name, handler, usage, help_text, secret=None):
