@@ -3,6 +3,7 @@
 import asyncio
 
 from esp32motor import commands as C
+from esp32motor import commands_st as CS
 from esp32motor.errors import CommandError
 from support import AsyncTestCase, make_app
 
@@ -71,10 +72,10 @@ class StCommandsTest(AsyncTestCase):
             await self.rejected(400, pos_err, self.cmd.st_move_discovered(bad))
             await self.rejected(400, pos_err, self.cmd.st_move_all({1: bad}))
         for bad in (-1, 4096, "x", "4096", 1.5):
-            await self.rejected(400, C.ST_SPEED_ERROR, self.cmd.st_move(1, 100, speed=bad))
+            await self.rejected(400, CS.ST_SPEED_ERROR, self.cmd.st_move(1, 100, speed=bad))
         for bad in (-1, 255, "255", "a"):
-            await self.rejected(400, C.ST_ACC_ERROR, self.cmd.st_move(1, 100, acc=bad))
-            await self.rejected(400, C.ST_ACC_ERROR, self.cmd.st_move_discovered(100, 100, bad))
+            await self.rejected(400, CS.ST_ACC_ERROR, self.cmd.st_move(1, 100, acc=bad))
+            await self.rejected(400, CS.ST_ACC_ERROR, self.cmd.st_move_discovered(100, 100, bad))
         for bad in (2, -1, "on", "2", None):
             await self.rejected(400, "Torque must be 0 or 1", self.cmd.st_torque(1, bad))
         await self.rejected(400, "New ST3215 id must be between 1 and 253", self.cmd.st_setid(1, 254))
@@ -93,7 +94,7 @@ class StCommandsTest(AsyncTestCase):
         r = await self.cmd.st_move("+2", "007", speed="4095", acc="254")
         self.assertEqual(r, {"id": 2, "position": 7, "speed": 4095, "acc": 254})
         r = await self.cmd.st_move(3, 4095)
-        self.assertEqual(r, {"id": 3, "position": 4095, "speed": C.ST_SPEED_DEFAULT, "acc": C.ST_ACC_DEFAULT})
+        self.assertEqual(r, {"id": 3, "position": 4095, "speed": CS.ST_SPEED_DEFAULT, "acc": CS.ST_ACC_DEFAULT})
         s = self.vbus.servo(3)
         self.assertEqual((s.t[41], s.t[42] | s.t[43] << 8, s.t[46] | s.t[47] << 8), (50, 4095, 1000))
 

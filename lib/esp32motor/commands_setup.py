@@ -1,0 +1,92 @@
+# The settings, WiFi, radio-mode and reboot commands: loaded on first use, as
+# methods of Commands (see its __getattr__).
+from . import settings as settings_mod, state as topics
+from .errors import CommandError
+
+# Settings with a command of their own, whose rules (an SSID of 1-32 bytes, a
+# reboot into the new radio mode) must not be bypassed by `set`.
+OWN_COMMAND = {
+    "wifi_ssid": "wifi <ssid> <password>",
+    "wifi_password": "wifi <ssid> <password>",
+    "radio_mode": "wi / ble",
+    "motor_mode": "the deploy tool (tools/deploy.py --motors)",
+}
+
+
+def get_settings(self, name=None):
+    # Every setting (or one), secrets masked.
+    pub = self.settings.public()
+    if name is None:
+        return pub
+    if name not in pub:
+        raise CommandError("Unknown setting '%s'" % name)
+    return {name: pub[name]}
+
+
+def set_settings(self, texts):
+    # {name: text} from the console or HTTP: all valid, then one write.
+    values = {}
+    for name, text in texts.items():
+        if name in OWN_COMMAND:
+            raise CommandError("%s is set with: %s" % (name, OWN_COMMAND[name]))
+        values[name] = settings_mod.from_text(name, text)
+    if not values:
+        raise CommandError("No setting given")
+    self.settings.update(values)
+    for name in values:
+        shown = "(hidden)" if name in settings_mod.SECRETS else repr(values[name])
+        self.log("settings: %s = %s" % (name, shown))
+    self.state.notify(topics.SETTINGS)
+    return get_settings(self)
+
+
+def set_setting(self, name, text):
+    return set_settings(self, {name: text})
+
+
+def set_wifi(self, ssid, password=""):
+    # ssid/password as str (console) or bytes (BLE); limits in bytes.
+    ssid = _text(ssid, "SSID")
+    password = _text(password, "Password")
+    n = len(ssid.encode())
+    if n < 1 or n > 32:
+        raise CommandError("SSID must be 1-32 bytes")
+    if len(password.encode()) > 64:
+        raise CommandError("Password must be at most 64 bytes")
+    self.settings.update({"wifi_ssid": ssid, "wifi_password": password})
+    self.log("wifi: credentials saved for '%s'" % ssid)
+    self.flash("WiFi Saved!")
+    return ssid
+
+
+def set_radio_mode(self, mode, reboot=True):
+    if mode not in ("ble", "wifi"):
+        raise CommandError("Radio mode must be ble or wifi")
+    self.settings.update({"radio_mode": mode})
+    self.state.radio_mode = mode
+    self.state.notify(topics.RADIO)
+    if reboot:
+        self.reboot("radio mode " + mode)
+    return mode
+
+
+def reboot(self, why="requested"):
+    self.log("rebooting: " + why)
+    if self.reboot_hook:
+        self.reboot_hook(why)
+
+
+def flash(self, message):
+    self.state.flash_message = message
+    self.state.notify(topics.FLASH)
+
+
+def _text(value, what):
+    if isinstance(value, (bytes, bytearray)):
+        try:
+            return bytes(value).decode()
+        except UnicodeError:
+            raise CommandError(what + " must be valid UTF-8")
+    if not isinstance(value, str):
+        raise CommandError(what + " must be text")
+    return value
