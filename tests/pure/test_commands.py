@@ -160,3 +160,20 @@ class FourMotorBatteryTest(unittest.TestCase):
         app = make_app("four_motor")
         app.state.battery_mv, app.state.battery_pct = 11720, 57
         self.assertEqual(app.commands.battery(), {"voltage": "0.00", "voltage_mv": 0, "percentage": 0})
+
+
+class OnDemandCommandsTest(unittest.TestCase):
+    # The rarely used commands come from modules loaded on first use
+    # (Commands.__getattr__): any other name stays an AttributeError.
+    def test_rare_commands_and_unknown_names(self):
+        cmd = make_app("two_motor").commands
+        timeout = cmd.settings.get("motor_timeout_ms")
+        self.assertEqual(cmd.get_settings("motor_timeout_ms"), {"motor_timeout_ms": timeout})
+        for name in ("no_such_command", "st_no_such_verb", "_private", "__deepcopy__"):
+            self.assertFalse(hasattr(cmd, name), name)
+
+    def test_motor_id_checked_before_power(self):
+        cmd = make_app("two_motor").commands
+        with self.assertRaises(CommandError) as cm:
+            cmd.set_motor("x", 101)
+        self.assertEqual(cm.exception.message, "Invalid motor id (motors: a, b)")
