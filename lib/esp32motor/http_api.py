@@ -1,5 +1,7 @@
 # REST API on microdot: URLs become command calls, results become the API
 # reference's JSON. Validation is the command layer's; this file translates.
+# Only what every request needs lives here; the rarely used routes are in
+# http_st (/st...) and http_admin (/, /ui, /config, /settings, /radio/ble).
 import asyncio
 import json
 
@@ -17,38 +19,13 @@ Request.max_readline = _HEAD_MAX
 Request.max_content_length = 256  # larger bodies: 413
 Request.max_body_length = 256
 _EDROP = const(104)  # a socket errno microdot mutes: it answers 400, no traceback
-
-_ST_ADDED = (
-    "/st",
-    "/st/scan?from=<1-253>&to=<1-253>",
-    "/st/<id>",
-    "/st/<id>/pos/<0-4095>?speed=<0-4095>&acc=<0-254>",
-    "/st/all?<id>=<pos>&...&speed=<0-4095>&acc=<0-254>",
-    "/st/<id>/torque/<0|1>",
-    "/st/torque/<0|1>",
-    "/st/<id>/setid/<new>",
-    "/st/<id>/ping",
-)
-_ADDED = ("/motors?<id>=<power>&...", "/state", "/ws", "/ui", "/settings", "/settings?<name>=<value>",
-          "/heartbeat?timeout_ms=<0-600000>") + _ST_ADDED
 _JSON = "application/json"
-_HTML = "text/html; charset=UTF-8"
-PAGE = __file__.rsplit("/", 1)[0] + "/ui.html"
-
-
-def endpoints(ids):
-    # The reference's list for the motors this build has, then the additions.
-    e = ["/servo/<angle>", "/servo?angle=<0-180>"]
-    for m in ids:
-        e.append("/motor/%s/<power>" % m)
-    e.append("/motor/<%s>?power=<-100 to 100>" % "|".join(ids))
-    e.extend(_ADDED)
-    return e
-
-
 _REASONS = {400: "Bad Request", 401: "Unauthorized", 404: "Not Found", 405: "Method Not Allowed", 409: "Conflict",
             413: "Payload Too Large", 500: "Internal Server Error", 502: "Bad Gateway",
             504: "Gateway Timeout"}
+_ERRORS = {400: "Bad request", 401: auth.UNAUTHORIZED, 404: "Not found (GET / lists the endpoints)",
+           405: "Method not allowed (the API takes GET only)", 413: "Request too large (the API takes no body)",
+           500: "Internal error"}
 
 
 def reply(obj, status=200, headers=None):
@@ -81,28 +58,9 @@ async def _run(req, **kw):
     return reply(r) if isinstance(r, (dict, list)) else r
 
 
-def _ids(r):
-    return r if isinstance(r, dict) else {"ids": list(r)}
-
-
-class _AfterSend:
-    # A response body that runs `then` once the body has been written, so the
-    # reboot after /radio/ble never cuts the answer off.
-    def __init__(self, body, then):
-        self.body = body
-        self.then = then
-
-    def __aiter__(self):
-        return self
-
-    async def __anext__(self):
-        if self.body is None:
-            then, self.then = self.then, None
-            if then:
-                then()
-            raise StopAsyncIteration
-        b, self.body = self.body, None
-        return b
+def _bad(why):
+    Server.bad_request = why
+    raise OSError(_EDROP, why)
 
 
 class _Head:
@@ -115,46 +73,45 @@ class _Head:
         self.lines = None
         self.rest = b""
 
-    def _bad(self, why):
-        Server.bad_request = why
-        raise OSError(_EDROP, why)
-
     async def _load(self):
         data = b""
         while True:
-            end = _head_end(data)
-            if end >= 0:
+            # the end of the head: just past its first blank line, or -1
+            a, b = data.find(b"\r\n\r\n"), data.find(b"\n\n")
+            a, b = a + 4 if a >= 0 else -1, b + 2 if b >= 0 else -1
+            end = min(a, b) if a >= 0 and b >= 0 else max(a, b)
+            if end >= 0 or len(data) > _HEAD_MAX:
                 break
-            if len(data) > _HEAD_MAX:
-                self._bad("Request head too large (max %d bytes)" % _HEAD_MAX)
             chunk = await self.s.read(512)
             if not chunk:
                 if data:
-                    self._bad("Incomplete request")
+                    _bad("Incomplete request")
                 self.lines = []
                 return
             data += chunk
-        if end > _HEAD_MAX:
-            self._bad("Request head too large (max %d bytes)" % _HEAD_MAX)
+        if end < 0 or end > _HEAD_MAX:
+            _bad("Request head too large (max %d bytes)" % _HEAD_MAX)
         self.rest = data[end:]
-        self.lines = [ln + b"\n" for ln in data[:end].split(b"\n")[:-1]]
-        try:
-            _check_head(self.lines)
+        lines = self.lines = [ln + b"\n" for ln in data[:end].split(b"\n")[:-1]]
+        try:  # the steps microdot's Request takes, so none of them can raise there
+            method, url, version = lines[0].strip().decode().split()
+            version.split("/", 1)[1]
+            for ln in lines[1:]:
+                ln = ln.strip()
+                if ln:
+                    name, value = ln.decode().split(":", 1)
+                    if name.strip().lower() == "content-length" and int(value.strip()) < 0:
+                        raise ValueError
+            if "?" in url:
+                Request._parse_urlencoded(None, url.split("?", 1)[1])
         except Exception:
-            self._bad("Malformed request")
+            _bad("Malformed request")
 
     async def readline(self):
         if self.lines is None:
             await self._load()
-        if self.lines:
-            return self.lines.pop(0)
-        line = b""  # past the head (microdot reads none there)
-        while len(line) <= _HEAD_MAX:
-            c = await self.read(1)
-            line += c
-            if not c or c == b"\n":
-                break
-        return line
+        # past the head microdot reads no line; none at all: an empty connection
+        return self.lines.pop(0) if self.lines else b""
 
     async def read(self, n=-1):
         if self.rest:
@@ -181,45 +138,22 @@ async def _expire(head, writer):
         writer.close()
 
 
-def _head_end(data):
-    # Index just past the blank line ending the head, or -1.
-    ends = []
-    for sep in (b"\r\n\r\n", b"\n\n"):
-        i = data.find(sep)
-        if i >= 0:
-            ends.append(i + len(sep))
-    return min(ends) if ends else -1
-
-
-def _check_head(lines):
-    # The steps microdot's Request takes, so none of them can raise there.
-    method, url, version = lines[0].strip().decode().split()
-    version.split("/", 1)[1]
-    for ln in lines[1:]:
-        ln = ln.strip()
-        if not ln:
-            continue
-        name, value = ln.decode().split(":", 1)
-        if name.strip().lower() == "content-length" and int(value.strip()) < 0:
-            raise ValueError("negative length")
-    if "?" in url:
-        Request._parse_urlencoded(None, url.split("?", 1)[1])
-
-
 class Server(Microdot):
     # microdot picks sync or async calling with inspect, which MicroPython's
     # inspect gets wrong for closures; so microdot only ever calls module
-    # level coroutines here, and _run calls the routes.
+    # level coroutines here, and _run calls the routes. Routes are the
+    # pattern texts of _ROUTES: microdot's table would hold a compiled regex
+    # and segment dicts per route (~9 KiB for this API).
     bad_request = None  # why the last unparseable request was refused
+    ws = None  # the /ws handler, once a client asked for it
 
     def __init__(self, app):
         Microdot.__init__(self)
         self.app = app
         self.cmd = app.commands
+        self.ids = list(app.state.motor_ids)
         self.options_handler = None  # OPTIONS is a method other than GET: 405
-        self.routes = []  # (slashes, pattern, handler), in order; see _match
-        for code, fn in ((400, _e400), (404, _e404), (405, _e405), (413, _e413), (500, _e500)):
-            self.errorhandler(code)(fn)
+        app.ws_hub = Hub(app)
 
     async def handle_request(self, reader, writer):
         head = _Head(reader)
@@ -229,186 +163,146 @@ class Server(Microdot):
         finally:
             timer.cancel()
 
-    def get(self, pattern):
-        # Routes are kept as their pattern text: microdot's table would hold a
-        # compiled regex and segment dicts per route (~9 KiB for this API).
-        def add(f):
-            self.routes.append((pattern.count("/"), pattern, f))
-            return f
-
-        return add
-
     def find_route(self, req):
-        f, prefix, sub = 404, "", None
+        # The first pattern that fits, as microdot's regex for it would (a
+        # <name> is one non-empty segment); the token is checked before any
+        # route, so a refused request changes nothing.
+        f = 404
         parts = req.path.split("/")
         n = len(parts) - 1
-        req.url_args = None
-        for c, pattern, h in self.routes:
-            args = _match(pattern, parts) if c == n else None
-            if args is not None:
-                f, req.url_args = h, args
+        for i in range(0, len(_ROUTES), 2):
+            p = _ROUTES[i]
+            if p.count("/") != n:
+                continue
+            args = {}
+            for q, s in zip(p.split("/"), parts):
+                if q[:1] == "<":
+                    if not s:
+                        break
+                    args[q[1:-1]] = s
+                elif q != s:
+                    break
+            else:
+                f = _ROUTES[i + 1]
+                req.url_args = args
                 break
-        if not self._authorized(req):  # before any route, so nothing changes
-            req.g.handler = _denied
-            req.url_args = {}
-            return _run, prefix, sub
-        if callable(f):
-            if req.method != "GET":  # microdot would route HEAD to GET handlers
-                return 405, prefix, sub
-            req.g.handler = f
-            f = _run
-        return f, prefix, sub
-
-    def _authorized(self, req):
-        query = req.args.getlist("token") if "token" in req.args else None
         path = req.path
         if path == "/" and "text/html" in req.headers.get("Accept", ""):
             path = "/ui"  # a browser at the board's address gets the page
-        return auth.allowed(self.app.settings.get("api_token"), path,
-                            req.headers.get("Authorization"), query)
+        if not auth.allowed(self.app.settings.get("api_token"), path, req.headers.get("Authorization"),
+                            req.args.getlist("token") if "token" in req.args else None):
+            return 401, "", None
+        if f == 404:
+            return f, "", None
+        if req.method != "GET":  # microdot would route HEAD to GET handlers
+            return 405, "", None
+        if isinstance(f, str):
+            # loaded on first use: rarely used routes (http_st ~1 KiB, http_admin ~3 KiB of heap)
+            if f[:3] == "st_":
+                from . import http_st as m
+            else:
+                from . import http_admin as m
+            f = getattr(m, f)
+        req.g.handler = f
+        return _run, "", None
+
+    async def error_response(self, req, status, reason=None):
+        # Every error this API answers, as its JSON.
+        why = _ERRORS.get(status)
+        if why is None:
+            return await Microdot.error_response(self, req, status, reason)
+        h = None
+        if status == 400:
+            why = (Server.bad_request if req is None else None) or why
+            Server.bad_request = None
+        elif status == 401:
+            h = {"WWW-Authenticate": "Bearer"}
+        elif status == 405:
+            h = {"Allow": "GET"}
+        return reply({"error": why}, status, h)
 
 
-def _match(pattern, parts):
-    # {name: segment} when the path's parts fit the pattern, else None: what
-    # microdot's regex for it does (a <name> is one non-empty segment).
-    ps = pattern.split("/")
-    if len(ps) != len(parts):
-        return None
-    args = {}
-    for p, s in zip(ps, parts):
-        if p[:1] == "<":
-            if not s:
-                return None
-            args[p[1:-1]] = s
-        elif p != s:
-            return None
-    return args
+def health(req):
+    return {"healthy": True}
 
 
-def _denied(req):
-    return reply({"error": auth.UNAUTHORIZED}, 401, {"WWW-Authenticate": "Bearer"})
+def state(req):
+    return req.app.cmd.snapshot()
 
 
-async def _e400(req):
-    why = Server.bad_request if req is None else None
-    Server.bad_request = None
-    return reply({"error": why or "Bad request"}, 400)
+def battery(req):
+    return req.app.cmd.battery()
 
 
-async def _e404(req):
-    return reply({"error": "Not found (GET / lists the endpoints)"}, 404)
+def servo(req, angle=None):
+    return {"angle": req.app.cmd.set_servo(arg(req, "angle") if angle is None else angle)}
 
 
-async def _e405(req):
-    return reply({"error": "Method not allowed (the API takes GET only)"}, 405, {"Allow": "GET"})
+def motors(req):
+    # Only the given motors change, all at once; the others are null.
+    ids = req.app.ids
+    values = {}
+    for m in ids:
+        v = arg(req, m)
+        if v is not None:
+            values[m] = v
+    new = req.app.cmd.set_motors(values)
+    out = {}
+    for i, m in enumerate(ids):
+        out[m] = new[i] if m in values else None
+    return out
 
 
-async def _e413(req):
-    return reply({"error": "Request too large (the API takes no body)"}, 413)
+def motor(req, mid, power=None):
+    return {"motor": mid, "power": req.app.cmd.set_motor(mid, arg(req, "power") if power is None else power)}
 
 
-async def _e500(req):
-    return reply({"error": "Internal error"}, 500)
+def heartbeat(req):
+    return req.app.cmd.heartbeat(arg(req, "timeout_ms"))
 
 
-def create_app(app):
-    cmd = app.commands
-    ids = list(app.state.motor_ids)
-    api = Server(app)
-    route = api.get
+def ws_route(req):
+    s = req.app
+    if s.ws is None:
+        # loaded with the first client: ws.py and microdot.websocket, ~15 KiB of heap
+        from . import ws
 
-    @route("/")
-    def index(req):
-        if "text/html" in req.headers.get("Accept", ""):
-            return page()
-        return {"status": "ok", "message": "ESP32 Motor & Servo Controller", "endpoints": endpoints(ids)}
+        s.ws = ws.route(s.app.ws_hub)
+    return s.ws(req)
 
-    @route("/ui")
-    def ui(req):
-        return page()
 
-    @route("/health")
-    def health(req):
-        return {"healthy": True}
+# Pattern, handler: microdot's order (the first that matches wins, so the
+# literal /st routes come before /st/<sid>). A handler named as text is
+# loaded on first use: st_* from http_st, the others from http_admin.
+_ROUTES = (
+    "/", "index",
+    "/ui", "ui",
+    "/health", health,
+    "/config", "config",
+    "/state", state,
+    "/battery", battery,
+    "/radio/ble", "radio_ble",
+    "/servo", servo,
+    "/servo/<angle>", servo,
+    "/motors", motors,
+    "/motor/<mid>", motor,
+    "/motor/<mid>/<power>", motor,
+    "/settings", "settings",
+    "/heartbeat", heartbeat,
+    "/st", "st_ids",
+    "/st/scan", "st_scan",
+    "/st/all", "st_all",
+    "/st/torque/<on>", "st_torque",
+    "/st/<sid>", "st_state",
+    "/st/<sid>/pos/<pos>", "st_move",
+    "/st/<sid>/torque/<on>", "st_torque",
+    "/st/<sid>/setid/<new>", "st_setid",
+    "/st/<sid>/ping", "st_ping",
+    "/ws", ws_route,
+)
 
-    @route("/config")
-    def config(req):
-        return cmd.config()
 
-    @route("/state")
-    def state(req):
-        return cmd.snapshot()
-
-    @route("/battery")
-    def battery(req):
-        return cmd.battery()
-
-    @route("/radio/ble")
-    def radio_ble(req):
-        mode = cmd.set_radio_mode("ble", reboot=False)
-        body = json.dumps({"ok": True, "mode": mode, "rebooting": True}).encode()
-        r = Response(_AfterSend(body, lambda: cmd.reboot("radio mode ble")), 200, {"Content-Type": _JSON})
-        r.headers["Content-Length"] = str(len(body))
-        return r
-
-    @route("/servo")
-    def servo_q(req):
-        return {"angle": cmd.set_servo(arg(req, "angle"))}
-
-    @route("/servo/<angle>")
-    def servo(req, angle):
-        return {"angle": cmd.set_servo(angle)}
-
-    @route("/motors")
-    def motors(req):
-        # Only the given motors change, all at once; the others are null.
-        values = {}
-        for m in ids:
-            v = arg(req, m)
-            if v is not None:
-                values[m] = v
-        new = cmd.set_motors(values)
-        out = {}
-        for i, m in enumerate(ids):
-            out[m] = new[i] if m in values else None
-        return out
-
-    @route("/motor/<mid>")
-    def motor_q(req, mid):
-        return {"motor": mid, "power": cmd.set_motor(mid, arg(req, "power"))}
-
-    @route("/motor/<mid>/<power>")
-    def motor(req, mid, power):
-        return {"motor": mid, "power": cmd.set_motor(mid, power)}
-
-    @route("/settings")
-    def settings(req):
-        # No query: every setting (secrets masked); otherwise set them all
-        # or none. `token` is the API token, never a setting.
-        texts = {}
-        for k in req.args:
-            if k != "token":
-                texts[k] = arg(req, k)
-        return cmd.set_settings(texts) if texts else cmd.get_settings()
-
-    @route("/heartbeat")
-    def heartbeat(req):
-        return cmd.heartbeat(arg(req, "timeout_ms"))
-
-    _st_routes(route, cmd)
-    hub = app.ws_hub = Hub(app)
-    hub.on_last_driver_gone = lambda c: cmd.stop_motors("websocket disconnect")
-    served = []  # ws.py and microdot.websocket (~15 KiB) load with the first client
-
-    @route("/ws")
-    async def ws_route(req):
-        if not served:
-            from . import ws
-
-            served.append(ws.route(hub))
-        return await served[0](req)
-
-    return api
+create_app = Server  # app.py, the tests and the bench build the API with this
 
 
 class Hub:
@@ -419,7 +313,9 @@ class Hub:
         self.app = app
         self.clients = []
         self.drivers = []
-        self.on_last_driver_gone = None
+
+    def on_last_driver_gone(self, c):
+        self.app.commands.stop_motors("websocket disconnect")
 
     def join(self, c):
         self.clients.append(c)
@@ -441,72 +337,6 @@ class Hub:
     def close_all(self):
         for c in list(self.clients):
             c.close()
-
-
-def _st_routes(route, cmd):
-    # ST3215 bus servos, mirroring the console's `st` verbs. Literal routes
-    # first: microdot takes the first pattern that matches.
-    @route("/st")
-    async def st_ids(req):
-        r = cmd.st_ids()
-        if hasattr(r, "send"):
-            r = await r
-        return _ids(r)
-
-    @route("/st/scan")
-    async def st_scan(req):
-        return _ids(await cmd.st_scan(arg(req, "from"), arg(req, "to")))
-
-    @route("/st/all")
-    async def st_all(req):
-        targets = {}
-        for k in req.args:
-            if k not in ("speed", "acc", "token"):
-                targets[k] = arg(req, k)
-        return await cmd.st_move_all(targets, speed=arg(req, "speed"), acc=arg(req, "acc"))
-
-    @route("/st/torque/<on>")
-    async def st_torque_all(req, on):
-        return await cmd.st_torque(None, on)
-
-    @route("/st/<sid>")
-    async def st_state(req, sid):
-        return await cmd.st_state(sid)
-
-    @route("/st/<sid>/pos/<pos>")
-    async def st_move(req, sid, pos):
-        return await cmd.st_move(sid, pos, speed=arg(req, "speed"), acc=arg(req, "acc"))
-
-    @route("/st/<sid>/torque/<on>")
-    async def st_torque(req, sid, on):
-        return await cmd.st_torque(sid, on)
-
-    @route("/st/<sid>/setid/<new>")
-    async def st_setid(req, sid, new):
-        return _ids(await cmd.st_setid(sid, new))
-
-    @route("/st/<sid>/ping")
-    async def st_ping(req, sid):
-        return await cmd.st_ping(sid)
-
-
-def page():
-    # A frozen image holds the page as a bytes constant in flash (module
-    # esp32motor_ui, generated at build time); a filesystem install streams
-    # ui.html next to this module in small chunks. Neither costs much heap.
-    try:
-        from esp32motor_ui import PAGE as body
-
-        return Response(body, 200, {"Content-Type": _HTML})
-    except ImportError:
-        pass
-    import os
-
-    try:
-        os.stat(PAGE)
-    except OSError:
-        return reply({"error": "Controller page not installed (ui.html missing)"}, 404)
-    return Response.send_file(PAGE, content_type=_HTML)
 
 
 async def serve(app):

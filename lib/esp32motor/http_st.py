@@ -1,0 +1,47 @@
+# The REST API's ST3215 bus servo routes, mirroring the console's `st` verbs
+# (http_api loads this on the first /st request). A handler may return the
+# command's coroutine: http_api's _run awaits it.
+from .http_api import arg
+
+
+def _ids(r):
+    return r if isinstance(r, dict) else {"ids": list(r)}
+
+
+async def st_ids(req):
+    r = req.app.cmd.st_ids()
+    if hasattr(r, "send"):
+        r = await r
+    return _ids(r)
+
+
+async def st_scan(req):
+    return _ids(await req.app.cmd.st_scan(arg(req, "from"), arg(req, "to")))
+
+
+def st_all(req):
+    targets = {}
+    for k in req.args:
+        if k not in ("speed", "acc", "token"):
+            targets[k] = arg(req, k)
+    return req.app.cmd.st_move_all(targets, speed=arg(req, "speed"), acc=arg(req, "acc"))
+
+
+def st_torque(req, on, sid=None):
+    return req.app.cmd.st_torque(sid, on)  # no id: every discovered servo
+
+
+def st_state(req, sid):
+    return req.app.cmd.st_state(sid)
+
+
+def st_move(req, sid, pos):
+    return req.app.cmd.st_move(sid, pos, speed=arg(req, "speed"), acc=arg(req, "acc"))
+
+
+async def st_setid(req, sid, new):
+    return _ids(await req.app.cmd.st_setid(sid, new))
+
+
+def st_ping(req, sid):
+    return req.app.cmd.st_ping(sid)
