@@ -221,6 +221,34 @@ class DriverTest(AsyncTestCase):
         self.assertEqual((s["timeouts"], s["bad_replies"], s["retries"]), (0, 0, 0))
 
 
+class LazyAdminTest(AsyncTestCase):
+    async def test_the_running_app_never_loads_admin(self):
+        # Scan, ping, state, moves and telemetry use driver.py and protocol.py
+        # only; admin.py (setup operations, rare builders) loads on first use.
+        import sys
+
+        import esp32motor.st3215 as pkg
+
+        name = "esp32motor.st3215.admin"
+        old = sys.modules.pop(name, None)
+        if old is not None:
+            delattr(pkg, "admin")  # so an import would register it again
+        try:
+            drv, vbus, stream, clock = rig()
+            self.assertEqual(await drv.scan(1, 5), [1, 2, 3])
+            self.assertEqual(await drv.ping(1), 0)
+            self.assertEqual((await drv.state(2))["position"], 2048)
+            self.assertEqual(await drv.move(1, 1000, 0, 0), 0)
+            await drv.move_many([(2, 1000, 0, 0), (3, 1000, 0, 0)])
+            self.assertEqual(sorted(await drv.sync_state([1, 2, 3])), [1, 2, 3])
+            self.assertEqual(await drv.mode(1), 0)  # from the scan's cache
+            self.assertFalse(name in sys.modules)
+        finally:
+            if old is not None:
+                sys.modules[name] = old
+                pkg.admin = old
+
+
 class WireTest(AsyncTestCase):
     async def test_half_duplex_echo_is_dropped(self):
         drv, vbus, stream, clock = rig(echo=True)

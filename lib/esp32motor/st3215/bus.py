@@ -31,20 +31,13 @@ _EBUSY = 16
 _MAX_TIMEOUT_US = 60000000
 
 
-def _check_timeout(us):
-    if not isinstance(us, int) or us < 0 or us > _MAX_TIMEOUT_US:
-        raise ValueError("timeout_us out of 0..60000000")
-    return us
-
-
 class Bus:
     def __init__(self, stream, *, echo=False, timeout_us=3000):
         self._s = stream
         self.echo = bool(echo)
-        self._timeout = _check_timeout(timeout_us)
+        self.set_timeout(timeout_us)
         self._busy = False
-        self._scratch = bytearray(32)
-        self._smv = memoryview(self._scratch)
+        self._smv = memoryview(bytearray(32))  # discarded bytes land here
         self._rx = None
         self._rxmv = None
         self._readinto = getattr(stream, "readinto", None)
@@ -54,16 +47,12 @@ class Bus:
         return "Bus(%r, echo=%s, timeout_us=%d%s)" % (
             self._s, self.echo, self._timeout, ", closed" if self._s is None else "")
 
-    @property
-    def timeout_us(self):
-        return self._timeout
-
-    @timeout_us.setter
-    def timeout_us(self, us):
-        self._timeout = _check_timeout(us)  # checked as the C attribute is
-
     def set_timeout(self, us):
-        self._timeout = _check_timeout(us)
+        if not isinstance(us, int) or us < 0 or us > _MAX_TIMEOUT_US:
+            raise ValueError("timeout_us out of 0..60000000")
+        self._timeout = us
+
+    timeout_us = property(lambda self: self._timeout, set_timeout)  # checked as the C attribute is
 
     def close(self):
         s = self._s
@@ -80,46 +69,37 @@ class Bus:
         return self._run(tx, rx, n)
 
     def _run(self, tx, rx, n):
-        if self._s is None:
+        s = self._s
+        if s is None:
             raise OSError(_EBADF)
         if self._busy:
             raise OSError(_EBUSY)
         self._busy = True
         try:
-            return self._transact(tx, rx, n)
+            k = s.any()
+            while k:  # a late reply to an earlier request
+                self._take(self._smv, min(k, 32))
+                k = s.any()
+            ntx = len(tx)
+            if ntx:
+                s.write(tx)
+                if self._txdone is not None:
+                    self._txdone()  # the timeout counts from the end of TX
+                if self.echo and self._read(None, ntx) < ntx:
+                    return 0  # the echo never completed, so no reply can follow it
+            if n == 0:
+                return 0
+            if rx is not self._rx:
+                self._rx = rx
+                self._rxmv = memoryview(rx)
+            return self._read(self._rxmv, n)
         finally:
             self._busy = False
-
-    def _transact(self, tx, rx, n):
-        s = self._s
-        self._flush_input()  # a late reply to an earlier request
-        ntx = len(tx)
-        if ntx:
-            s.write(tx)
-            if self._txdone is not None:
-                self._txdone()  # the timeout counts from the end of TX
-        if self.echo and ntx:
-            if self._read(None, ntx) < ntx:
-                return 0  # the echo never completed, so no reply can follow it
-        if n == 0:
-            return 0
-        if rx is not self._rx:
-            self._rx = rx
-            self._rxmv = memoryview(rx)
-        return self._read(self._rxmv, n)
-
-    def _flush_input(self):
-        s = self._s
-        k = s.any()
-        while k:
-            self._take(self._smv, min(k, 32))
-            k = s.any()
 
     def _take(self, mv, k):
         # Read exactly the k bytes any() reported into mv[:k].
         if self._readinto is not None:
-            got = self._readinto(mv[:k])
-            return got or 0
+            return self._readinto(mv[:k]) or 0
         data = self._s.read(k) or b""
         mv[: len(data)] = data
         return len(data)
@@ -132,16 +112,14 @@ class Bus:
         while True:
             k = s.any()
             if k:
-                want = n - got
+                k = min(k, n - got)
                 if mv is None:
-                    want = min(want, 32)
-                    got += self._take(self._smv, min(k, want))
+                    got += self._take(self._smv, min(k, 32))
                 else:
-                    got += self._take(mv[got:], min(k, want))
+                    got += self._take(mv[got:], k)
                 if got >= n:
                     return got
-                continue
-            if ticks_diff(ticks_us(), t0) >= self._timeout:
+            elif ticks_diff(ticks_us(), t0) >= self._timeout:
                 return got
-            if _idle is not None:
+            elif _idle is not None:
                 _idle()

@@ -2,12 +2,15 @@
 # HTTP, BLE, console and telemetry from interleaving transactions; every request
 # has the bus's bounded timeout, its reply is checked (id, length, checksum) and
 # a transient failure is retried once. Values are validated by the command layer.
+# Here: what the running app uses (scan, ping, state, moves, telemetry); the
+# setup operations (torque, calibrate, set_mode, set_id, read) are in admin.py.
 import asyncio
 
 from ..compat import const, ticks_diff, ticks_ms
 from ..errors import CommandError
 from . import protocol as p
 
+_MODE = const(33)         # the MODE register
 _STATE_ADDR = const(56)   # present position .. present current (56..70)
 _STATE_LEN = const(15)
 _CHUNK = const(16)        # ids per SYNC_READ: 16 replies fit the UART's 512-byte buffer
@@ -18,21 +21,17 @@ _BAD_REPLY = const(502)
 
 def decode_state(buf, o):
     # The 15 bytes from address 56, decoded (register units, sign applied).
+    d = p.sm_decode
+    w = p.get_u16
     return {
-        "position": p.sm_decode(p.get_u16(buf, o), 15),
-        "speed": p.sm_decode(p.get_u16(buf, o + 2), 15),
-        "load": p.sm_decode(p.get_u16(buf, o + 4), 10),
+        "position": d(w(buf, o), 15),
+        "speed": d(w(buf, o + 2), 15),
+        "load": d(w(buf, o + 4), 10),
         "voltage": buf[o + 6],
         "temperature": buf[o + 7],
         "moving": buf[o + 10],
-        "current": p.sm_decode(p.get_u16(buf, o + 13), 15),
+        "current": d(w(buf, o + 13), 15),
     }
-
-
-def _built(n):
-    # A builder's E_* code must never become a slice of the last packet.
-    if n <= 0:
-        raise CommandError("ST3215 packet not built (%s)" % ("too big" if n == p.E_SPACE else "bad arguments"))
 
 
 class Driver:
@@ -49,24 +48,38 @@ class Driver:
         self.scan_ms = None
         self.modes = {}  # id -> MODE register, learnt by scans and set_mode
 
+    def __getattr__(self, name):
+        # loaded on first use: the setup operations (admin.Ops), ~3 KiB of heap;
+        # each becomes a method of Driver, so this runs once per name.
+        from . import admin
+
+        setattr(Driver, name, getattr(admin.Ops, name))
+        return getattr(self, name)
+
     # --- one transaction (called with the lock held) -----------------------
-    def _once(self, sid, ntx, nparams, accept, count_timeout):
-        _built(ntx)
+    def _io(self, ntx, n=-1):
+        # ntx bytes of _tx out, then up to n reply bytes into _rx (n -1: a
+        # broadcast, no reply; the bus drops the echo). Returns the count read.
+        if ntx <= 0:  # a builder's E_* code must never become a slice of the last packet
+            raise CommandError("ST3215 packet not built (%s)" % ("too big" if ntx == p.E_SPACE else "bad arguments"))
         self.stats["transactions"] += 1
         try:
-            n = self.bus.transact(self._txmv[:ntx], self._rx, _STATUS + nparams)
+            if n < 0:
+                return self.bus.write(self._txmv[:ntx])
+            return self.bus.transact(self._txmv[:ntx], self._rx, n)
         except OSError as e:
             raise CommandError("ST3215 bus error (%s)" % e, _BAD_REPLY)
+
+    def _once(self, sid, ntx, nparams, accept, count_timeout):
+        n = self._io(ntx, _STATUS + nparams)
         r = p.parse_status(self._rx, n, sid if accept is None else -1, nparams, self._st)
         if r >= 0 and accept is not None and self._st.id not in accept:
             r = p.E_ID
-        if r >= 0:
-            return r, n
-        if n == 0:
-            if count_timeout:
+        if r < 0:
+            if n:
+                self.stats["bad_replies"] += 1
+            elif count_timeout:
                 self.stats["timeouts"] += 1
-        else:
-            self.stats["bad_replies"] += 1
         return r, n
 
     async def _request(self, sid, ntx, nparams=0, accept=None, quiet=False):
@@ -79,7 +92,10 @@ class Driver:
             self.stats["retries"] += 1
             if n and not quiet:
                 await asyncio.sleep(0)
-                self._drain()  # let a late or broken reply die out before retrying
+                try:  # let a late or broken reply die out before retrying
+                    self.bus.transact(b"", self._rx, len(self._rx))
+                except OSError:
+                    pass
             await asyncio.sleep(0)
             r, n = self._once(sid, ntx, nparams, accept, not quiet)
         if r >= 0:
@@ -90,32 +106,16 @@ class Driver:
             raise CommandError("ST3215 id %d: no reply" % sid, _NO_REPLY)
         raise CommandError("ST3215 id %d: bad reply (%s)" % (sid, p.reason(r)), _BAD_REPLY)
 
-    def _drain(self):
-        try:
-            self.bus.transact(b"", self._rx, len(self._rx))
-        except OSError:
-            pass
-
-    def _send(self, ntx):
-        # Broadcast (SYNC_WRITE): no reply comes; the bus drops the echo.
-        _built(ntx)
-        self.stats["transactions"] += 1
-        try:
-            self.bus.write(self._txmv[:ntx])
-        except OSError as e:
-            raise CommandError("ST3215 bus error (%s)" % e, _BAD_REPLY)
-
-    async def _write_u8(self, sid, addr, value, accept=None):
-        n = p.build_write_u8(self._tx, sid, addr, value)
-        await self._request(sid, n, 0, accept)
-        return self._st.error
-
     # --- operations ----------------------------------------------------------
-    async def ping(self, sid):
-        # The servo's status error byte (0 = healthy); raises if it does not answer.
+    async def _ack(self, build, sid, *args):
+        # One request built by build(_tx, sid, *args); the reply's status error
+        # byte (0 = healthy). Raises if the servo does not answer.
         async with self.lock:
-            await self._request(sid, p.build_ping(self._tx, sid))
+            await self._request(sid, build(self._tx, sid, *args))
             return self._st.error
+
+    def ping(self, sid):
+        return self._ack(p.build_ping, sid)
 
     async def probe(self, sid):
         # True if sid answers a ping; then its mode is read too (for mode checks).
@@ -123,15 +123,15 @@ class Driver:
             if await self._request(sid, p.build_ping(self._tx, sid), quiet=True) < 0:
                 self.modes.pop(sid, None)
                 return False
-            o = await self._request(sid, p.build_read(self._tx, sid, p.MODE, 1), 1, quiet=True)
+            o = await self._request(sid, p.build_read(self._tx, sid, _MODE, 1), 1, quiet=True)
             if o > 0:
                 self.modes[sid] = self._rx[o]
             return True
 
     async def mode(self, sid):
-        # The MODE register, from the cache or read now.
+        # The MODE register, from the cache (scans fill it) or read now.
         if sid not in self.modes:
-            err, raw = await self.read(sid, p.MODE, 1)
+            err, raw = await self.read(sid, _MODE, 1)
             self.modes[sid] = raw[0]
         return self.modes[sid]
 
@@ -146,13 +146,6 @@ class Driver:
         self.scan_ms = ticks_diff(ticks_ms(), t0)
         return found
 
-    async def read(self, sid, addr, count):
-        if count < 1 or count > len(self._rx) - _STATUS:
-            raise CommandError("ST3215 read of 1-%d bytes only" % (len(self._rx) - _STATUS))
-        async with self.lock:
-            o = await self._request(sid, p.build_read(self._tx, sid, addr, count), count)
-            return self._st.error, bytes(self._rx[o:o + count])
-
     async def state(self, sid):
         async with self.lock:
             o = await self._request(sid, p.build_read(self._tx, sid, _STATE_ADDR, _STATE_LEN), _STATE_LEN)
@@ -162,83 +155,31 @@ class Driver:
             d["load_raw"] = p.get_u16(self._rx, o + 4)
             return d
 
-    async def move(self, sid, pos, speed, acc):
-        async with self.lock:
-            await self._request(sid, p.build_move(self._tx, sid, pos, speed, acc))
-            return self._st.error
+    def move(self, sid, pos, speed, acc):
+        return self._ack(p.build_move, sid, pos, speed, acc)
 
     async def move_many(self, moves):
         # moves: [(id, pos, speed, acc), ...] in one SYNC_WRITE: they start together.
         async with self.lock:
             await asyncio.sleep(0)
-            self._send(p.build_sync_move(self._tx, moves))
-
-    async def torque(self, sid, on):
-        async with self.lock:
-            return await self._write_u8(sid, p.TORQUE, 1 if on else 0)
-
-    async def torque_many(self, ids, on):
-        async with self.lock:
-            v = 1 if on else 0
-            await asyncio.sleep(0)
-            self._send(p.build_sync_write(self._tx, p.TORQUE, 1, ids, bytes([v] * len(ids))))
-
-    async def calibrate(self, sid):
-        # Torque register = 128: the present position becomes the middle (2048).
-        async with self.lock:
-            return await self._write_u8(sid, p.TORQUE, p.CALIBRATE)
-
-    async def _eeprom_u8(self, sid, addr, value, new_id=None):
-        # Unlock, write, lock again (at the new id after an id change).
-        await self._write_u8(sid, p.LOCK, 0)
-        accept = None if new_id is None else (sid, new_id)
-        await self._write_u8(sid, addr, value, accept)
-        at = sid if new_id is None else new_id
-        await self._write_u8(at, p.LOCK, 1)
-
-    async def set_mode(self, sid, mode):
-        async with self.lock:
-            self.modes.pop(sid, None)
-            await self._eeprom_u8(sid, p.MODE, mode)
-            self.modes[sid] = mode
-
-    async def set_id(self, old, new):
-        async with self.lock:
-            if await self._request(new, p.build_ping(self._tx, new), quiet=True) > 0:
-                raise CommandError("ST3215 id %d is already in use" % new, 409)
-            await self._request(old, p.build_ping(self._tx, old))
-            await self._eeprom_u8(old, p.ID, new, new)
-            if old in self.modes:
-                self.modes[new] = self.modes.pop(old)
-            try:
-                await self._request(new, p.build_ping(self._tx, new))
-            except CommandError:
-                raise CommandError("ST3215 id %d: no reply at the new id %d" % (old, new), _NO_REPLY)
+            self._io(p.build_sync_move(self._tx, moves))
 
     async def sync_state(self, ids):
         # SYNC_READ of the state block for ids, in chunks; None for a silent id.
         out = {}
-        st = self._st
         for k in range(0, len(ids), _CHUNK):
             chunk = ids[k:k + _CHUNK]
             async with self.lock:
                 await asyncio.sleep(0)
-                n = p.build_sync_read(self._tx, _STATE_ADDR, _STATE_LEN, chunk)
-                _built(n)
-                self.stats["transactions"] += 1
-                try:
-                    got = self.bus.transact(self._txmv[:n], self._rx, len(chunk) * (_STATUS + _STATE_LEN))
-                except OSError as e:
-                    raise CommandError("ST3215 bus error (%s)" % e, _BAD_REPLY)
-                res = p.parse_sync_read(self._rx, got, chunk, _STATE_LEN, st)
-                for j in range(len(chunk)):
-                    r = res[j]
+                got = self._io(p.build_sync_read(self._tx, _STATE_ADDR, _STATE_LEN, chunk),
+                               len(chunk) * (_STATUS + _STATE_LEN))
+                for sid, r in zip(chunk, p.parse_sync_read(self._rx, got, chunk, _STATE_LEN, self._st)):
                     if r is None:
                         self.stats["timeouts"] += 1
-                        out[chunk[j]] = None
+                        d = None
                     else:
                         d = decode_state(self._rx, r[1])
                         d["error"] = r[0]
-                        out[chunk[j]] = d
+                    out[sid] = d
             await asyncio.sleep(0)
         return out

@@ -1,7 +1,9 @@
 # ST3215 / STS3215 packet codec, the Python twin of the C core (stbus_core.c):
 # same packets, same parser rules and the same E_* codes. Packets are built into
 # a caller's buffer and parsed in place, so the device path allocates nothing
-# per packet beyond the reply.
+# per packet beyond the reply. This module holds what the running app uses
+# (ping, read, WritePosEx, SYNC_WRITE moves, SYNC_READ); the other builders and
+# the control table's names are in admin.py, served from here on first use.
 from ..compat import const
 
 BROADCAST = const(0xFE)
@@ -12,41 +14,11 @@ MAX_PACKET = const(259)      # FF FF ID LEN + LEN bytes
 PING = const(0x01)
 READ = const(0x02)
 WRITE = const(0x03)
-REG_WRITE = const(0x04)
-ACTION = const(0x05)
 SYNC_READ = const(0x82)
 SYNC_WRITE = const(0x83)
 
-# Control table (STS3215). Words are little-endian.
-_MODEL = const(3)             # 2, read-only, 777 = STS3215
-ID = const(5)
-_BAUD = const(6)
-_RETURN_DELAY = const(7)
-_MIN_ANGLE = const(9)         # 2
-_MAX_ANGLE = const(11)        # 2
-OFFSET = const(31)           # 2, sign bit 11
-MODE = const(33)             # 0 servo (position), 1 wheel (speed)
-_EEPROM_END = const(40)       # addresses below are EEPROM (need the lock at 0)
-TORQUE = const(40)           # 0 / 1; 128 = take the present position as 2048
-ACC = const(41)
-GOAL_POSITION = const(42)    # 2
-_GOAL_TIME = const(44)        # 2
-GOAL_SPEED = const(46)       # 2, sign bit 15 in wheel mode
-_TORQUE_LIMIT = const(48)     # 2
-LOCK = const(55)
-PRESENT_POSITION = const(56)  # 2, sign bit 15
-_PRESENT_SPEED = const(58)    # 2, sign bit 15
-PRESENT_LOAD = const(60)     # 2, sign bit 10, 0.1 %
-_PRESENT_VOLTAGE = const(62)  # 0.1 V
-_PRESENT_TEMPERATURE = const(63)  # deg C
-_MOVING = const(66)
-_PRESENT_CURRENT = const(69)  # 2, sign bit 15, 6.5 mA per count
-_TABLE_SIZE = const(71)       # one past the last register
-
-MOVE_LEN = const(7)          # WritePosEx at ACC: acc, pos, time, speed
-MODE_SERVO = const(0)
-MODE_WHEEL = const(1)
-CALIBRATE = const(128)       # written to TORQUE
+ACC = const(41)              # WritePosEx starts here: acc, pos, time, speed
+MOVE_LEN = const(7)
 
 # Parser failures, ordered like the C core: more negative = more specific.
 E_ARG = const(-1)
@@ -57,17 +29,19 @@ E_INCOMPLETE = const(-5)     # a plausible packet runs past the end
 E_ID = const(-6)             # a valid packet from another id
 E_CHECKSUM = const(-7)
 
-_REASONS = {
-    E_NONE: "no status packet",  # bytes came, but no FF FF header among them
-    E_LENGTH: "bad length",
-    E_INCOMPLETE: "truncated",
-    E_ID: "wrong id",
-    E_CHECKSUM: "bad checksum",
-}
+# E_NONE down to E_CHECKSUM; E_NONE: bytes came, but no FF FF header among them
+_REASONS = ("no status packet", "bad length", "truncated", "wrong id", "bad checksum")
+
+
+def __getattr__(name):
+    # loaded on first use: the rare builders and register names (admin.py, ~3 KiB of heap)
+    from . import admin
+
+    return getattr(admin, name)
 
 
 def reason(code):
-    return _REASONS.get(code, "error %d" % code)
+    return _REASONS[E_NONE - code] if E_CHECKSUM <= code <= E_NONE else "error %d" % code
 
 
 def checksum(buf, start, end):
@@ -106,6 +80,8 @@ def put_u16(buf, off, v):
 
 
 # --- building: each returns the packet length, or E_ARG / E_SPACE ----------
+# _begin writes the header; the builder fills the params only if it succeeded
+# and _finish adds the checksum (it passes an E_* code through).
 def _begin(buf, sid, inst, n_params):
     if sid < 0 or sid > BROADCAST or n_params < 0 or n_params > _MAX_PARAMS:
         return E_ARG
@@ -120,59 +96,20 @@ def _begin(buf, sid, inst, n_params):
 
 
 def _finish(buf, n):
-    buf[n - 1] = checksum(buf, 2, n - 1)
+    if n > 0:
+        buf[n - 1] = checksum(buf, 2, n - 1)
     return n
 
 
-def build(buf, sid, inst, params=b""):
-    n = _begin(buf, sid, inst, len(params))
-    if n < 0:
-        return n
-    for i in range(len(params)):
-        buf[5 + i] = params[i]
-    return _finish(buf, n)
-
-
 def build_ping(buf, sid):
-    return build(buf, sid, PING)
-
-
-def build_action(buf, sid=BROADCAST):
-    return build(buf, sid, ACTION)
+    return _finish(buf, _begin(buf, sid, PING, 0))
 
 
 def build_read(buf, sid, addr, count):
     n = _begin(buf, sid, READ, 2)
-    if n < 0:
-        return n
-    buf[5] = addr
-    buf[6] = count
-    return _finish(buf, n)
-
-
-def build_write(buf, sid, addr, data, inst=WRITE):
-    if len(data) > _MAX_PARAMS - 1:
-        return E_ARG
-    n = _begin(buf, sid, inst, len(data) + 1)
-    if n < 0:
-        return n
-    buf[5] = addr
-    for i in range(len(data)):
-        buf[6 + i] = data[i]
-    return _finish(buf, n)
-
-
-def build_reg_write(buf, sid, addr, data):
-    return build_write(buf, sid, addr, data, REG_WRITE)
-
-
-def build_write_u8(buf, sid, addr, value):
-    # One-byte WRITE without a data object (torque, lock, id, mode).
-    n = _begin(buf, sid, WRITE, 2)
-    if n < 0:
-        return n
-    buf[5] = addr
-    buf[6] = value & 0xFF
+    if n > 0:
+        buf[5] = addr
+        buf[6] = count
     return _finish(buf, n)
 
 
@@ -187,32 +124,9 @@ def move_payload(buf, off, pos, speed, acc):
 def build_move(buf, sid, pos, speed, acc, inst=WRITE):
     # The SDK's WritePosEx (inst=REG_WRITE: RegWritePosEx).
     n = _begin(buf, sid, inst, MOVE_LEN + 1)
-    if n < 0:
-        return n
-    buf[5] = ACC
-    move_payload(buf, 6, pos, speed, acc)
-    return _finish(buf, n)
-
-
-def build_sync_write(buf, addr, dlen, ids, data):
-    # data: len(ids) rows of dlen bytes, row k for ids[k].
-    k = len(ids)
-    if k == 0 or dlen == 0 or k > (_MAX_PARAMS - 2) // (dlen + 1) or len(data) != k * dlen:
-        return E_ARG
-    n = _begin(buf, BROADCAST, SYNC_WRITE, 2 + k * (dlen + 1))
-    if n < 0:
-        return n
-    buf[5] = addr
-    buf[6] = dlen
-    w = 7
-    for j in range(k):
-        if ids[j] < 0 or ids[j] > MAX_ID:
-            return E_ARG
-        buf[w] = ids[j]
-        w += 1
-        for i in range(dlen):
-            buf[w] = data[j * dlen + i]
-            w += 1
+    if n > 0:
+        buf[5] = ACC
+        move_payload(buf, 6, pos, speed, acc)
     return _finish(buf, n)
 
 
