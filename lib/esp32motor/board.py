@@ -6,64 +6,51 @@ FOUR_MOTOR = "four_motor"
 TWO_MOTOR = "two_motor"
 MODES = (FOUR_MOTOR, TWO_MOTOR)
 
-# (pwm, in1, in2) per channel. two_motor follows the Waveshare General
-# Driver for Robots (TB6612); four_motor keeps A/B there and adds C/D.
-_MOTOR_PINS = {
-    FOUR_MOTOR: ((25, 21, 17), (26, 22, 23), (27, 14, 15), (4, 16, 2)),
-    TWO_MOTOR: ((25, 21, 17), (26, 22, 23)),
-}
-_STBY_PIN = {FOUR_MOTOR: -1, TWO_MOTOR: 27}
-
-DEFAULTS = {
-    "motor_freq": 20000,   # Hz, above hearing
-    "servo_pin": 13,
-    "servo_freq": 50,
-    "servo_min_us": 500,   # pulse at 0 degrees
-    "servo_max_us": 2500,  # pulse at 180 degrees
-    "i2c_id": 0,
-    "i2c_sda": 32,
-    "i2c_scl": 33,
-    "i2c_freq": 400000,
-    "ina219_addr": 0x40,
-    "oled_addr": 0x3C,
-    "oled_width": 128,
-    "oled_height": 64,
-    "st_uart": 2,
-    "st_tx": 18,
-    "st_rx": 19,
-    "st_baud": 1000000,
-    "st_echo": False,      # True on one-wire half-duplex wiring
-    "boot_pin": 0,         # BOOT button, held at reset = safe mode
+# (pwm, in1, in2) per channel and the TB6612 STBY pin (-1: none). two_motor
+# follows the Waveshare General Driver for Robots (TB6612); four_motor keeps
+# A/B there and adds C/D.
+_MOTORS = {
+    FOUR_MOTOR: (((25, 21, 17), (26, 22, 23), (27, 14, 15), (4, 16, 2)), -1),
+    TWO_MOTOR: (((25, 21, 17), (26, 22, 23)), 27),
 }
 
 
 class BoardConfig:
+    # The defaults are class attributes; a board's overrides (the settings
+    # key "board") become instance attributes (board_overrides.py).
+    motor_freq = 20000   # Hz, above hearing
+    servo_pin = 13
+    servo_freq = 50
+    servo_min_us = 500   # pulse at 0 degrees
+    servo_max_us = 2500  # pulse at 180 degrees
+    i2c_id = 0
+    i2c_sda = 32
+    i2c_scl = 33
+    i2c_freq = 400000
+    ina219_addr = 0x40
+    oled_addr = 0x3C
+    oled_width = 128
+    oled_height = 64
+    st_uart = 2
+    st_tx = 18
+    st_rx = 19
+    st_baud = 1000000
+    st_echo = False      # True on one-wire half-duplex wiring
+    boot_pin = 0         # BOOT button, held at reset = safe mode
+
     def __init__(self, motor_mode=FOUR_MOTOR, **overrides):
         if motor_mode not in MODES:
             raise ValueError("motor_mode must be four_motor or two_motor")
         self.motor_mode = motor_mode
-        self.motor_pins = _MOTOR_PINS[motor_mode]
-        self.stby_pin = _STBY_PIN[motor_mode]
-        self.motor_ids = "abcd"[: len(self.motor_pins)]
-        for k, v in DEFAULTS.items():
-            setattr(self, k, overrides.pop(k, v))
-        if "motor_pins" in overrides:
-            pins = tuple(tuple(p) for p in overrides.pop("motor_pins"))
-            if len(pins) != len(self.motor_pins):
-                raise ValueError("motor_pins needs one (pwm, in1, in2) per motor")
-            self.motor_pins = pins
-        if "stby_pin" in overrides:
-            self.stby_pin = overrides.pop("stby_pin")
+        self.has_battery = motor_mode == TWO_MOTOR
+        self.motor_pins, self.stby_pin = _MOTORS[motor_mode]
+        self.motor_count = n = len(self.motor_pins)
+        self.motor_ids = "abcd"[:n]
         if overrides:
-            raise ValueError("unknown board option " + ",".join(overrides))
+            # loaded on first use: only a deployed board's "board" setting has them
+            from .board_overrides import apply
 
-    @property
-    def motor_count(self):
-        return len(self.motor_ids)
-
-    @property
-    def has_battery(self):
-        return self.motor_mode == TWO_MOTOR
+            apply(self, overrides)
 
 
 def default_mode():
@@ -79,5 +66,4 @@ def default_mode():
 def from_settings(settings, build_mode=None):
     # A deployed board's stored mode wins over the image's (or simulator's) default.
     mode = settings.get("motor_mode") or build_mode or default_mode()
-    extra = settings.get("board") or {}
-    return BoardConfig(mode, **extra)
+    return BoardConfig(mode, **(settings.get("board") or {}))

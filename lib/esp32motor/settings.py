@@ -1,10 +1,9 @@
 # Settings in flash: one JSON file replaced atomically (write a temporary file,
 # then rename), so a write cut at any byte leaves the old or the new settings.
+# The settings commands' text parsing, rules and secrets masking are in
+# settings_text, loaded on first use (this module's __getattr__).
 import json
 import os
-
-from .errors import CommandError
-from .parse import parse_int
 
 # name: (default, kind, arg). Secrets are never printed or returned.
 SCHEMA = {
@@ -21,77 +20,43 @@ SCHEMA = {
     "watchdog_s": (0, "int", 3600),
     "st_telemetry_ms": (250, "int", 60000),  # ST3215 sync-read period, 0 = off
 }
-SECRETS = ("wifi_password", "api_token")
-_MASK = "********"
-_HOST_CHARS = "abcdefghijklmnopqrstuvwxyz0123456789-"
 
 
-def _check(name, value):
-    # Returns the value if valid for `name`, else raises CommandError.
+def __getattr__(name):
+    # loaded on first use: from_text, describe, SECRETS, ... (settings_text,
+    # ~1.5 KiB of heap), which only the settings commands need
+    from . import settings_text
+
+    return getattr(settings_text, name)
+
+
+def valid(name, value):
+    # True if `value` is a valid value of the setting `name`.
     if name not in SCHEMA:
-        raise CommandError("Unknown setting '%s'" % name)
-    default, kind, arg = SCHEMA[name]
-    ok = False
+        return False
+    kind, arg = SCHEMA[name][1:]
     if kind == "bytes":
-        ok = isinstance(value, str) and len(value.encode()) <= arg
-    elif kind == "choice":
-        ok = value in arg
-    elif kind == "int":
-        ok = isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= arg
-    elif kind == "bool":
-        ok = value is True or value is False
-    elif kind == "dict":
-        ok = value is None or isinstance(value, dict)
-    elif kind == "hostname":
-        ok = (
-            isinstance(value, str)
-            and 0 < len(value) <= arg
-            and value[0] != "-"
-            and value[-1] != "-"
-            and all(c in _HOST_CHARS for c in value)
-        )
-    if not ok:
-        raise CommandError(describe(name))
-    return value
-
-
-def describe(name):
-    # The client-facing rule for a setting, used as its error message.
-    default, kind, arg = SCHEMA[name]
-    if kind == "bytes":
-        return "%s must be at most %d bytes" % (name, arg)
+        return isinstance(value, str) and len(value.encode()) <= arg
     if kind == "choice":
-        return "%s must be one of: %s" % (name, ", ".join(a for a in arg if a))
+        return value in arg
     if kind == "int":
-        return "%s must be between 0 and %d" % (name, arg)
+        return isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= arg
     if kind == "bool":
-        return "%s must be 0 or 1" % name
-    if kind == "hostname":
-        return "%s must be 1-%d characters of a-z, 0-9 and '-'" % (name, arg)
-    return "%s has an invalid value" % name
+        return value is True or value is False
+    if kind == "dict":
+        return value is None or isinstance(value, dict)
+    # a hostname: 1-arg characters of a-z, 0-9 and '-', not at either end
+    return (isinstance(value, str) and 0 < len(value) <= arg and value[0] != "-" and value[-1] != "-"
+            and not value.strip("abcdefghijklmnopqrstuvwxyz0123456789-"))
 
 
-def from_text(name, text):
-    # Console and HTTP give text; turn it into the setting's type, then check.
-    if name not in SCHEMA:
-        raise CommandError("Unknown setting '%s'" % name)
-    kind = SCHEMA[name][1]
-    if kind == "int":
-        value = parse_int(text, "u32")
-        if value is None:
-            raise CommandError(describe(name))
-    elif kind == "bool":
-        if text in ("1", "true", "on"):
-            value = True
-        elif text in ("0", "false", "off"):
-            value = False
-        else:
-            raise CommandError(describe(name))
-    elif kind == "dict":
-        raise CommandError("%s is set by the build or deploy tool" % name)
-    else:
-        value = text
-    return _check(name, value)
+def _read(path):
+    try:
+        with open(path) as f:
+            data = json.loads(f.read())
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
 
 
 class Settings:
@@ -102,25 +67,28 @@ class Settings:
         self.path = folder.rstrip("/") + "/" + self.FILE
         self._tmp = self.path + ".tmp"
         self._log = log
-        self._values = {}
         self.load()
 
     def load(self):
-        values = self._read(self.path)
+        values = _read(self.path)
         if values is None:
             # A rename that could not replace the file leaves only the new one.
-            values = self._read(self._tmp)
+            values = _read(self._tmp)
         if values is None:
             values = {}
-            if self._exists(self.path) or self._exists(self._tmp):
+            for p in (self.path, self._tmp):
+                try:
+                    os.stat(p)
+                except OSError:
+                    continue
                 self._log("settings: store unreadable, using defaults")
-        clean = {}
+                break
+        self._values = clean = {}
         for name, v in values.items():
-            try:
-                clean[name] = _check(name, v)
-            except CommandError:
+            if valid(name, v):
+                clean[name] = v
+            else:
                 self._log("settings: ignoring invalid " + name)
-        self._values = clean
 
     def get(self, name):
         if name in self._values:
@@ -133,36 +101,20 @@ class Settings:
         # All or nothing: validate every value, write, then take them.
         new = dict(self._values)
         for name, v in values.items():
-            new[name] = _check(name, v)
+            if not valid(name, v):
+                # loaded on first use: the error's text
+                from .settings_text import reject
+
+                reject(name)
+            new[name] = v
         self._write(new)
         self._values = new
 
     def public(self):
-        # Every setting, secrets masked when set.
-        out = {}
-        for name in SCHEMA:
-            v = self.get(name)
-            if name in SECRETS and v:
-                v = _MASK
-            out[name] = v
-        return out
+        # loaded on first use: only the settings commands show every setting
+        from .settings_text import public
 
-    def _read(self, path):
-        try:
-            with open(path) as f:
-                data = json.loads(f.read())
-        except (OSError, ValueError):
-            return None
-        if not isinstance(data, dict):
-            return None
-        return data
-
-    def _exists(self, path):
-        try:
-            os.stat(path)
-            return True
-        except OSError:
-            return False
+        return public(self)
 
     def _write(self, values):
         self._write_file(self._tmp, json.dumps(values))
