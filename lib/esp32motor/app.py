@@ -1,73 +1,75 @@
 # Wiring and lifecycle: builds the device state, the command layer and the
-# tasks on one board, and stops every output whenever the app ends.
+# tasks on one board, and stops every output whenever the app ends. Safe
+# mode, the watchdog and the battery sensor load on first use.
 import asyncio
 import sys
 
-from . import board as board_mod
-from .battery import percentage, read_mv
+from . import board as board_mod, console
 from .commands import Commands
 from .compat import ticks_diff
 from .motors import Motors
+from .safety import Safety
 from .servo import Servo
 from .settings import Settings
-from .state import BATTERY, DeviceState
-from . import console
+from .state import DeviceState
 
-_BATTERY_PERIOD_MS = 1000
 _MICROPYTHON = sys.implementation.name == "micropython"
 
 
 class App:
+    boot = None  # safemode.Boot when run() started this app
+    i2c = display = st_bus = _done = exit_reason = failure = None
+    watchdog_s = 0
+
     def __init__(self, board, log=print):
         self.board = board
         self.log = log = console.Log(log)  # the console redraws its line around log lines
-        self.settings = Settings(board.storage, log, getattr(board, "factory_settings", None))
+        self.settings = s = Settings(board.storage, log, getattr(board, "factory_settings", None))
         try:
-            cfg = board_mod.from_settings(self.settings, board.motor_mode)
+            cfg = board_mod.from_settings(s, board.motor_mode)
         except (ValueError, TypeError) as e:  # e.g. a hand-edited "board" of the wrong shape
             log("board: invalid configuration (%s), using defaults" % e)
             # the build's motor mode stays; only the pin overrides are dropped
-            cfg = board_mod.BoardConfig(self.settings.get("motor_mode") or board.motor_mode or board_mod.default_mode())
+            cfg = board_mod.BoardConfig(s.get("motor_mode") or board.motor_mode or board_mod.default_mode())
         self.cfg = cfg
-        self.state = DeviceState(cfg.motor_ids)
-        self.state.log = log
-        self.state.radio_mode = self.settings.get("radio_mode")
+        self.state = st = DeviceState(cfg.motor_ids)
+        st.log = log
+        st.radio_mode = s.get("radio_mode")
         self.motors = Motors(board.motor_bank(cfg))
         self.servo = Servo(board.servo_output(cfg), cfg.servo_min_us, cfg.servo_max_us)
-        self.commands = Commands(self.state, cfg, self.motors, self.servo, self.settings, log)
-        self.commands.reboot_hook = self._request_reboot
-        self.commands.ticks = board.ticks_ms
-        self.commands.last_control_ms = board.ticks_ms()
-        from .safety import Safety
-
+        self.commands = c = Commands(st, cfg, self.motors, self.servo, s, log)
+        c.reboot_hook = self._request_reboot
+        c.ticks = board.ticks_ms
+        c.last_control_ms = board.ticks_ms()
         self.safety = Safety(self)
-        self.boot = None  # safemode.Boot when run() started this app
-        self.i2c = None
-        self.display = None
         self._tasks = []
-        self._done = None
-        self.exit_reason = None
 
     # --- lifecycle ----------------------------------------------------
     async def run(self):
         # Returns "reboot" when a reboot was requested; raises on failure.
         self._done = asyncio.Event()
-        self.spawn(console.run(self))
+        spawn = self.spawn
+        spawn(console.run(self))
         self._init_i2c()
         self._init_st()
-        self.spawn(self._battery_task())
-        self.spawn(self.safety.run())
+        spawn(self._battery_task())
+        spawn(self.safety.run())
         if self.boot is not None:
-            self.spawn(self._boot_ok())
-        self._arm_watchdog()
+            spawn(self._boot_ok())
+        s = self.settings.get("watchdog_s")
+        if s:
+            # loaded on first use: the watchdog is off unless set
+            from .watchdog import arm
+
+            arm(self, s)
         if self.display is not None:
             from .display import Display
 
-            self.spawn(Display(self).run())
+            spawn(Display(self).run())
         from .radio import Radio
 
         self.radio = Radio(self)
-        self.spawn(self.radio.run())
+        spawn(self.radio.run())
         try:
             await self._done.wait()
         finally:
@@ -90,8 +92,6 @@ class App:
             self.log("task failed: " + repr(e))
             self.failure = e
             self.stop("error")
-
-    failure = None
 
     def stop(self, reason):
         self.exit_reason = reason
@@ -124,21 +124,11 @@ class App:
         # Polled so a simulated clock that jumps per sleep stays in order.
         from .safemode import CRASH_WINDOW_MS
 
-        t0 = self.board.ticks_ms()
-        while ticks_diff(self.board.ticks_ms(), t0) < CRASH_WINDOW_MS:
-            await self.board.sleep_ms(1000)
+        board = self.board
+        t0 = board.ticks_ms()
+        while ticks_diff(board.ticks_ms(), t0) < CRASH_WINDOW_MS:
+            await board.sleep_ms(1000)
         self.boot.healthy()
-
-    def _arm_watchdog(self):
-        s = self.settings.get("watchdog_s")
-        if s:
-            from .safety import feed_watchdog
-
-            self.spawn(feed_watchdog(self.board, self.board.watchdog(s), s))
-            self.watchdog_s = s
-            self.log("watchdog: armed, %d s (cannot be disarmed until the next reset)" % s)
-
-    watchdog_s = 0
 
     # --- front ends started by the radio manager ----------------------
     def start_http(self):
@@ -171,48 +161,36 @@ class App:
         from .st3215.driver import Driver
 
         self.st_bus = bus
-        self.commands.st = Driver(bus, self.log)
+        c = self.commands
+        c.st = Driver(bus, self.log)
         self.state.st_impl = impl
-        self.state.st_errors = self.commands.st.stats
+        self.state.st_errors = c.st.stats
         self.log("st3215: %s bus" % ("C module" if impl == "c" else "Python"))
-        self.spawn(self.commands.st_service(self.board.sleep_ms))
-
-    st_bus = None
+        self.spawn(c.st_service(self.board.sleep_ms))
 
     async def _battery_task(self):
-        st = self.state
-        if not self.cfg.has_battery or self.i2c is None:
-            return  # four_motor builds report zeroes, as the seed says
-        warned = False
-        while True:
-            try:
-                mv = read_mv(self.i2c, self.cfg.ina219_addr)
-            except OSError:
-                mv = 0
-                if not warned:
-                    self.log("battery: INA219 not answering")
-                    warned = True
-            pct = percentage(mv) if mv else 0
-            if mv != st.battery_mv or pct != st.battery_pct:
-                st.battery_mv, st.battery_pct = mv, pct
-                st.notify(BATTERY)
-            await self.board.sleep_ms(_BATTERY_PERIOD_MS)
+        if self.cfg.has_battery and self.i2c is not None:
+            # loaded on first use: only two_motor boards have the INA219;
+            # four_motor builds report zeroes, as the seed says
+            from .battery_watch import poll
+
+            await poll(self)
 
 
 def run(board, log=print):
     # The loop main.py and the simulator share: run, always leave outputs
     # safe, and restart on a requested reboot. Early crashes count towards
     # safe mode (safemode.py); Ctrl-C and reboots do not.
-    from .safemode import LEAVE_HINT, Boot, explain
+    from .safemode import Boot
 
     boot = Boot(board.storage, log)
     while True:
         why = boot.start(board.reset_cause(), board.boot_button())
         if why:
-            _outputs_off(board, log)
-            for line in explain(why, getattr(board, "leave_hint", LEAVE_HINT)):
-                log(line)
-            return "safe-mode"
+            # loaded on first use: safe mode's outputs off and explanation
+            from .safemode_enter import enter
+
+            return enter(board, log, why)
         t0 = board.ticks_ms()
         app = None
         try:
@@ -243,18 +221,8 @@ def run(board, log=print):
         board.reset()
 
 
-def _outputs_off(board, log):
-    # Safe mode starts no app, but still drives every motor input low.
-    try:
-        from .settings import Settings
-
-        cfg = board_mod.from_settings(Settings(board.storage, log), board.motor_mode)
-        board.motor_bank(cfg).deinit()
-    except Exception as e:  # the configuration may be what crashes the app
-        log("safe mode: motor pins left at reset state (%s)" % e)
-
-
 def _watchdog_warning(app, log):
     if app.watchdog_s:
-        log("watchdog: still armed, the board resets in %d s (set watchdog_s 0 and reboot to keep the REPL)"
-            % app.watchdog_s)
+        from .watchdog import warn  # loaded: it armed the watchdog
+
+        warn(app, log)

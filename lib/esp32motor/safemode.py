@@ -1,6 +1,7 @@
 # Safe mode: when the app keeps dying early, stop starting it, so the REPL
 # and mpremote stay free to fix the cause. The boot record is a small file
-# next to the settings; it is written only when it changes.
+# next to the settings; it is written only when it changes. What safe mode
+# does and says is in safemode_enter, loaded on first use.
 import json
 
 from .compat import const
@@ -8,12 +9,18 @@ from .compat import const
 CRASH_WINDOW_MS = const(60000)  # a crash later than this is not a boot loop
 _CRASH_LIMIT = const(3)
 FILE = "boot.json"
-LEAVE_HINT = "import esp32motor.main as m; m.leave_safe_mode()"
 
 # Reset causes as the hardware layer names them. A power cut, brownout or the
 # EN button ("power", "hard") never counts as a crash; a watchdog reset or a
 # panic ("watchdog", "soft", "other") while the app was in its first 60 s does.
 _NOT_CRASHES = ("power", "hard", "deepsleep")
+
+
+def __getattr__(name):
+    # loaded on first use: explain, LEAVE_HINT (safemode_enter)
+    from . import safemode_enter
+
+    return getattr(safemode_enter, name)
 
 
 def on_boot(rec, cause, button):
@@ -50,21 +57,17 @@ def on_healthy(rec):
     return {"crashes": 0, "running": False}
 
 
-def explain(reason, hint=LEAVE_HINT):
-    return [
-        "SAFE MODE: " + reason + ".",
-        "The app is not running and the motors are off; the REPL and mpremote are free.",
-        "Fix the cause (settings are in settings.json), then leave safe mode with:",
-        "  " + hint,
-    ]
-
-
 class Boot:
     def __init__(self, folder, log=print):
         self.path = folder.rstrip("/") + "/" + FILE
         self.log = log
-        self.rec = self._read()
         self.reason = None
+        try:
+            with open(self.path) as f:
+                rec = json.loads(f.read())
+        except (OSError, ValueError):
+            rec = None
+        self.rec = rec if isinstance(rec, dict) else {}
 
     def start(self, cause, button):
         rec, self.reason = on_boot(self.rec, cause, button)
@@ -77,16 +80,7 @@ class Boot:
     def healthy(self):
         self._save(on_healthy(self.rec))
 
-    def leave(self):
-        self._save({"crashes": 0, "running": False})
-
-    def _read(self):
-        try:
-            with open(self.path) as f:
-                rec = json.loads(f.read())
-        except (OSError, ValueError):
-            return {}
-        return rec if isinstance(rec, dict) else {}
+    leave = healthy  # leaving safe mode clears the count the same way
 
     def _save(self, rec):
         if rec == self.rec:

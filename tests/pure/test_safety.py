@@ -211,7 +211,7 @@ class SettingsCommandTest(unittest.TestCase):
 
 class WatchdogFeedTest(AsyncTestCase):
     async def test_fed_four_times_per_timeout_at_most_every_second(self):
-        from esp32motor.safety import feed_watchdog
+        from esp32motor.watchdog import feed_watchdog
         from simboard import Clock, SimBoard, yield_now
 
         for seconds, period in ((1, 250), (2, 500), (60, 1000)):

@@ -1,0 +1,26 @@
+# Entering safe mode: every motor input driven low, then the explanation.
+# Loaded on first use (app.run, and safemode's __getattr__).
+LEAVE_HINT = "import esp32motor.main as m; m.leave_safe_mode()"
+
+
+def explain(reason, hint=LEAVE_HINT):
+    return [
+        "SAFE MODE: " + reason + ".",
+        "The app is not running and the motors are off; the REPL and mpremote are free.",
+        "Fix the cause (settings are in settings.json), then leave safe mode with:",
+        "  " + hint,
+    ]
+
+
+def enter(board, log, reason):
+    # Safe mode starts no app, but still drives every motor input low.
+    try:
+        from .board import from_settings
+        from .settings import Settings
+
+        board.motor_bank(from_settings(Settings(board.storage, log), board.motor_mode)).deinit()
+    except Exception as e:  # the configuration may be what crashes the app
+        log("safe mode: motor pins left at reset state (%s)" % e)
+    for line in explain(reason, getattr(board, "leave_hint", LEAVE_HINT)):
+        log(line)
+    return "safe-mode"
