@@ -19,19 +19,11 @@ def same(expected, given):
     return diff == 0
 
 
-def bearer(header):
-    # "Bearer <token>" -> token, else None.
-    if not header or header[:7].lower() != "bearer ":
-        return None
-    return header[7:].strip()
-
-
 def allowed(token, path, header=None, query=None):
-    # token: the stored setting; header: Authorization; query: the list of
-    # ?token= values. Both may carry it; either must be right.
+    # token: the stored setting; header: Authorization ("Bearer <token>");
+    # query: the list of ?token= values. Both may carry it; either must be right.
     if not token or path in OPEN_PATHS:
         return True
-    given = bearer(header)
-    if given is not None and same(token, given):
+    if header and header[:7].lower() == "bearer " and same(token, header[7:].strip()):
         return True
     return query is not None and len(query) == 1 and same(token, query[0])

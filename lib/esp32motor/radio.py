@@ -2,8 +2,8 @@
 # WIFI_TIMEOUT_MS to obtain an IP; otherwise (or with no credentials) BLE
 # advertises for this boot and the stored mode stays WiFi. A drop after
 # boot is reported and the station reconnects without a reboot.
-from . import state as topics
 from .compat import const, ticks_diff
+from .state import RADIO
 
 WIFI_TIMEOUT_MS = const(10000)
 RETRY_MS = const(10000)  # while dropped: ask the station again this often
@@ -16,7 +16,6 @@ class Radio:
         self.app = app
         self.board = app.board
         self.state = app.state
-        self.settings = app.settings
         self.log = app.log
         self.wlan = None
 
@@ -26,48 +25,45 @@ class Radio:
         if wifi_status:
             st.wifi_status = wifi_status
         st.ip = ip
-        st.notify(topics.RADIO)
+        st.notify(RADIO)
 
     async def run(self):
-        mode = self.settings.get("radio_mode")
-        self.state.radio_mode = mode
-        if mode == "wifi":
-            if await self._connect():
-                self.app.start_http()
-                await self._watch()
-                return
-            self._set("ble-fallback", "failed")
-            self.log("radio: BLE advertising for this boot (boot mode stays wifi)")
-        else:
+        board, st, log, get = self.board, self.state, self.log, self.app.settings.get
+        st.radio_mode = get("radio_mode")
+        if st.radio_mode != "wifi":
             self._set("ble")
-            self.log("radio: BLE mode, advertising")
+            log("radio: BLE mode, advertising")
+            self.app.start_ble()
+            return
+        ssid = get("wifi_ssid")
+        if not ssid:
+            log("wifi: no credentials stored (use: wifi <ssid> <password>)")
+        else:
+            wlan = self.wlan = board.wlan()
+            board.set_hostname(get("hostname"))  # before the interface is up
+            wlan.active(True)
+            self._set(None, "connecting")
+            log("wifi: connecting to '%s'" % ssid)
+            t0 = board.ticks_ms()
+            if self._join():
+                while ticks_diff(board.ticks_ms(), t0) < WIFI_TIMEOUT_MS:
+                    if wlan.isconnected():
+                        self._up()
+                        self.app.start_http()
+                        await self._watch()
+                        return
+                    await board.sleep_ms(_POLL_MS)
+                log("wifi: no IP after %d s" % (WIFI_TIMEOUT_MS // 1000))
+            wlan.disconnect()
+            wlan.active(False)
+        self._set("ble-fallback", "failed")
+        log("radio: BLE advertising for this boot (boot mode stays wifi)")
         self.app.start_ble()
 
-    async def _connect(self):
-        ssid = self.settings.get("wifi_ssid")
-        if not ssid:
-            self.log("wifi: no credentials stored (use: wifi <ssid> <password>)")
-            return False
-        wlan = self.wlan = self.board.wlan()
-        self.board.set_hostname(self.settings.get("hostname"))  # before the interface is up
-        wlan.active(True)
-        self._set(None, "connecting")
-        self.log("wifi: connecting to '%s'" % ssid)
-        t0 = self.board.ticks_ms()
-        if self._join():
-            while ticks_diff(self.board.ticks_ms(), t0) < WIFI_TIMEOUT_MS:
-                if wlan.isconnected():
-                    self._up()
-                    return True
-                await self.board.sleep_ms(_POLL_MS)
-            self.log("wifi: no IP after %d s" % (WIFI_TIMEOUT_MS // 1000))
-        wlan.disconnect()
-        wlan.active(False)
-        return False
-
     def _join(self):
+        get = self.app.settings.get
         try:
-            self.wlan.connect(self.settings.get("wifi_ssid"), self.settings.get("wifi_password"))
+            self.wlan.connect(get("wifi_ssid"), get("wifi_password"))
             return True
         except OSError as e:
             self.log("wifi: connect failed (%s)" % e)
@@ -79,17 +75,17 @@ class Radio:
         self.log("WiFi connected, IP: " + ip)  # users read the address here
 
     async def _watch(self):
-        board = self.board
+        # After boot: report a drop, ask the station again every RETRY_MS.
+        board, st = self.board, self.state
         asked = None
         while True:
             await board.sleep_ms(_WATCH_MS)
-            up = self.wlan.isconnected()
-            if up:
-                if self.state.wifi_status != "connected":
+            if self.wlan.isconnected():
+                if st.wifi_status != "connected":
                     self._up()
                 asked = None
                 continue
-            if self.state.wifi_status == "connected":
+            if st.wifi_status == "connected":
                 self._set("wifi", "reconnecting")
                 self.log("wifi: connection lost, reconnecting")
             if asked is None or ticks_diff(board.ticks_ms(), asked) >= RETRY_MS:
