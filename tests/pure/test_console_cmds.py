@@ -149,6 +149,18 @@ class FourMotorTest(Base):
         await self.rejected("help nope", "error: unknown command 'nope' (usage: help [<command>])")
         await self.rejected("help m m", "error: too many arguments (usage: help [<command>])")
 
+    def test_help_texts_match_the_table(self):
+        # console_help repeats the st usages (console_st.USAGE) and lists every built-in.
+        from esp32motor import console_help, console_st
+
+        rows = [r.rsplit("|", 1)[0] for r in console_help._TEXT.split("\n")]
+        self.assertEqual([r for r in rows if " " in r], console_st.USAGE.split("\n"))
+        listed = []
+        for r in rows:
+            if r.split()[0] not in listed:
+                listed.append(r.split()[0])
+        self.assertEqual(listed, [line.split()[0] for line in console_cmds._BUILTIN.strip().split("\n")])
+
     async def test_status(self):
         await self.say("ma 20")
         await self.say("servo 90")

@@ -1,0 +1,48 @@
+# The console's setup verbs (wifi, wi, ble, get, set, reboot), loaded with
+# the first of them typed.
+from .commands import AT_BOOT
+from .console_cmds import _n
+from .errors import CommandError
+
+
+def _shown(v):
+    if v is True or v is False:
+        return "1" if v else "0"
+    if isinstance(v, dict) or v is None:
+        import json
+
+        return json.dumps(v)
+    return str(v)
+
+
+def run(app, name, args):
+    c = app.commands
+    if name == "wifi":
+        if len(args) > 2:
+            raise CommandError("SSID and password cannot contain spaces here; use the BLE WiFi Config characteristic")
+        _n(args, 1, 2)
+        ssid = c.set_wifi(args[0], args[1] if len(args) > 1 else "")
+        return "wifi: credentials saved for '%s'%s; wi connects" % (ssid, "" if len(args) > 1 else " (open network)")
+    if name == "get":
+        _n(args, 0, 1)
+        pub = c.get_settings(args[0] if args else None)
+        out = [] if args else ["settings:"]
+        for k in sorted(pub):
+            out.append("%s%s = %s" % ("" if args else "  ", k, _shown(pub[k])))
+        return out
+    if name == "set":
+        # No value sets the empty text (clears api_token, for example).
+        _n(args, 1, 2)
+        k = args[0]
+        pub = c.set_setting(k, args[1] if len(args) > 1 else "")
+        return "settings: %s = %s%s" % (k, _shown(pub[k]), " (takes effect after reboot)" if k in AT_BOOT else "")
+    _n(args, 0)
+    if name == "reboot":
+        c.reboot("console")
+        return "rebooting"
+    mode = "wifi" if name == "wi" else "ble"
+    note = ""
+    if mode == "wifi" and not app.settings.get("wifi_ssid"):
+        note = " (no WiFi credentials stored: BLE fallback after 10 s)"
+    c.set_radio_mode(mode)
+    return "radio: %s boot mode stored, rebooting%s" % (mode, note)
