@@ -1,7 +1,7 @@
 # BLE GATT frames, advertising payloads and write handlers (CPython and VM).
 import unittest
 
-from esp32motor import ble_gatt as g
+from esp32motor import ble_admin as a, ble_gatt as g
 from esp32motor.errors import CommandError
 from support import AsyncTestCase, make_app
 
@@ -14,6 +14,19 @@ SEED_TABLE = (
     ("ST Cmd", "E3910012-4567-4321-ABCD-ABCDEF012345", "W", 6),
     ("ST State", "E3910013-4567-4321-ABCD-ABCDEF012345", "R", 8),
 )
+
+
+def adv_fields(data):
+    # An advertising payload as [(type, value)]; raises ValueError.
+    out = []
+    i = 0
+    while i < len(data):
+        n = data[i]
+        if n == 0 or i + 1 + n > len(data):
+            raise ValueError("bad advertising field at %d" % i)
+        out.append((data[i + 1], bytes(data[i + 2:i + 1 + n])))
+        i += 1 + n
+    return out
 
 
 class TableTest(unittest.TestCase):
@@ -30,7 +43,7 @@ class TableTest(unittest.TestCase):
         self.assertTrue(dict((c[0], c[5]) for c in g.CHARACTERISTICS)[g.WIFI] >= 98)
 
     def test_uuid_bytes_little_endian(self):
-        b = g.uuid_bytes(g.SERVICE_UUID)
+        b = g.scan_response()[2:]
         self.assertEqual(len(b), 16)
         self.assertEqual(b[0], 0x45)
         self.assertEqual(b[15], 0xE3)
@@ -42,7 +55,7 @@ class AdvertisingTest(unittest.TestCase):
         adv = g.adv_payload()
         self.assertEqual(adv, b"\x02\x01\x06\x0c\x09ESP32 Motor")
         self.assertTrue(len(adv) <= 31)
-        fields = g.adv_fields(adv)
+        fields = adv_fields(adv)
         self.assertEqual(fields, [(0x01, b"\x06"), (0x09, b"ESP32 Motor")])
         flags = fields[0][1][0]
         self.assertTrue(flags & 0x02)  # LE General Discoverable
@@ -53,65 +66,61 @@ class AdvertisingTest(unittest.TestCase):
         resp = g.scan_response()
         self.assertEqual(len(resp), 18)
         self.assertTrue(len(resp) <= 31)
-        self.assertEqual(g.adv_fields(resp), [(0x07, g.uuid_bytes(g.SERVICE_UUID))])
+        self.assertEqual(adv_fields(resp), [(0x07, bytes.fromhex("452301EFCDABCDAB21436745400091E3"))])
         self.assertEqual(resp[:2], b"\x11\x07")
 
     def test_adv_fields_rejects_truncated(self):
         with self.assertRaises(ValueError):
-            g.adv_fields(b"\x05\x09ab")
+            adv_fields(b"\x05\x09ab")
 
 
 class FrameTest(unittest.TestCase):
     def test_motors_frame(self):
-        self.assertEqual(g.motors_frame([10, -10, 100, -100]), bytes([10, 246, 100, 156]))
-        self.assertEqual(g.motors_frame([-1, 2]), bytes([255, 2, 0, 0]))  # two_motor: C, D read 0
-        self.assertEqual(g.motors_frame([0, 0, 0, 0]), bytes(4))
+        f = g.frame
+        self.assertEqual(f(g.MOTORS, [10, -10, 100, -100]), bytes([10, 246, 100, 156]))
+        self.assertEqual(f(g.MOTORS, [-1, 2]), bytes([255, 2, 0, 0]))  # two_motor: C, D read 0
+        self.assertEqual(f(g.MOTORS, [0, 0, 0, 0]), bytes(4))
 
-    def test_decode_motors(self):
-        self.assertEqual(g.decode_motors(bytes([10, 246, 100, 156]), 4), [10, -10, 100, -100])
-        self.assertEqual(g.decode_motors(bytes([1, 2, 0x80, 0x7F]), 2), [1, 2])  # C, D ignored
-        self.assertEqual(g.decode_motors(bytes([1, 2, 3, 4, 5]), 4), [1, 2, 3, 4])
-        self.assertEqual(g.decode_motors(bytes([0x80, 0x7F]), 2), [-128, 127])  # range: command layer
-        for data, count in ((b"", 2), (b"\x01", 2), (b"\x01\x02\x03", 4)):
-            with self.assertRaises(CommandError):
-                g.decode_motors(data, count)
+    def test_write_only_frames_are_zeroed(self):
+        self.assertEqual(g.frame(g.WIFI, ()), bytes(97))
+        self.assertEqual(g.frame(g.ST_CMD, ()), bytes(6))
 
     def test_decode_wifi(self):
-        self.assertEqual(g.decode_wifi(b"MyNetwork\x00secret123"), (b"MyNetwork", b"secret123"))
-        self.assertEqual(g.decode_wifi(b"OpenNet"), (b"OpenNet", b""))
-        self.assertEqual(g.decode_wifi(b"OpenNet\x00"), (b"OpenNet", b""))
-        self.assertEqual(g.decode_wifi(b"Net\x00pw\x00\x00\x00"), (b"Net", b"pw"))
-        self.assertEqual(g.decode_wifi(b"My Net\x00pass word"), (b"My Net", b"pass word"))
-        self.assertEqual(g.decode_wifi(b"\x00pw"), (b"", b"pw"))  # empty SSID: command layer rejects
-        self.assertEqual(g.decode_wifi(b"s" * 32 + b"\x00" + b"p" * 64), (b"s" * 32, b"p" * 64))
+        self.assertEqual(a.decode_wifi(b"MyNetwork\x00secret123"), (b"MyNetwork", b"secret123"))
+        self.assertEqual(a.decode_wifi(b"OpenNet"), (b"OpenNet", b""))
+        self.assertEqual(a.decode_wifi(b"OpenNet\x00"), (b"OpenNet", b""))
+        self.assertEqual(a.decode_wifi(b"Net\x00pw\x00\x00\x00"), (b"Net", b"pw"))
+        self.assertEqual(a.decode_wifi(b"My Net\x00pass word"), (b"My Net", b"pass word"))
+        self.assertEqual(a.decode_wifi(b"\x00pw"), (b"", b"pw"))  # empty SSID: command layer rejects
+        self.assertEqual(a.decode_wifi(b"s" * 32 + b"\x00" + b"p" * 64), (b"s" * 32, b"p" * 64))
         for bad in (b"s" * 32 + b"\x00" + b"p" * 65, b"\x00" * 98, b"a\x00b\x00c"):
             with self.assertRaises(CommandError):
-                g.decode_wifi(bad)
+                a.decode_wifi(bad)
 
     def test_wifi_log_masks_password(self):
-        self.assertEqual(g.wifi_log_bytes(b"Ab\x00xyz"), "41 62 00 ** ** **")
-        self.assertEqual(g.wifi_log_bytes(b"Ab\x00xy\x00\x00"), "41 62 00 ** ** 00 00")
-        self.assertEqual(g.wifi_log_bytes(b"Ab"), "41 62")
-        self.assertFalse("78" in g.wifi_log_bytes(b"Ab\x00xxxx"))
+        self.assertEqual(a.log_bytes(g.WIFI, b"Ab\x00xyz"), "41 62 00 ** ** **")
+        self.assertEqual(a.log_bytes(g.WIFI, b"Ab\x00xy\x00\x00"), "41 62 00 ** ** 00 00")
+        self.assertEqual(a.log_bytes(g.WIFI, b"Ab"), "41 62")
+        self.assertFalse("78" in a.log_bytes(g.WIFI, b"Ab\x00xxxx"))
 
     def test_battery_frame(self):
-        self.assertEqual(g.battery_frame(57, 11720), bytes([57, 11720 >> 8, 11720 & 0xFF]))
-        self.assertEqual(g.battery_frame(57, 11720), b"\x39\x2d\xc8")
-        self.assertEqual(g.battery_frame(0, 0), bytes(3))
+        self.assertEqual(g.frame(g.BATTERY, (57, 11720)), bytes([57, 11720 >> 8, 11720 & 0xFF]))
+        self.assertEqual(g.frame(g.BATTERY, (57, 11720)), b"\x39\x2d\xc8")
+        self.assertEqual(g.frame(g.BATTERY, (0, 0)), bytes(3))
 
     def test_st_list_frame(self):
-        self.assertEqual(g.st_list_frame([]), bytes(16))
-        self.assertEqual(g.st_list_frame([1, 2, 7]), bytes([1, 2, 7] + [0] * 13))
-        self.assertEqual(g.st_list_frame(list(range(1, 21))), bytes(range(1, 17)))
+        self.assertEqual(g.frame(g.ST_LIST, []), bytes(16))
+        self.assertEqual(g.frame(g.ST_LIST, [1, 2, 7]), bytes([1, 2, 7] + [0] * 13))
+        self.assertEqual(g.frame(g.ST_LIST, list(range(1, 21))), bytes(range(1, 17)))
 
     def test_st_state_frame(self):
-        self.assertEqual(g.st_state_frame((3, 0, 2048, 0x0123, 120, 35)),
+        self.assertEqual(g.frame(g.ST_STATE, (3, 0, 2048, 0x0123, 120, 35)),
                          bytes([3, 0, 0x00, 0x08, 0x23, 0x01, 120, 35]))
-        self.assertEqual(g.st_state_frame((9, 0xFF, 0, 0, 0, 0)), bytes([9, 0xFF, 0, 0, 0, 0, 0, 0]))
-        self.assertEqual(g.st_state_frame((0, 0, 0, 0, 0, 0)), bytes(8))
+        self.assertEqual(g.frame(g.ST_STATE, (9, 0xFF, 0, 0, 0, 0)), bytes([9, 0xFF, 0, 0, 0, 0, 0, 0]))
+        self.assertEqual(g.frame(g.ST_STATE, (0, 0, 0, 0, 0, 0)), bytes(8))
 
     def test_decode_st_cmd(self):
-        d = g.decode_st_cmd
+        d = a.decode_st_cmd
         self.assertEqual(d(bytes([1, 3, 0x00, 0x08, 0xE8, 0x03]))[:2], ("st_move", (3, 2048, 1000)))
         self.assertEqual(d(bytes([2, 3, 1, 0, 0, 0]))[:2], ("st_torque", (3, True)))
         self.assertEqual(d(bytes([2, 3, 0, 0, 0, 0]))[:2], ("st_torque", (3, False)))
@@ -150,6 +159,17 @@ class HandlerTest(AsyncTestCase):
         self.assertEqual(self.gatt.read(g.MOTORS), bytes([10, 246, 0, 100]))
         self.assertEqual(self.updates[-1], (g.MOTORS, bytes([10, 246, 0, 100]), True))
         self.assertEqual(self.app.logs[-1], "ble: write Motors handle 0x0010 len 4: 0a f6 00 64")
+
+    async def test_motors_write_decodes_i8_and_ignores_extra_bytes(self):
+        self.assertTrue(await self.gatt.write(g.MOTORS, bytes([1, 2, 3, 4, 5])))
+        self.assertEqual(self.app.state.motors, [1, 2, 3, 4])
+        self.assertTrue(await self.gatt.write(g.MOTORS, bytes([0x9C, 0x64, 0xFF, 0])))
+        self.assertEqual(self.app.state.motors, [-100, 100, -1, 0])
+        self.assertFalse(await self.gatt.write(g.MOTORS, bytes([1, 2, 3])))
+        self.assertEqual(self.last_log(), "ble: Motors write rejected: Motors write needs at least 4 bytes, got 3")
+        self.assertFalse(await self.gatt.write(g.MOTORS, bytes([0x80, 0, 0, 0])))  # -128: the command layer's range
+        self.assertEqual(self.last_log(), "ble: Motors write rejected: Power must be between -100 and 100")
+        self.assertEqual(self.app.state.motors, [-100, 100, -1, 0])
 
     async def test_motors_changed_elsewhere_are_notified(self):
         self.app.commands.set_motor("b", "-5")
@@ -204,6 +224,15 @@ class HandlerTest(AsyncTestCase):
         for bad in (bytes(5), bytes([4, 1, 0, 0, 0, 0, 0]), bytes([0x08, 1, 0, 0, 0, 0]), bytes([0, 0, 0, 0, 0, 0])):
             self.assertFalse(await self.gatt.write(g.ST_CMD, bad))
             self.assertTrue("ST Cmd write rejected" in self.last_log(), self.last_log())
+
+    async def test_write_log_lines(self):
+        await self.gatt.write(g.ST_CMD, bytes([8, 1, 0, 0, 0, 0xAB]), 0x19)
+        self.assertEqual(self.app.logs[-2:], ["ble: write ST Cmd handle 0x0019 len 6: 08 01 00 00 00 ab",
+                                              "ble: ST Cmd write rejected: ST Cmd opcode 0x08 unknown (0x01-0x07)"])
+        await self.gatt.write(g.BATTERY, b"", 0x16)
+        self.assertEqual(self.app.logs[-2:], ["ble: write Battery handle 0x0016 len 0: ",
+                                              "ble: Battery write rejected: Battery is read-only"])
+        self.assertEqual(a.log_bytes(g.ST_CMD, bytes([4, 0, 0, 0, 0, 0])), "04 00 00 00 00 00")
 
     async def test_disconnect_stops_motors_unless_turned_off(self):
         await self.gatt.write(g.MOTORS, bytes([50, 50, 50, 50]))
@@ -274,7 +303,7 @@ class StHandlerTest(AsyncTestCase):
         self.assertTrue(await self.gatt.write(g.ST_CMD, bytes([5, 1, 0, 0, 0, 0])))
         frame = self.gatt.read(g.ST_STATE)
         self.assertEqual(frame[:2], bytes([1, 0]))
-        self.assertEqual(frame, g.st_state_frame(self.app.state.st_state))
+        self.assertEqual(frame, g.frame(g.ST_STATE, self.app.state.st_state))
         self.assertFalse(await self.gatt.write(g.ST_CMD, bytes([5, 9, 0, 0, 0, 0])))
         self.assertEqual(self.gatt.read(g.ST_STATE), bytes([9, 0xFF, 0, 0, 0, 0, 0, 0]))
         self.assertTrue("ST Cmd write failed" in self.app.logs[-1], self.app.logs[-1])
