@@ -1,24 +1,27 @@
 # Settings in flash: one JSON file replaced atomically (write a temporary file,
 # then rename), so a write cut at any byte leaves the old or the new settings.
-# The settings commands' text parsing, rules and secrets masking are in
-# settings_text, loaded on first use (this module's __getattr__).
+# Changing and showing them (update, public, the settings commands' text
+# parsing and rules) is in settings_text, loaded on first use (__getattr__).
 import json
 import os
 
-# name: (default, kind, arg). Secrets are never printed or returned.
+# name: (default, rule). The rule is what a value must be: a type (bool,
+# or dict or None), a tuple of choices, or a maximum: of a number when the
+# default is one, else of a text's UTF-8 length in bytes ("hostname" also
+# keeps to the hostname characters). Secrets are never printed or returned.
 SCHEMA = {
-    "wifi_ssid": ("", "bytes", 32),
-    "wifi_password": ("", "bytes", 64),
-    "radio_mode": ("ble", "choice", ("ble", "wifi")),
-    "motor_mode": ("", "choice", ("", "four_motor", "two_motor")),
-    "board": (None, "dict", None),
-    "hostname": ("esp32-motor", "hostname", 32),
-    "motor_timeout_ms": (0, "int", 600000),
-    "ble_disconnect_stop": (True, "bool", None),
-    "low_battery_mv": (9600, "int", 20000),
-    "api_token": ("", "bytes", 64),
-    "watchdog_s": (0, "int", 3600),
-    "st_telemetry_ms": (250, "int", 60000),  # ST3215 sync-read period, 0 = off
+    "wifi_ssid": ("", 32),
+    "wifi_password": ("", 64),
+    "radio_mode": ("ble", ("ble", "wifi")),
+    "motor_mode": ("", ("", "four_motor", "two_motor")),
+    "board": (None, dict),
+    "hostname": ("esp32-motor", 32),
+    "motor_timeout_ms": (0, 600000),
+    "ble_disconnect_stop": (True, bool),
+    "low_battery_mv": (9600, 20000),
+    "api_token": ("", 64),
+    "watchdog_s": (0, 3600),
+    "st_telemetry_ms": (250, 60000),  # ST3215 sync-read period, 0 = off
 }
 
 
@@ -34,20 +37,21 @@ def valid(name, value):
     # True if `value` is a valid value of the setting `name`.
     if name not in SCHEMA:
         return False
-    kind, arg = SCHEMA[name][1:]
-    if kind == "bytes":
-        return isinstance(value, str) and len(value.encode()) <= arg
-    if kind == "choice":
-        return value in arg
-    if kind == "int":
-        return isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= arg
-    if kind == "bool":
+    default, rule = SCHEMA[name]
+    if rule is bool:
         return value is True or value is False
-    if kind == "dict":
+    if rule is dict:
         return value is None or isinstance(value, dict)
-    # a hostname: 1-arg characters of a-z, 0-9 and '-', not at either end
-    return (isinstance(value, str) and 0 < len(value) <= arg and value[0] != "-" and value[-1] != "-"
-            and not value.strip("abcdefghijklmnopqrstuvwxyz0123456789-"))
+    if isinstance(rule, tuple):
+        return value in rule
+    if isinstance(default, int):
+        return isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= rule
+    if not isinstance(value, str):
+        return False
+    if name == "hostname":  # 1-32 characters of a-z, 0-9 and '-', not at either end
+        return (0 < len(value) <= rule and value[0] != "-" and value[-1] != "-"
+                and not value.strip("abcdefghijklmnopqrstuvwxyz0123456789-"))
+    return len(value.encode()) <= rule
 
 
 def _read(path):
@@ -67,9 +71,6 @@ class Settings:
         self.path = folder.rstrip("/") + "/" + self.FILE
         self._tmp = self.path + ".tmp"
         self._log = log
-        self.load()
-
-    def load(self):
         values = _read(self.path)
         if values is None:
             # A rename that could not replace the file leaves only the new one.
@@ -97,33 +98,15 @@ class Settings:
             return self._defaults[name]
         return SCHEMA[name][0]
 
-    def update(self, values):
-        # All or nothing: validate every value, write, then take them.
-        new = dict(self._values)
-        for name, v in values.items():
-            if not valid(name, v):
-                # loaded on first use: the error's text
-                from .settings_text import reject
+    def __getattr__(self, name):
+        # loaded on first use: update and public (settings_text, ~0.5 KiB),
+        # which only the commands that change or show settings call
+        if name not in ("update", "public"):
+            raise AttributeError(name)
+        from . import settings_text
 
-                reject(name)
-            new[name] = v
-        self._write(new)
-        self._values = new
-
-    def public(self):
-        # loaded on first use: only the settings commands show every setting
-        from .settings_text import public
-
-        return public(self)
-
-    def _write(self, values):
-        self._write_file(self._tmp, json.dumps(values))
-        try:
-            os.rename(self._tmp, self.path)
-        except OSError:
-            # FAT cannot rename over a file; load() falls back to the tmp copy.
-            os.remove(self.path)
-            os.rename(self._tmp, self.path)
+        setattr(Settings, name, getattr(settings_text, name))
+        return getattr(self, name)
 
     def _write_file(self, path, text):
         with open(path, "w") as f:

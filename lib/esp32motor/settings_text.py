@@ -1,5 +1,10 @@
-# The settings as the settings commands see them: parsed from text, each
-# rule as a message, secrets masked. Loaded on first use (settings.py).
+# The settings as the commands that change or show them see them: parsed
+# from text, checked with each rule as a message, written, secrets masked.
+# Loaded on first use (settings.py); update and public become methods of
+# Settings.
+import json
+import os
+
 from .errors import CommandError
 from .parse import parse_int
 from .settings import SCHEMA, valid
@@ -10,18 +15,18 @@ _MASK = "********"
 
 def describe(name):
     # The client-facing rule for a setting, used as its error message.
-    default, kind, arg = SCHEMA[name]
-    if kind == "bytes":
-        return "%s must be at most %d bytes" % (name, arg)
-    if kind == "choice":
-        return "%s must be one of: %s" % (name, ", ".join(a for a in arg if a))
-    if kind == "int":
-        return "%s must be between 0 and %d" % (name, arg)
-    if kind == "bool":
+    default, rule = SCHEMA[name]
+    if rule is bool:
         return "%s must be 0 or 1" % name
-    if kind == "hostname":
-        return "%s must be 1-%d characters of a-z, 0-9 and '-'" % (name, arg)
-    return "%s has an invalid value" % name
+    if rule is dict:
+        return "%s has an invalid value" % name
+    if isinstance(rule, tuple):
+        return "%s must be one of: %s" % (name, ", ".join(a for a in rule if a))
+    if isinstance(default, int):
+        return "%s must be between 0 and %d" % (name, rule)
+    if name == "hostname":
+        return "%s must be 1-%d characters of a-z, 0-9 and '-'" % (name, rule)
+    return "%s must be at most %d bytes" % (name, rule)
 
 
 def reject(name):
@@ -35,25 +40,42 @@ def from_text(name, text):
     # Console and HTTP give text; turn it into the setting's type, then check.
     if name not in SCHEMA:
         reject(name)
-    kind = SCHEMA[name][1]
+    default, rule = SCHEMA[name]
     value = text
-    if kind == "int":
-        value = parse_int(text, "u32")
-    elif kind == "bool":
-        value = True if text in ("1", "true", "on") else False if text in ("0", "false", "off") else None
-    elif kind == "dict":
+    if rule is dict:
         raise CommandError("%s is set by the build or deploy tool" % name)
+    if rule is bool:
+        value = True if text in ("1", "true", "on") else False if text in ("0", "false", "off") else None
+    elif isinstance(default, int) and not isinstance(rule, tuple):
+        value = parse_int(text, "u32")
     if not valid(name, value):
         reject(name)
     return value
 
 
-def public(settings):
+def public(self):
     # Every setting, secrets masked when set.
     out = {}
     for name in SCHEMA:
-        v = settings.get(name)
+        v = self.get(name)
         if name in SECRETS and v:
             v = _MASK
         out[name] = v
     return out
+
+
+def update(self, values):
+    # All or nothing: validate every value, write, then take them.
+    new = dict(self._values)
+    for name, v in values.items():
+        if not valid(name, v):
+            reject(name)
+        new[name] = v
+    self._write_file(self._tmp, json.dumps(new))
+    try:
+        os.rename(self._tmp, self.path)
+    except OSError:
+        # FAT cannot rename over a file; load() falls back to the tmp copy.
+        os.remove(self.path)
+        os.rename(self._tmp, self.path)
+    self._values = new
