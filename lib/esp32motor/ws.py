@@ -51,45 +51,43 @@ class Client:
         try:
             msg = json.loads(text)
         except Exception:
-            return {"type": "error", "status": 400, "error": "Message must be a JSON object"}
+            msg = None
         if not isinstance(msg, dict):
             return {"type": "error", "status": 400, "error": "Message must be a JSON object"}
         name = msg.get("cmd")
         out = {"cmd": name}
         if "id" in msg:
             out["id"] = msg["id"]
+        cmd = self.cmd
         try:
-            out["result"] = self._run(name, msg)
+            if name == "motors":  # only the given motors, as /motors
+                ids = self.app.state.motor_ids
+                values = {}
+                for m in ids:
+                    if m in msg:
+                        values[m] = msg[m]
+                new = cmd.set_motors(values)
+                self.hub.drove(self)
+                r = {}
+                for i, m in enumerate(ids):
+                    r[m] = new[i] if m in values else None
+            elif name == "servo":
+                r = {"angle": cmd.set_servo(msg.get("angle"))}
+            elif name == "heartbeat":
+                self.last_heartbeat_ms = self.app.board.ticks_ms()
+                r = getattr(cmd, "heartbeat", None)
+                r = r(msg.get("timeout_ms")) if r else {"ok": True}
+            elif name == "state":
+                r = cmd.snapshot()
+            else:
+                raise CommandError("Unknown cmd (motors, servo, heartbeat, state)")
+            out["result"] = r
             out["type"] = "reply"
         except CommandError as e:
             out["type"] = "error"
             out["status"] = e.status
             out["error"] = e.message
         return out
-
-    def _run(self, name, msg):
-        cmd = self.cmd
-        if name == "motors":
-            ids = self.app.state.motor_ids
-            values = {}
-            for m in ids:
-                if m in msg:
-                    values[m] = msg[m]
-            new = cmd.set_motors(values)
-            self.hub.drove(self)
-            out = {}
-            for i, m in enumerate(ids):
-                out[m] = new[i] if m in values else None
-            return out
-        if name == "servo":
-            return {"angle": cmd.set_servo(msg.get("angle"))}
-        if name == "heartbeat":
-            self.last_heartbeat_ms = self.app.board.ticks_ms()
-            beat = getattr(cmd, "heartbeat", None)
-            return beat(msg.get("timeout_ms")) if beat else {"ok": True}
-        if name == "state":
-            return cmd.snapshot()
-        raise CommandError("Unknown cmd (motors, servo, heartbeat, state)")
 
 
 async def run_client(hub, ws):
@@ -128,7 +126,4 @@ def route(hub):
 
     WebSocket.max_message_length = 512  # a command is a few dozen bytes
 
-    async def run(req, ws):
-        await run_client(hub, ws)
-
-    return with_websocket(run)
+    return with_websocket(lambda req, ws: run_client(hub, ws))
