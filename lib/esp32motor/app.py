@@ -4,7 +4,8 @@
 import asyncio
 import sys
 
-from . import board as board_mod, console
+from . import console
+from .board import from_settings
 from .commands import Commands
 from .compat import ticks_diff
 from .motors import Motors
@@ -26,11 +27,11 @@ class App:
         self.log = log = console.Log(log)  # the console redraws its line around log lines
         self.settings = s = Settings(board.storage, log, getattr(board, "factory_settings", None))
         try:
-            cfg = board_mod.from_settings(s, board.motor_mode)
+            cfg = from_settings(s, board.motor_mode)
         except (ValueError, TypeError) as e:  # e.g. a hand-edited "board" of the wrong shape
-            log("board: invalid configuration (%s), using defaults" % e)
-            # the build's motor mode stays; only the pin overrides are dropped
-            cfg = board_mod.BoardConfig(s.get("motor_mode") or board.motor_mode or board_mod.default_mode())
+            from .board_overrides import fallback  # loaded on first use: rare
+
+            cfg = fallback(s, board.motor_mode, log, e)
         self.cfg = cfg
         self.state = st = DeviceState(cfg.motor_ids)
         st.log = log
@@ -99,12 +100,10 @@ class App:
             self._done.set()
 
     def _request_reboot(self, why):
-        # Give the answer (HTTP response, console line) time to go out first.
-        async def later():
-            await self.board.sleep_ms(200)
-            self.stop("reboot")
+        # loaded on first use: the app stops shortly after (reboot.py)
+        from .reboot import later
 
-        asyncio.create_task(later())
+        asyncio.create_task(later(self))
 
     def shutdown(self, reason="shutdown"):
         # Safe state before control returns to the REPL or the app restarts.

@@ -1,6 +1,6 @@
-# A board's pin and address overrides (the settings key "board"), checked:
-# loaded on first use by BoardConfig.
-from .board import BoardConfig
+# A board's pin and address overrides (the settings key "board"), checked,
+# and what the app does when they are wrong. Loaded on first use.
+from .board import BoardConfig, default_mode
 
 
 def apply(cfg, overrides):
@@ -19,3 +19,10 @@ def apply(cfg, overrides):
         raise ValueError("unknown board option " + ",".join(bad))
     for k, v in rest.items():
         setattr(cfg, k, v)
+
+
+def fallback(settings, build_mode, log, error):
+    # The app's answer to a "board" setting of the wrong shape (hand-edited):
+    # the build's motor mode stays; only the pin overrides are dropped.
+    log("board: invalid configuration (%s), using defaults" % error)
+    return BoardConfig(settings.get("motor_mode") or build_mode or default_mode())

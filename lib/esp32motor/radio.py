@@ -48,8 +48,6 @@ class Radio:
             if self._join():
                 while ticks_diff(board.ticks_ms(), t0) < WIFI_TIMEOUT_MS:
                     if wlan.isconnected():
-                        self._up()
-                        self.app.start_http()
                         await self._watch()
                         return
                     await board.sleep_ms(_POLL_MS)
@@ -69,25 +67,28 @@ class Radio:
             self.log("wifi: connect failed (%s)" % e)
             return False
 
-    def _up(self):
-        ip = self.wlan.ifconfig()[0]
-        self._set("wifi", "connected", ip)
-        self.log("WiFi connected, IP: " + ip)  # users read the address here
-
     async def _watch(self):
-        # After boot: report a drop, ask the station again every RETRY_MS.
-        board, st = self.board, self.state
+        # Connected: HTTP starts. After that a drop is reported and the
+        # station asked again every RETRY_MS; no reboot, no second server.
+        board, st, wlan, start = self.board, self.state, self.wlan, self.app.start_http
+        up = True
         asked = None
         while True:
-            await board.sleep_ms(_WATCH_MS)
-            if self.wlan.isconnected():
+            if up:
                 if st.wifi_status != "connected":
-                    self._up()
+                    ip = wlan.ifconfig()[0]
+                    self._set("wifi", "connected", ip)
+                    self.log("WiFi connected, IP: " + ip)  # users read the address here
+                    if start:
+                        start()
+                        start = None
                 asked = None
-                continue
-            if st.wifi_status == "connected":
-                self._set("wifi", "reconnecting")
-                self.log("wifi: connection lost, reconnecting")
-            if asked is None or ticks_diff(board.ticks_ms(), asked) >= RETRY_MS:
-                asked = board.ticks_ms()
-                self._join()
+            else:
+                if st.wifi_status == "connected":
+                    self._set("wifi", "reconnecting")
+                    self.log("wifi: connection lost, reconnecting")
+                if asked is None or ticks_diff(board.ticks_ms(), asked) >= RETRY_MS:
+                    asked = board.ticks_ms()
+                    self._join()
+            await board.sleep_ms(_WATCH_MS)
+            up = wlan.isconnected()

@@ -16,13 +16,6 @@ FILE = "boot.json"
 _NOT_CRASHES = ("power", "hard", "deepsleep")
 
 
-def __getattr__(name):
-    # loaded on first use: explain, LEAVE_HINT (safemode_enter)
-    from . import safemode_enter
-
-    return getattr(safemode_enter, name)
-
-
 def on_boot(rec, cause, button):
     # -> (new record, reason to enter safe mode or None)
     crashes = rec.get("crashes", 0)

@@ -1,5 +1,5 @@
 # Entering safe mode: every motor input driven low, then the explanation.
-# Loaded on first use (app.run, and safemode's __getattr__).
+# Loaded on first use by app.run.
 LEAVE_HINT = "import esp32motor.main as m; m.leave_safe_mode()"
 
 

@@ -1,7 +1,7 @@
 # Safe-mode decisions and the boot record file.
 import unittest
 
-from esp32motor import safemode
+from esp32motor import safemode, safemode_enter
 from esp32motor.safemode import Boot, on_boot, on_exit, on_healthy
 from support import tempdir
 
@@ -57,9 +57,9 @@ class DecisionTest(unittest.TestCase):
         self.assertIsNone(on_boot(rec, "power", False)[1])
 
     def test_message_says_how_to_leave(self):
-        lines = safemode.explain("because")
+        lines = safemode_enter.explain("because")
         self.assertEqual(lines[0], "SAFE MODE: because.")
-        self.assertTrue(safemode.LEAVE_HINT in lines[-1])
+        self.assertTrue(safemode_enter.LEAVE_HINT in lines[-1])
 
 
 class BootFileTest(unittest.TestCase):
