@@ -8,7 +8,7 @@ except ImportError:
 
 
 try:
-    from time import ticks_add, ticks_diff, ticks_ms
+    from time import ticks_diff, ticks_ms
 except ImportError:
     import time as _time
 
@@ -17,9 +17,6 @@ except ImportError:
 
     def ticks_diff(a, b):
         return a - b
-
-    def ticks_add(a, b):
-        return a + b
 
 
 try:

@@ -1,7 +1,8 @@
 # Radio modes. BLE is the default boot mode. In WiFi mode the station gets
 # WIFI_TIMEOUT_MS to obtain an IP; otherwise (or with no credentials) BLE
 # advertises for this boot and the stored mode stays WiFi. A drop after
-# boot is reported and the station reconnects without a reboot.
+# boot is reported and the station reconnects without a reboot. BLE (the
+# mode, or the fallback) starts from radio_ble, loaded on first use.
 from .compat import const, ticks_diff
 from .state import RADIO
 
@@ -29,16 +30,10 @@ class Radio:
 
     async def run(self):
         board, st, log, get = self.board, self.state, self.log, self.app.settings.get
-        st.radio_mode = get("radio_mode")
-        if st.radio_mode != "wifi":
-            self._set("ble")
-            log("radio: BLE mode, advertising")
-            self.app.start_ble()
-            return
+        st.radio_mode = mode = get("radio_mode")
         ssid = get("wifi_ssid")
-        if not ssid:
-            log("wifi: no credentials stored (use: wifi <ssid> <password>)")
-        else:
+        timed_out = False
+        if mode == "wifi" and ssid:
             wlan = self.wlan = board.wlan()
             board.set_hostname(get("hostname"))  # before the interface is up
             wlan.active(True)
@@ -51,12 +46,13 @@ class Radio:
                         await self._watch()
                         return
                     await board.sleep_ms(_POLL_MS)
-                log("wifi: no IP after %d s" % (WIFI_TIMEOUT_MS // 1000))
+                timed_out = True
             wlan.disconnect()
             wlan.active(False)
-        self._set("ble-fallback", "failed")
-        log("radio: BLE advertising for this boot (boot mode stays wifi)")
-        self.app.start_ble()
+        # loaded on first use: BLE mode, or WiFi's fallback to BLE for this boot
+        from .radio_ble import start
+
+        start(self, mode, ssid, timed_out)
 
     def _join(self):
         get = self.app.settings.get
