@@ -1,7 +1,7 @@
 # Safe mode: when the app keeps dying early, stop starting it, so the REPL
 # and mpremote stay free to fix the cause. The boot record is a small file
 # next to the settings; it is written only when it changes. What safe mode
-# does and says is in safemode_enter, loaded on first use.
+# says and does is in safemode_enter, loaded on first use.
 import json
 
 from .compat import const
@@ -26,10 +26,10 @@ def on_boot(rec, cause, button):
     new = {"crashes": crashes, "running": False}
     if last:
         new["last"] = last
-    if button:
-        return new, "the BOOT button was held at reset"
-    if crashes >= _CRASH_LIMIT:
-        return new, "the app crashed within 60 s of boot on %d boots in a row (last: %s)" % (crashes, last)
+    if button or crashes >= _CRASH_LIMIT:
+        from .safemode_enter import reason  # loaded on first use: safe mode's texts
+
+        return new, reason(button, crashes, last)
     new["running"] = True
     return new, None
 

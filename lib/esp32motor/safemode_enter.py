@@ -1,18 +1,24 @@
-# Entering safe mode: every motor input driven low, then the explanation.
-# Loaded on first use by app.run.
+# Entering safe mode: why, every motor input driven low, the explanation.
+# Loaded on first use (safemode.on_boot, app.run).
 LEAVE_HINT = "import esp32motor.main as m; m.leave_safe_mode()"
 
 
-def explain(reason, hint=LEAVE_HINT):
+def reason(button, crashes, last):
+    if button:
+        return "the BOOT button was held at reset"
+    return "the app crashed within 60 s of boot on %d boots in a row (last: %s)" % (crashes, last)
+
+
+def explain(why, hint=LEAVE_HINT):
     return [
-        "SAFE MODE: " + reason + ".",
+        "SAFE MODE: " + why + ".",
         "The app is not running and the motors are off; the REPL and mpremote are free.",
         "Fix the cause (settings are in settings.json), then leave safe mode with:",
         "  " + hint,
     ]
 
 
-def enter(board, log, reason):
+def enter(board, log, why):
     # Safe mode starts no app, but still drives every motor input low.
     try:
         from .board import from_settings
@@ -21,6 +27,6 @@ def enter(board, log, reason):
         board.motor_bank(from_settings(Settings(board.storage, log), board.motor_mode)).deinit()
     except Exception as e:  # the configuration may be what crashes the app
         log("safe mode: motor pins left at reset state (%s)" % e)
-    for line in explain(reason, getattr(board, "leave_hint", LEAVE_HINT)):
+    for line in explain(why, getattr(board, "leave_hint", LEAVE_HINT)):
         log(line)
     return "safe-mode"
