@@ -54,7 +54,6 @@ class Boot:
     def __init__(self, folder, log=print):
         self.path = folder.rstrip("/") + "/" + FILE
         self.log = log
-        self.reason = None
         try:
             with open(self.path) as f:
                 rec = json.loads(f.read())
@@ -63,9 +62,9 @@ class Boot:
         self.rec = rec if isinstance(rec, dict) else {}
 
     def start(self, cause, button):
-        rec, self.reason = on_boot(self.rec, cause, button)
+        rec, why = on_boot(self.rec, cause, button)
         self._save(rec)
-        return self.reason
+        return why
 
     def exited(self, crashed, uptime_ms, error=None):
         self._save(on_exit(self.rec, crashed, uptime_ms, error))

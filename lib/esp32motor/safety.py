@@ -12,13 +12,18 @@ class Safety:
         self.state = app.state
         self.settings = app.settings
         self.low_since = None  # when the battery went below the cutoff
+        self.battery = None
+        if app.cfg.has_battery:
+            # loaded on first use: only boards with a battery sensor cut off
+            from .battery_watch import check
+
+            self.battery = check
         self.cmd.guard = self.guard
 
     def guard(self, new):
         # Called by the command layer before any non-forced motor change.
         if self.state.low_battery and any(new):
-            # loaded on first use: only boards with a battery sensor cut off
-            from .battery_watch import refuse
+            from .battery_watch import refuse  # loaded: the cutoff is on
 
             refuse(self)
 
@@ -32,11 +37,8 @@ class Safety:
             cmd.lease_ms = 0
             if any(self.state.motors):
                 cmd.stop_motors("timeout")
-        if self.app.cfg.has_battery or self.state.low_battery:
-            # loaded on first use: the cutoff (boards with a battery sensor)
-            from .battery_watch import check
-
-            check(self, now)
+        if self.battery:
+            self.battery(self, now)
 
     async def run(self):
         board = self.app.board
