@@ -1,20 +1,102 @@
-# Wiring and lifecycle: builds the device state, the command layer and the
-# tasks on one board, and stops every output whenever the app ends. Safe
-# mode, the watchdog and the battery sensor load on first use.
+# Wiring and lifecycle: builds the device state, the outputs, the command
+# layer, the safety checks and the tasks on one board, and stops every output
+# whenever the app ends. Safe mode, the watchdog and the battery sensor load
+# on first use.
 import asyncio
 import sys
 
 from . import console
 from .board import from_settings
 from .commands import Commands
-from .compat import ticks_diff
-from .motors import Motors
-from .safety import Safety
-from .servo import Servo
+from .compat import const, ticks_diff
 from .settings import Settings
 from .state import DeviceState
 
 _MICROPYTHON = sys.implementation.name == "micropython"
+_SAFETY_MS = const(100)  # resolution of the motor timeout
+
+
+class Outputs:
+    # The motors and the PWM servo, as the command layer drives them (it
+    # holds this as both its motors and its servo). Power -100..100 is a
+    # PWM duty and H-bridge direction, every channel in one call so a
+    # multi-motor update is never half done; angle 0..180 a 500..2500 us
+    # pulse at 50 Hz.
+    active = False
+
+    def __init__(self, bank, servo, cfg):
+        self.bank = bank    # hw motor bank: apply(levels), enable(on), deinit()
+        self.out = servo    # hw servo output: pulse_us(us), 0 releases
+        self.cfg = cfg
+
+    def apply(self, powers):
+        # (duty_u16, in1, in2) per motor; 0 coasts with both inputs low.
+        bank = self.bank
+        active = any(powers)
+        if active and not self.active:
+            bank.enable(True)
+        out = []
+        for p in powers:
+            out.append((p * 65535 // 100, 1, 0) if p > 0 else (-p * 65535 // 100, 0, 1) if p else (0, 0, 0))
+        bank.apply(out)
+        if not active and self.active:
+            bank.enable(False)
+        self.active = active
+
+    def shutdown(self):
+        self.bank.apply([(0, 0, 0)] * self.bank.count)
+        self.bank.enable(False)
+        self.active = False
+
+    def set_angle(self, angle):
+        c = self.cfg
+        self.out.pulse_us(c.servo_min_us + (c.servo_max_us - c.servo_min_us) * angle // 180)
+
+    def release(self):
+        self.out.pulse_us(0)
+
+
+class Safety:
+    # Stop on loss of control and the low-battery cutoff. Settings are read on
+    # every check, so a change (console, HTTP) applies without a reboot.
+    low_since = None  # when the battery went below the cutoff
+    battery = None
+
+    def __init__(self, app):
+        self.app = app
+        if app.cfg.has_battery:
+            # loaded on first use: only boards with a battery sensor cut off
+            from .battery_watch import check
+
+            self.battery = check
+        app.commands.guard = self.guard
+
+    def guard(self, new):
+        # Called by the command layer before any non-forced motor change.
+        if self.app.state.low_battery and any(new):
+            from .battery_watch import refuse  # loaded: the cutoff is on
+
+            refuse(self.app)
+
+    def check(self):
+        app = self.app
+        now = app.board.ticks_ms()
+        cmd = app.commands
+        limit = cmd.motor_timeout_ms()
+        if limit and ticks_diff(now, cmd.last_control_ms) >= limit:
+            # A client's request ends with its stop, or when it went quiet
+            # while the motors were idle, so it never outlives the client.
+            cmd.lease_ms = 0
+            if any(app.state.motors):
+                cmd.stop_motors("timeout")
+        if self.battery:
+            self.battery(self, now)
+
+    async def run(self):
+        board = self.app.board
+        while True:
+            self.check()
+            await board.sleep_ms(_SAFETY_MS)
 
 
 class App:
@@ -36,9 +118,8 @@ class App:
         self.state = st = DeviceState(cfg.motor_ids)
         st.log = log
         st.radio_mode = s.get("radio_mode")
-        self.motors = Motors(board.motor_bank(cfg))
-        self.servo = Servo(board.servo_output(cfg), cfg.servo_min_us, cfg.servo_max_us)
-        self.commands = c = Commands(st, cfg, self.motors, self.servo, s, log)
+        self.outputs = o = Outputs(board.motor_bank(cfg), board.servo_output(cfg), cfg)
+        self.commands = c = Commands(st, cfg, o, o, s, log)
         c.reboot_hook = self._request_reboot
         c.ticks = board.ticks_ms
         c.last_control_ms = board.ticks_ms()
@@ -113,8 +194,8 @@ class App:
         try:
             self.commands.stop_motors(reason)
         finally:
-            self.motors.shutdown()
-            self.servo.release()
+            self.outputs.shutdown()
+            self.outputs.release()
             if self.st_bus is not None:
                 self.st_bus.close()
                 self.st_bus = None

@@ -68,12 +68,12 @@ async def poll(app):
         await app.board.sleep_ms(_PERIOD_MS)
 
 
-def refuse(safety):
+def refuse(app):
     # Safety.guard while the cutoff is active: a non-zero motor command.
-    th = safety.settings.get("low_battery_mv")
+    th = app.settings.get("low_battery_mv")
     raise CommandError(
         "Battery low (%s V, cutoff %s V): motors stay off until it reads %s V"
-        % (format_volts(safety.state.battery_mv), format_volts(th), format_volts(th + _RECOVER_MV)),
+        % (format_volts(app.state.battery_mv), format_volts(th), format_volts(th + _RECOVER_MV)),
         409,
     )
 
@@ -86,11 +86,12 @@ def _set_low(st, on):
 def check(safety, now):
     # The cutoff: below low_battery_mv for 5 s stops the motors and refuses
     # them until the reading recovers.
-    st = safety.state
-    th = safety.settings.get("low_battery_mv")
+    app = safety.app
+    st = app.state
+    th = app.settings.get("low_battery_mv")
     mv = st.battery_mv
-    log = safety.app.log
-    if not safety.app.cfg.has_battery or not th or not mv:
+    log = app.log
+    if not app.cfg.has_battery or not th or not mv:
         # No cutoff: turned off, or no reading (INA219 absent).
         safety.low_since = None
         if st.low_battery:
@@ -110,4 +111,4 @@ def check(safety, now):
         safety.low_since = None
         _set_low(st, True)
         log("battery: %s V below %s V for 5 s" % (format_volts(mv), format_volts(th)))
-        safety.cmd.stop_motors("low battery")
+        app.commands.stop_motors("low battery")

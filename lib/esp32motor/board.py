@@ -2,19 +2,6 @@
 # The motor mode comes from the build or deploy (the settings key
 # "motor_mode", or a frozen `esp32motor_board` module), never from editing code.
 
-FOUR_MOTOR = "four_motor"
-TWO_MOTOR = "two_motor"
-MODES = (FOUR_MOTOR, TWO_MOTOR)
-
-# (pwm, in1, in2) per channel and the TB6612 STBY pin (-1: none). two_motor
-# follows the Waveshare General Driver for Robots (TB6612); four_motor keeps
-# A/B there and adds C/D.
-_MOTORS = {
-    FOUR_MOTOR: (((25, 21, 17), (26, 22, 23), (27, 14, 15), (4, 16, 2)), -1),
-    TWO_MOTOR: (((25, 21, 17), (26, 22, 23)), 27),
-}
-
-
 class BoardConfig:
     # The defaults are class attributes; a board's overrides (the settings
     # key "board") become instance attributes (board_overrides.py).
@@ -38,13 +25,19 @@ class BoardConfig:
     st_echo = False      # True on one-wire half-duplex wiring
     boot_pin = 0         # BOOT button, held at reset = safe mode
 
-    def __init__(self, motor_mode=FOUR_MOTOR, **overrides):
-        if motor_mode not in MODES:
+    def __init__(self, motor_mode="four_motor", **overrides):
+        two = motor_mode == "two_motor"
+        if not two and motor_mode != "four_motor":
             raise ValueError("motor_mode must be four_motor or two_motor")
         self.motor_mode = motor_mode
-        self.has_battery = motor_mode == TWO_MOTOR
-        self.motor_pins, self.stby_pin = _MOTORS[motor_mode]
-        self.motor_count = n = len(self.motor_pins)
+        self.has_battery = two  # the INA219 sits on two_motor boards
+        # (pwm, in1, in2) per channel and the TB6612 STBY pin (-1: none).
+        # two_motor follows the Waveshare General Driver for Robots
+        # (TB6612); four_motor keeps A/B there and adds C/D.
+        pins = ((25, 21, 17), (26, 22, 23), (27, 14, 15), (4, 16, 2))
+        self.motor_pins = pins[:2] if two else pins
+        self.stby_pin = 27 if two else -1
+        self.motor_count = n = 2 if two else 4
         self.motor_ids = "abcd"[:n]
         if overrides:
             # loaded on first use: only a deployed board's "board" setting has them
@@ -60,7 +53,7 @@ def default_mode():
 
         return MOTOR_MODE
     except ImportError:
-        return FOUR_MOTOR
+        return "four_motor"
 
 
 def from_settings(settings, build_mode=None):

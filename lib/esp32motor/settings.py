@@ -54,42 +54,35 @@ def valid(name, value):
     return len(value.encode()) <= rule
 
 
-def _read(path):
-    try:
-        with open(path) as f:
-            data = json.loads(f.read())
-    except (OSError, ValueError):
-        return None
-    return data if isinstance(data, dict) else None
-
-
 class Settings:
-    FILE = "settings.json"
-
     def __init__(self, folder, log=print, defaults=None):
-        self._defaults = defaults or {}  # a board's factory defaults
-        self.path = folder.rstrip("/") + "/" + self.FILE
-        self._tmp = self.path + ".tmp"
-        self._log = log
-        values = _read(self.path)
-        if values is None:
-            # A rename that could not replace the file leaves only the new one.
-            values = _read(self._tmp)
-        if values is None:
+        self._defaults = defaults or ()  # a board's factory defaults
+        self.path = path = folder.rstrip("/") + "/settings.json"
+        self._tmp = tmp = path + ".tmp"
+        # A rename that could not replace the file leaves only the new one.
+        for name in (path, tmp):
+            try:
+                with open(name) as f:
+                    values = json.loads(f.read())
+            except (OSError, ValueError):
+                values = None
+            if isinstance(values, dict):
+                break
+        else:
             values = {}
-            for p in (self.path, self._tmp):
+            for name in (path, tmp):
                 try:
-                    os.stat(p)
+                    os.stat(name)
                 except OSError:
                     continue
-                self._log("settings: store unreadable, using defaults")
+                log("settings: store unreadable, using defaults")
                 break
         self._values = clean = {}
         for name, v in values.items():
             if valid(name, v):
                 clean[name] = v
             else:
-                self._log("settings: ignoring invalid " + name)
+                log("settings: ignoring invalid " + name)
 
     def get(self, name):
         if name in self._values:
