@@ -24,7 +24,7 @@ def parse(raw, sid=-1, nparams=-1):
     r = p.parse_status(raw, len(raw), sid, nparams, st)
     if r < 0:
         return r
-    return st.id, st.error, bytes(raw[st.params:st.params + st.n])
+    return st[1], st[2], bytes(raw[st[3]:st[3] + st[4]])
 
 
 @given(ids, s.integers(0, 255), params)
@@ -91,11 +91,11 @@ def test_random_bytes_never_crash(raw, sid, nparams):
         assert r in (p.E_NONE, p.E_LENGTH, p.E_INCOMPLETE, p.E_ID, p.E_CHECKSUM)
         return
     # whatever it accepted is a whole, valid packet meeting the expectations
-    assert raw[st.start] == raw[st.start + 1] == 0xFF
-    assert r == st.start + 4 + raw[st.start + 3] <= len(raw)
-    assert p.checksum(raw, st.start + 2, r - 1) == raw[r - 1]
-    assert sid < 0 or st.id == sid
-    assert nparams < 0 or st.n == nparams
+    assert raw[st[0]] == raw[st[0] + 1] == 0xFF
+    assert r == st[0] + 4 + raw[st[0] + 3] <= len(raw)
+    assert p.checksum(raw, st[0] + 2, r - 1) == raw[r - 1]
+    assert sid < 0 or st[1] == sid
+    assert nparams < 0 or st[4] == nparams
 
 
 _reply = s.tuples(ids, s.integers(0, 255), params)
@@ -136,5 +136,5 @@ def test_virtual_bus_survives_any_input(chunks):
         while pos < len(out):  # only well-formed status packets come back
             st = p.Status()
             r = p.parse_status(out, len(out), -1, -1, st, pos)
-            assert r > 0 and st.start == pos
+            assert r > 0 and st[0] == pos
             pos = r

@@ -30,7 +30,7 @@ def py_parse(raw, sid, nparams):
     r = p.parse_status(raw, len(raw), sid, nparams, st)
     if r < 0:
         return r
-    return st.id, st.error, bytes(raw[st.params:st.params + st.n]), st.start, r
+    return st[1], st[2], bytes(raw[st[3]:st[3] + st[4]]), st[0], r
 
 
 u8 = s.integers(0, 255)

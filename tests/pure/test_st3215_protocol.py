@@ -36,7 +36,7 @@ def parse(raw, sid=-1, nparams=-1):
     r = p.parse_status(raw, len(raw), sid, nparams, st)
     if r < 0:
         return r, None
-    return r, (st.id, st.error, bytes(raw[st.params:st.params + st.n]))
+    return r, (st[1], st[2], bytes(raw[st[3]:st[3] + st[4]]))
 
 
 class VectorsTest(unittest.TestCase):
@@ -70,8 +70,8 @@ class VectorsTest(unittest.TestCase):
                             if r != p.E_NONE:
                                 got.append(r)
                             break
-                        got.append((st.id, raw[st.start + 3], raw[st.start + 4],
-                                    bytes(raw[st.params:st.params + st.n])))
+                        got.append((st[1], raw[st[0] + 3], raw[st[0] + 4],
+                                    bytes(raw[st[3]:st[3] + st[4]])))
                         pos = r
                 expect = []
                 for d in want:
@@ -91,9 +91,9 @@ class VectorsTest(unittest.TestCase):
         raw = self.rx("broadcast_ping_replies_parsed")[0]
         st = p.Status()
         end = p.parse_status(raw, len(raw), -1, 0, st)
-        self.assertEqual((end, st.id), (6, 1))
+        self.assertEqual((end, st[1]), (6, 1))
         end = p.parse_status(raw, len(raw), -1, 0, st, end)
-        self.assertEqual((end, st.id), (12, 2))
+        self.assertEqual((end, st[1]), (12, 2))
         self.assertEqual(p.parse_status(raw, len(raw), -1, 0, st, end), p.E_NONE)
 
     def test_read_position(self):

@@ -1,15 +1,37 @@
 # The rarely used half of the ST3215 package, loaded on first use: the codec's
-# other builders and the control table's names (protocol.py serves them as its
-# own), and the driver's setup operations (Driver.__getattr__ takes them from
-# Ops): torque, calibration, mode and id changes, raw register reads.
+# public names, its other builders and the control table's names (protocol.py
+# serves them as its own), and the driver's setup operations (Driver.__getattr__
+# takes them from Ops): torque, calibration, mode and id changes, raw register reads.
 import asyncio
 
 from ..compat import const
 from ..errors import CommandError
 from . import protocol as p
 
+BROADCAST = const(0xFE)
+MAX_ID = const(0xFD)         # highest id a servo answers from
+MAX_PACKET = const(259)      # FF FF ID LEN + LEN bytes
+_MAX_PARAMS = const(253)     # LEN byte = params + 2
+
+PING = const(0x01)
+READ = const(0x02)
+WRITE = const(0x03)
 REG_WRITE = const(0x04)
 ACTION = const(0x05)
+SYNC_READ = const(0x82)
+SYNC_WRITE = const(0x83)
+
+ACC = const(41)              # WritePosEx starts here: acc, pos, time, speed
+MOVE_LEN = const(7)
+
+# protocol's parser failures, ordered like the C core: more negative = more specific
+E_ARG = const(-1)
+E_SPACE = const(-2)
+E_NONE = const(-3)           # no header at all (e.g. a timeout)
+E_LENGTH = const(-4)         # header found, LEN impossible or not the expected one
+E_INCOMPLETE = const(-5)     # a plausible packet runs past the end
+E_ID = const(-6)             # a valid packet from another id
+E_CHECKSUM = const(-7)
 
 # Control table (STS3215). Words are little-endian.
 _MODEL = const(3)             # 2, read-only, 777 = STS3215
@@ -22,7 +44,7 @@ OFFSET = const(31)           # 2, sign bit 11
 MODE = const(33)             # 0 servo (position), 1 wheel (speed)
 _EEPROM_END = const(40)       # addresses below are EEPROM (need the lock at 0)
 TORQUE = const(40)           # 0 / 1; 128 = take the present position as 2048
-# 41 ACC: protocol.ACC
+# 41 ACC
 GOAL_POSITION = const(42)    # 2
 _GOAL_TIME = const(44)        # 2
 GOAL_SPEED = const(46)       # 2, sign bit 15 in wheel mode
@@ -41,12 +63,21 @@ MODE_SERVO = const(0)
 MODE_WHEEL = const(1)
 CALIBRATE = const(128)       # written to TORQUE
 
-_MAX_PARAMS = const(253)      # as protocol's: LEN byte = params + 2
 _STATUS = const(6)           # as driver's: a status packet without params
 _NO_REPLY = const(504)
 
 
 # --- codec ----------------------------------------------------------------------
+def Status():
+    # parse_status's output: [start, id, error, params offset, params count]
+    return [0] * 5
+
+
+def put_u16(buf, off, v):
+    buf[off] = v & 0xFF
+    buf[off + 1] = (v >> 8) & 0xFF
+
+
 def build(buf, sid, inst, params=b""):
     n = p._begin(buf, sid, inst, len(params))
     if n > 0:
@@ -55,13 +86,13 @@ def build(buf, sid, inst, params=b""):
     return p._finish(buf, n)
 
 
-def build_action(buf, sid=p.BROADCAST):
+def build_action(buf, sid=BROADCAST):
     return build(buf, sid, ACTION)
 
 
-def build_write(buf, sid, addr, data, inst=p.WRITE):
+def build_write(buf, sid, addr, data, inst=WRITE):
     if len(data) > _MAX_PARAMS - 1:
-        return p.E_ARG
+        return E_ARG
     n = p._begin(buf, sid, inst, len(data) + 1)
     if n > 0:
         buf[5] = addr
@@ -76,7 +107,7 @@ def build_reg_write(buf, sid, addr, data):
 
 def build_write_u8(buf, sid, addr, value):
     # One-byte WRITE without a data object (torque, lock, id, mode).
-    n = p._begin(buf, sid, p.WRITE, 2)
+    n = p._begin(buf, sid, WRITE, 2)
     if n > 0:
         buf[5] = addr
         buf[6] = value & 0xFF
@@ -87,16 +118,16 @@ def build_sync_write(buf, addr, dlen, ids, data):
     # data: len(ids) rows of dlen bytes, row k for ids[k].
     k = len(ids)
     if k == 0 or dlen == 0 or k > (_MAX_PARAMS - 2) // (dlen + 1) or len(data) != k * dlen:
-        return p.E_ARG
-    n = p._begin(buf, p.BROADCAST, p.SYNC_WRITE, 2 + k * (dlen + 1))
+        return E_ARG
+    n = p._begin(buf, BROADCAST, SYNC_WRITE, 2 + k * (dlen + 1))
     if n < 0:
         return n
     buf[5] = addr
     buf[6] = dlen
     w = 7
     for j in range(k):
-        if ids[j] < 0 or ids[j] > p.MAX_ID:
-            return p.E_ARG
+        if ids[j] < 0 or ids[j] > MAX_ID:
+            return E_ARG
         buf[w] = ids[j]
         w += 1
         for i in range(dlen):
@@ -108,7 +139,7 @@ def build_sync_write(buf, addr, dlen, ids, data):
 # --- driver operations (called as Driver methods) -------------------------------
 async def _write_u8(drv, sid, addr, value, accept=None):
     await drv._request(sid, build_write_u8(drv._tx, sid, addr, value), 0, accept)
-    return drv._st.error
+    return drv._st[2]
 
 
 async def _eeprom_u8(drv, sid, addr, value, new_id=None):
@@ -127,7 +158,7 @@ class Ops:
             raise CommandError("ST3215 read of 1-%d bytes only" % (len(self._rx) - _STATUS))
         async with self.lock:
             o = await self._request(sid, p.build_read(self._tx, sid, addr, count), count)
-            return self._st.error, bytes(self._rx[o:o + count])
+            return self._st[2], bytes(self._rx[o:o + count])
 
     def torque(self, sid, on):
         return self._ack(build_write_u8, sid, TORQUE, 1 if on else 0)

@@ -9,26 +9,22 @@
 #   set_timeout(us), close(); attributes timeout_us and echo
 # stream: machine.UART on the device, or any object with write(buf), any() and
 # readinto(buf) or read(n) (the host's serial adapter, the virtual bus).
+from ..compat import const, ticks_diff
+
 try:
-    from time import ticks_diff, ticks_us
+    from time import ticks_us
 
     _idle = None  # on the device a transaction is a short busy wait, as in C
 except ImportError:
-    import time as _time
+    from time import monotonic_ns, sleep
 
-    def ticks_us():
-        return _time.monotonic_ns() // 1000
-
-    def ticks_diff(a, b):
-        return a - b
-
-    def _idle():
-        _time.sleep(0.0001)  # do not spin a host core at 100 %
+    ticks_us = lambda: monotonic_ns() // 1000  # noqa: E731
+    _idle = lambda: sleep(0.0001)  # noqa: E731 (do not spin a host core at 100 %)
 
 
-_EBADF = 9
-_EBUSY = 16
-_MAX_TIMEOUT_US = 60000000
+_EBADF = const(9)
+_EBUSY = const(16)
+_MAX_TIMEOUT_US = const(60000000)
 
 
 class Bus:
@@ -61,14 +57,11 @@ class Bus:
             s.close()
 
     def write(self, tx):
-        self._run(tx, None, 0)
+        self.transact(tx, b"", 0)
 
     def transact(self, tx, rx, n):
         if n < 0 or n > len(rx):
             raise ValueError("n must be 0..len(rx)")
-        return self._run(tx, rx, n)
-
-    def _run(self, tx, rx, n):
         s = self._s
         if s is None:
             raise OSError(_EBADF)

@@ -15,15 +15,19 @@ _STATE_ADDR = const(56)   # present position .. present current (56..70)
 _STATE_LEN = const(15)
 _CHUNK = const(16)        # ids per SYNC_READ: 16 replies fit the UART's 512-byte buffer
 _STATUS = const(6)        # a status packet without params
+_MAX_PACKET = const(259)  # FF FF ID LEN + LEN bytes
+_E_SPACE = const(-2)      # protocol's E_* codes
+_E_NONE = const(-3)
+_E_ID = const(-6)
 _NO_REPLY = const(504)
 _BAD_REPLY = const(502)
 
 
-def decode_state(buf, o):
+def decode_state(buf, o, error):
     # The 15 bytes from address 56, decoded (register units, sign applied).
     d = p.sm_decode
     w = p.get_u16
-    return {
+    s = {
         "position": d(w(buf, o), 15),
         "speed": d(w(buf, o + 2), 15),
         "load": d(w(buf, o + 4), 10),
@@ -32,17 +36,17 @@ def decode_state(buf, o):
         "moving": buf[o + 10],
         "current": d(w(buf, o + 13), 15),
     }
+    s["error"] = error  # last, as the body has always listed it
+    return s
 
 
 class Driver:
-    def __init__(self, bus, log=print):
+    def __init__(self, bus, log=print):  # log: kept for callers, unused
         self.bus = bus
-        self.log = log
         self.lock = asyncio.Lock()
-        self._tx = bytearray(p.MAX_PACKET)
-        self._txmv = memoryview(self._tx)
+        self._tx = memoryview(bytearray(_MAX_PACKET))  # builders fill it, the bus sends slices
         self._rx = bytearray(_CHUNK * (_STATUS + _STATE_LEN))
-        self._st = p.Status()
+        self._st = [0] * 5  # parse_status's [start, id, error, params offset, count]
         # error counters for /state; scan_ms: how long the last scan took
         self.stats = {"transactions": 0, "timeouts": 0, "bad_replies": 0, "retries": 0}
         self.scan_ms = None
@@ -61,50 +65,48 @@ class Driver:
         # ntx bytes of _tx out, then up to n reply bytes into _rx (n -1: a
         # broadcast, no reply; the bus drops the echo). Returns the count read.
         if ntx <= 0:  # a builder's E_* code must never become a slice of the last packet
-            raise CommandError("ST3215 packet not built (%s)" % ("too big" if ntx == p.E_SPACE else "bad arguments"))
+            raise CommandError("ST3215 packet not built (%s)" % ("too big" if ntx == _E_SPACE else "bad arguments"))
         self.stats["transactions"] += 1
         try:
             if n < 0:
-                return self.bus.write(self._txmv[:ntx])
-            return self.bus.transact(self._txmv[:ntx], self._rx, n)
+                return self.bus.write(self._tx[:ntx])
+            return self.bus.transact(self._tx[:ntx], self._rx, n)
         except OSError as e:
             raise CommandError("ST3215 bus error (%s)" % e, _BAD_REPLY)
-
-    def _once(self, sid, ntx, nparams, accept, count_timeout):
-        n = self._io(ntx, _STATUS + nparams)
-        r = p.parse_status(self._rx, n, sid if accept is None else -1, nparams, self._st)
-        if r >= 0 and accept is not None and self._st.id not in accept:
-            r = p.E_ID
-        if r < 0:
-            if n:
-                self.stats["bad_replies"] += 1
-            elif count_timeout:
-                self.stats["timeouts"] += 1
-        return r, n
 
     async def _request(self, sid, ntx, nparams=0, accept=None, quiet=False):
         # Request + status reply, one retry. Returns the params offset in _rx.
         # quiet: silence is an answer (scans), not an error to count or raise.
         # The loop runs before every transaction, so none follows another unbroken.
-        await asyncio.sleep(0)
-        r, n = self._once(sid, ntx, nparams, accept, not quiet)
-        if r < 0:
-            self.stats["retries"] += 1
-            if n and not quiet:
-                await asyncio.sleep(0)
-                try:  # let a late or broken reply die out before retrying
-                    self.bus.transact(b"", self._rx, len(self._rx))
-                except OSError:
-                    pass
+        stats = self.stats
+        st = self._st
+        for retry in (0, 1):
+            if retry:
+                stats["retries"] += 1
+                if n and not quiet:
+                    await asyncio.sleep(0)
+                    try:  # let a late or broken reply die out before retrying
+                        self.bus.transact(b"", self._rx, len(self._rx))
+                    except OSError:
+                        pass
             await asyncio.sleep(0)
-            r, n = self._once(sid, ntx, nparams, accept, not quiet)
-        if r >= 0:
-            return self._st.params
+            n = self._io(ntx, _STATUS + nparams)
+            r = p.parse_status(self._rx, n, sid if accept is None else -1, nparams, st)
+            if r >= 0 and accept is not None and st[1] not in accept:
+                r = _E_ID
+            if r >= 0:
+                return st[3]
+            if n:
+                stats["bad_replies"] += 1
+            elif not quiet:
+                stats["timeouts"] += 1
         if quiet:
             return -1
         if n == 0:
             raise CommandError("ST3215 id %d: no reply" % sid, _NO_REPLY)
-        raise CommandError("ST3215 id %d: bad reply (%s)" % (sid, p.reason(r)), _BAD_REPLY)
+        # r is E_NONE (bytes came, but no FF FF header among them) .. E_CHECKSUM
+        why = "no status packet/bad length/truncated/wrong id/bad checksum".split("/")[_E_NONE - r]
+        raise CommandError("ST3215 id %d: bad reply (%s)" % (sid, why), _BAD_REPLY)
 
     # --- operations ----------------------------------------------------------
     async def _ack(self, build, sid, *args):
@@ -112,51 +114,45 @@ class Driver:
         # byte (0 = healthy). Raises if the servo does not answer.
         async with self.lock:
             await self._request(sid, build(self._tx, sid, *args))
-            return self._st.error
+            return self._st[2]
 
     def ping(self, sid):
         return self._ack(p.build_ping, sid)
 
-    async def probe(self, sid):
-        # True if sid answers a ping; then its mode is read too (for mode checks).
-        async with self.lock:
-            if await self._request(sid, p.build_ping(self._tx, sid), quiet=True) < 0:
-                self.modes.pop(sid, None)
-                return False
-            o = await self._request(sid, p.build_read(self._tx, sid, _MODE, 1), 1, quiet=True)
-            if o > 0:
-                self.modes[sid] = self._rx[o]
-            return True
-
-    async def mode(self, sid):
-        # The MODE register, from the cache (scans fill it) or read now.
-        if sid not in self.modes:
-            err, raw = await self.read(sid, _MODE, 1)
-            self.modes[sid] = raw[0]
-        return self.modes[sid]
+    def move(self, sid, pos, speed, acc):
+        return self._ack(p.build_move, sid, pos, speed, acc)
 
     async def scan(self, frm=1, to=20):
-        # Ping each id in turn, yielding between ids so nothing else starves.
+        # Ping each id in turn (its mode is read too, for mode checks),
+        # yielding between ids so nothing else starves.
         t0 = ticks_ms()
         found = []
         for sid in range(frm, to + 1):
-            if await self.probe(sid):
-                found.append(sid)
+            async with self.lock:
+                if await self._request(sid, p.build_ping(self._tx, sid), quiet=True) < 0:
+                    self.modes.pop(sid, None)
+                else:
+                    found.append(sid)
+                    o = await self._request(sid, p.build_read(self._tx, sid, _MODE, 1), 1, quiet=True)
+                    if o > 0:
+                        self.modes[sid] = self._rx[o]
             await asyncio.sleep(0)
         self.scan_ms = ticks_diff(ticks_ms(), t0)
         return found
 
+    async def mode(self, sid):
+        # The MODE register, from the cache (scans fill it) or read now.
+        if sid not in self.modes:
+            self.modes[sid] = (await self.read(sid, _MODE, 1))[1][0]
+        return self.modes[sid]
+
     async def state(self, sid):
         async with self.lock:
             o = await self._request(sid, p.build_read(self._tx, sid, _STATE_ADDR, _STATE_LEN), _STATE_LEN)
-            d = decode_state(self._rx, o)
-            d["error"] = self._st.error
+            d = decode_state(self._rx, o, self._st[2])
             d["position_raw"] = p.get_u16(self._rx, o)
             d["load_raw"] = p.get_u16(self._rx, o + 4)
             return d
-
-    def move(self, sid, pos, speed, acc):
-        return self._ack(p.build_move, sid, pos, speed, acc)
 
     async def move_many(self, moves):
         # moves: [(id, pos, speed, acc), ...] in one SYNC_WRITE: they start together.
@@ -176,10 +172,6 @@ class Driver:
                 for sid, r in zip(chunk, p.parse_sync_read(self._rx, got, chunk, _STATE_LEN, self._st)):
                     if r is None:
                         self.stats["timeouts"] += 1
-                        d = None
-                    else:
-                        d = decode_state(self._rx, r[1])
-                        d["error"] = r[0]
-                    out[sid] = d
+                    out[sid] = r and decode_state(self._rx, r[1], r[0])
             await asyncio.sleep(0)
         return out
