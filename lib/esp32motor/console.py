@@ -44,7 +44,6 @@ class Console:
     def __init__(self, app, io):
         self.app = app
         self.io = io
-        self.table = None  # console_cmds, loaded by the first line typed
         self.interactive = bool(io.interactive)
         # a terminal on UART0 needs CRLF; a host tty adds the CR itself
         self.nl = getattr(io, "newline", b"\r\n" if self.interactive else b"\n")
@@ -87,11 +86,9 @@ class Console:
             if result == TOO_LONG:
                 lines = ["error: line longer than %d bytes, discarded" % MAX_LINE]
             else:
-                if self.table is None:
-                    from . import console_cmds
+                from . import console_cmds  # loaded by the first line typed
 
-                    self.table = console_cmds
-                lines = await self.table.execute(self.app, result)
+                lines = await console_cmds.execute(self.app, result)
             self.answer(lines)
         finally:
             self.busy = False

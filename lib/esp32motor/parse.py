@@ -2,20 +2,11 @@
 # optional '+' (or '-' for signed types), then ASCII digits only.
 # Anything else, or a value outside the type, is None; callers range-check.
 
-_TYPES = {
-    "i8": (-128, 127),
-    "u8": (0, 255),
-    "i16": (-32768, 32767),
-    "u16": (0, 65535),
-    "u32": (0, 4294967295),
-}
-
-
 def parse_int(text, kind="i32"):
-    if kind == "i32":
-        lo, hi = -2147483648, 2147483647
-    else:
-        lo, hi = _TYPES[kind]
+    # kind: "i" (signed) or "u", then the width in bits.
+    signed = kind[0] == "i"
+    hi = (1 << (int(kind[1:]) - signed)) - 1
+    lo = -hi - 1 if signed else 0
     if not isinstance(text, str) or not text:
         return None
     neg = False
@@ -23,7 +14,7 @@ def parse_int(text, kind="i32"):
     c = text[0]
     if c == "+":
         i = 1
-    elif c == "-" and lo < 0:
+    elif c == "-" and signed:
         neg = True
         i = 1
     if i == len(text):

@@ -13,15 +13,13 @@ _WATCH_MS = const(1000)
 
 
 class Radio:
+    wlan = None
+
     def __init__(self, app):
         self.app = app
-        self.board = app.board
-        self.state = app.state
-        self.log = app.log
-        self.wlan = None
 
     def _set(self, active, wifi_status=None, ip=None):
-        st = self.state
+        st = self.app.state
         st.radio_active = active
         if wifi_status:
             st.wifi_status = wifi_status
@@ -29,10 +27,11 @@ class Radio:
         st.notify(RADIO)
 
     async def run(self):
-        board, st, log, get = self.board, self.state, self.log, self.app.settings.get
+        app = self.app
+        board, st, log, get = app.board, app.state, app.log, app.settings.get
         st.radio_mode = mode = get("radio_mode")
         ssid = get("wifi_ssid")
-        timed_out = False
+        up = timed_out = False
         if mode == "wifi" and ssid:
             wlan = self.wlan = board.wlan()
             board.set_hostname(get("hostname"))  # before the interface is up
@@ -40,41 +39,34 @@ class Radio:
             self._set(None, "connecting")
             log("wifi: connecting to '%s'" % ssid)
             t0 = board.ticks_ms()
-            if self._join():
-                while ticks_diff(board.ticks_ms(), t0) < WIFI_TIMEOUT_MS:
-                    if wlan.isconnected():
-                        await self._watch()
-                        return
+            up = self._join()
+            while up:
+                if ticks_diff(board.ticks_ms(), t0) >= WIFI_TIMEOUT_MS:
+                    up = False
+                    timed_out = True
+                elif wlan.isconnected():
+                    break
+                else:
                     await board.sleep_ms(_POLL_MS)
-                timed_out = True
-            wlan.disconnect()
-            wlan.active(False)
-        # loaded on first use: BLE mode, or WiFi's fallback to BLE for this boot
-        from .radio_ble import start
+            if not up:
+                wlan.disconnect()
+                wlan.active(False)
+        if not up:
+            # loaded on first use: BLE mode, or WiFi's fallback to BLE for this boot
+            from .radio_ble import start
 
-        start(self, mode, ssid, timed_out)
-
-    def _join(self):
-        get = self.app.settings.get
-        try:
-            self.wlan.connect(get("wifi_ssid"), get("wifi_password"))
-            return True
-        except OSError as e:
-            self.log("wifi: connect failed (%s)" % e)
-            return False
-
-    async def _watch(self):
+            start(self, mode, ssid, timed_out)
+            return
         # Connected: HTTP starts. After that a drop is reported and the
         # station asked again every RETRY_MS; no reboot, no second server.
-        board, st, wlan, start = self.board, self.state, self.wlan, self.app.start_http
-        up = True
+        start = app.start_http
         asked = None
         while True:
             if up:
                 if st.wifi_status != "connected":
                     ip = wlan.ifconfig()[0]
                     self._set("wifi", "connected", ip)
-                    self.log("WiFi connected, IP: " + ip)  # users read the address here
+                    log("WiFi connected, IP: " + ip)  # users read the address here
                     if start:
                         start()
                         start = None
@@ -82,9 +74,19 @@ class Radio:
             else:
                 if st.wifi_status == "connected":
                     self._set("wifi", "reconnecting")
-                    self.log("wifi: connection lost, reconnecting")
+                    log("wifi: connection lost, reconnecting")
                 if asked is None or ticks_diff(board.ticks_ms(), asked) >= RETRY_MS:
                     asked = board.ticks_ms()
                     self._join()
             await board.sleep_ms(_WATCH_MS)
             up = wlan.isconnected()
+
+    def _join(self):
+        app = self.app
+        get = app.settings.get
+        try:
+            self.wlan.connect(get("wifi_ssid"), get("wifi_password"))
+            return True
+        except OSError as e:
+            app.log("wifi: connect failed (%s)" % e)
+            return False

@@ -5,7 +5,7 @@ from .radio import WIFI_TIMEOUT_MS
 
 
 def start(radio, mode, ssid, timed_out):
-    log = radio.log
+    log = radio.app.log
     if mode != "wifi":
         radio._set("ble")
         log("radio: BLE mode, advertising")

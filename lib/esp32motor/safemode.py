@@ -16,41 +16,8 @@ FILE = "boot.json"
 _NOT_CRASHES = ("power", "hard", "deepsleep")
 
 
-def on_boot(rec, cause, button):
-    # -> (new record, reason to enter safe mode or None)
-    crashes = rec.get("crashes", 0)
-    last = rec.get("last")
-    if rec.get("running") and cause not in _NOT_CRASHES:
-        crashes += 1
-        last = "reset by " + cause
-    new = {"crashes": crashes, "running": False}
-    if last:
-        new["last"] = last
-    if button or crashes >= _CRASH_LIMIT:
-        from .safemode_enter import reason  # loaded on first use: safe mode's texts
-
-        return new, reason(button, crashes, last)
-    new["running"] = True
-    return new, None
-
-
-def on_exit(rec, crashed, uptime_ms, error=None):
-    # Ctrl-C (mpremote's interrupt) and a requested reboot are not crashes.
-    new = {"crashes": rec.get("crashes", 0), "running": False}
-    if rec.get("last"):
-        new["last"] = rec["last"]
-    if crashed and rec.get("running") and uptime_ms < CRASH_WINDOW_MS:
-        new["crashes"] += 1
-        new["last"] = type(error).__name__ if error is not None else "error"
-    return new
-
-
-def on_healthy(rec):
-    # The app ran 60 s: the count starts again.
-    return {"crashes": 0, "running": False}
-
-
 class Boot:
+    # The boot record: what the last boots did, and the decision from it.
     def __init__(self, folder, log=print):
         self.path = folder.rstrip("/") + "/" + FILE
         self.log = log
@@ -62,15 +29,40 @@ class Boot:
         self.rec = rec if isinstance(rec, dict) else {}
 
     def start(self, cause, button):
-        rec, why = on_boot(self.rec, cause, button)
-        self._save(rec)
+        # -> the reason to enter safe mode, or None (the app runs).
+        rec = self.rec
+        crashes = rec.get("crashes", 0)
+        last = rec.get("last")
+        if rec.get("running") and cause not in _NOT_CRASHES:
+            crashes += 1
+            last = "reset by " + cause
+        new = {"crashes": crashes, "running": False}
+        if last:
+            new["last"] = last
+        why = None
+        if button or crashes >= _CRASH_LIMIT:
+            from .safemode_enter import reason  # loaded on first use: safe mode's texts
+
+            why = reason(button, crashes, last)
+        else:
+            new["running"] = True
+        self._save(new)
         return why
 
     def exited(self, crashed, uptime_ms, error=None):
-        self._save(on_exit(self.rec, crashed, uptime_ms, error))
+        # Ctrl-C (mpremote's interrupt) and a requested reboot are not crashes.
+        rec = self.rec
+        new = {"crashes": rec.get("crashes", 0), "running": False}
+        if rec.get("last"):
+            new["last"] = rec["last"]
+        if crashed and rec.get("running") and uptime_ms < CRASH_WINDOW_MS:
+            new["crashes"] += 1
+            new["last"] = type(error).__name__ if error is not None else "error"
+        self._save(new)
 
     def healthy(self):
-        self._save(on_healthy(self.rec))
+        # The app ran 60 s: the count starts again.
+        self._save({"crashes": 0, "running": False})
 
     leave = healthy  # leaving safe mode clears the count the same way
 

@@ -2,59 +2,70 @@
 import unittest
 
 from esp32motor import safemode, safemode_enter
-from esp32motor.safemode import Boot, on_boot, on_exit, on_healthy
+from esp32motor.safemode import Boot
 from support import tempdir
 
 
-def crash_boot(rec, cause="soft"):
-    rec, why = on_boot(rec, cause, False)
-    return on_exit(rec, True, 5000, ValueError("x")), why
+def crash_boot(b, cause="soft"):
+    why = b.start(cause, False)
+    b.exited(True, 5000, ValueError("x"))
+    return why
 
 
 class DecisionTest(unittest.TestCase):
+    # Each boot reads the record the last one left (a fresh Boot on the folder).
+    def setUp(self):
+        self.dir = tempdir()
+
+    def boot(self):
+        return Boot(self.dir)
+
     def test_three_early_crashes_enter_safe_mode(self):
-        rec = {}
         for _ in range(3):
-            rec, why = crash_boot(rec)
-            self.assertIsNone(why)
-        self.assertEqual(rec["crashes"], 3)
-        rec, why = on_boot(rec, "soft", False)
+            self.assertIsNone(crash_boot(self.boot()))
+        b = self.boot()
+        self.assertEqual(b.rec["crashes"], 3)
+        why = b.start("soft", False)
         self.assertTrue(why.startswith("the app crashed within 60 s of boot on 3 boots in a row"))
         self.assertTrue("ValueError" in why)
-        self.assertFalse(rec["running"])
+        self.assertFalse(b.rec["running"])
         # Still safe on the next boot, even after a power cycle: the cause is not fixed.
-        self.assertIsNotNone(on_boot(rec, "power", False)[1])
+        self.assertIsNotNone(self.boot().start("power", False))
 
     def test_late_crash_and_healthy_boot(self):
-        rec, _ = crash_boot({})
-        rec, _ = crash_boot(rec)
-        rec, why = on_boot(rec, "soft", False)
-        rec = on_healthy(rec)  # ran 60 s
-        self.assertEqual(rec["crashes"], 0)
-        rec = on_exit(rec, True, 70000, ValueError())  # crash after 60 s
-        self.assertEqual(rec["crashes"], 0)
+        crash_boot(self.boot())
+        crash_boot(self.boot())
+        b = self.boot()
+        b.start("soft", False)
+        b.healthy()  # ran 60 s
+        self.assertEqual(b.rec["crashes"], 0)
+        b.exited(True, 70000, ValueError())  # crash after 60 s
+        self.assertEqual(self.boot().rec["crashes"], 0)
 
     def test_ctrl_c_and_reboot_neither_count_nor_clear(self):
-        rec, _ = crash_boot({})
+        crash_boot(self.boot())
         for _ in range(5):
-            rec, why = on_boot(rec, "soft", False)
-            self.assertIsNone(why)
-            rec = on_exit(rec, False, 1000)  # mpremote's Ctrl-C
-        self.assertEqual(rec["crashes"], 1)
+            b = self.boot()
+            self.assertIsNone(b.start("soft", False))
+            b.exited(False, 1000)  # mpremote's Ctrl-C
+        self.assertEqual(self.boot().rec["crashes"], 1)
 
     def test_reset_without_exit_counts_by_cause(self):
         # The app was in its first 60 s when the chip reset.
         for cause, counted in (("watchdog", 1), ("soft", 1), ("other", 1), ("power", 0), ("hard", 0)):
-            rec, _ = on_boot({}, "power", False)
-            self.assertTrue(rec["running"])
-            rec, _ = on_boot(rec, cause, False)
-            self.assertEqual(rec["crashes"], counted, cause)
+            self.dir = tempdir()
+            b = self.boot()
+            b.start("power", False)
+            self.assertTrue(b.rec["running"])
+            b = self.boot()
+            b.start(cause, False)
+            self.assertEqual(b.rec["crashes"], counted, cause)
 
     def test_boot_button(self):
-        rec, why = on_boot({}, "power", True)
-        self.assertEqual(why, "the BOOT button was held at reset")
-        self.assertEqual(rec["crashes"], 0)
-        self.assertIsNone(on_boot(rec, "power", False)[1])
+        b = self.boot()
+        self.assertEqual(b.start("power", True), "the BOOT button was held at reset")
+        self.assertEqual(b.rec["crashes"], 0)
+        self.assertIsNone(self.boot().start("power", False))
 
     def test_message_says_how_to_leave(self):
         lines = safemode_enter.explain("because")

@@ -1,0 +1,193 @@
+# The driver's commanded operations (the st verbs: ping, state, moves, torque,
+# calibration, mode and id changes, raw reads) and the builders only they use,
+# loaded with the first verb: Driver.__getattr__ takes the methods from Ops.
+# The boot scan and the telemetry never need them (driver.py, protocol.py).
+import asyncio
+
+from ..compat import const
+from ..errors import CommandError
+from . import protocol as p
+from .driver import decode_state
+
+_BROADCAST = const(0xFE)
+_MAX_ID = const(0xFD)
+_MAX_PARAMS = const(253)      # LEN byte = params + 2
+_WRITE = const(0x03)
+_SYNC_WRITE = const(0x83)
+_E_ARG = const(-1)
+_ACC = const(41)              # WritePosEx starts here: acc, pos, time, speed
+_MOVE_LEN = const(7)
+_ID = const(5)
+_MODE = const(33)
+_TORQUE = const(40)
+_CALIBRATE = const(128)       # written to TORQUE: the present position becomes 2048
+_LOCK = const(55)
+_STATE_ADDR = const(56)       # present position .. present current (56..70)
+_STATE_LEN = const(15)
+_STATUS = const(6)            # a status packet without params
+_NO_REPLY = const(504)
+
+
+# --- codec (protocol's rules: each returns the packet length or an E_* code) ---
+def sm_encode(value, bit=15):
+    # Sign-magnitude as the C++ SDK: |value| clamped below the sign bit.
+    mag = min(abs(value), (1 << bit) - 1)
+    return mag | 1 << bit if value < 0 and mag else mag
+
+
+def move_payload(buf, off, pos, speed, acc):
+    # acc, position, goal time (unused: speed rules), speed; words little-endian
+    pos = sm_encode(pos)
+    speed = sm_encode(speed)
+    buf[off] = acc & 0xFF
+    buf[off + 1] = pos & 0xFF
+    buf[off + 2] = pos >> 8
+    buf[off + 3] = 0
+    buf[off + 4] = 0
+    buf[off + 5] = speed & 0xFF
+    buf[off + 6] = speed >> 8
+
+
+def build_move(buf, sid, pos, speed, acc, inst=_WRITE):
+    # The SDK's WritePosEx (inst=REG_WRITE: RegWritePosEx).
+    n = p._begin(buf, sid, inst, _MOVE_LEN + 1)
+    if n > 0:
+        buf[5] = _ACC
+        move_payload(buf, 6, pos, speed, acc)
+    return p._finish(buf, n)
+
+
+def build_sync_move(buf, moves):
+    # One SYNC_WRITE of WritePosEx rows; moves: [(id, pos, speed, acc), ...].
+    k = len(moves)
+    if k == 0 or k > (_MAX_PARAMS - 2) // (_MOVE_LEN + 1):
+        return _E_ARG
+    n = p._begin(buf, _BROADCAST, _SYNC_WRITE, 2 + k * (_MOVE_LEN + 1))
+    if n < 0:
+        return n
+    buf[5] = _ACC
+    buf[6] = _MOVE_LEN
+    w = 7
+    for sid, pos, speed, acc in moves:
+        if sid < 0 or sid > _MAX_ID:
+            return _E_ARG
+        buf[w] = sid
+        move_payload(buf, w + 1, pos, speed, acc)
+        w += _MOVE_LEN + 1
+    return p._finish(buf, n)
+
+
+def build_write_u8(buf, sid, addr, value):
+    # One-byte WRITE without a data object (torque, lock, id, mode).
+    n = p._begin(buf, sid, _WRITE, 2)
+    if n > 0:
+        buf[5] = addr
+        buf[6] = value & 0xFF
+    return p._finish(buf, n)
+
+
+def build_sync_write(buf, addr, dlen, ids, data):
+    # data: len(ids) rows of dlen bytes, row k for ids[k].
+    k = len(ids)
+    if k == 0 or dlen == 0 or k > (_MAX_PARAMS - 2) // (dlen + 1) or len(data) != k * dlen:
+        return _E_ARG
+    n = p._begin(buf, _BROADCAST, _SYNC_WRITE, 2 + k * (dlen + 1))
+    if n < 0:
+        return n
+    buf[5] = addr
+    buf[6] = dlen
+    w = 7
+    for j in range(k):
+        if ids[j] < 0 or ids[j] > _MAX_ID:
+            return _E_ARG
+        buf[w] = ids[j]
+        w += 1
+        for i in range(dlen):
+            buf[w] = data[j * dlen + i]
+            w += 1
+    return p._finish(buf, n)
+
+
+# --- driver operations (called as Driver methods) -------------------------------
+async def _eeprom_u8(drv, sid, addr, value, new_id=None):
+    # Unlock, write, lock again (at the new id after an id change).
+    w = drv._request
+    tx = drv._tx
+    await w(sid, build_write_u8(tx, sid, _LOCK, 0))
+    await w(sid, build_write_u8(tx, sid, addr, value), 0, None if new_id is None else (sid, new_id))
+    at = sid if new_id is None else new_id
+    await w(at, build_write_u8(tx, at, _LOCK, 1))
+
+
+class Ops:
+    # Methods of Driver, copied onto it by Driver.__getattr__ on first use.
+    async def _ack(self, build, sid, *args):
+        # One request built by build(_tx, sid, *args); the reply's status error
+        # byte (0 = healthy). Raises if the servo does not answer.
+        async with self.lock:
+            await self._request(sid, build(self._tx, sid, *args))
+            return self._st[2]
+
+    def ping(self, sid):
+        return self._ack(p.build_ping, sid)
+
+    def move(self, sid, pos, speed, acc):
+        return self._ack(build_move, sid, pos, speed, acc)
+
+    def torque(self, sid, on):
+        return self._ack(build_write_u8, sid, _TORQUE, 1 if on else 0)
+
+    def calibrate(self, sid):
+        return self._ack(build_write_u8, sid, _TORQUE, _CALIBRATE)
+
+    async def move_many(self, moves):
+        # moves: [(id, pos, speed, acc), ...] in one SYNC_WRITE: they start together.
+        async with self.lock:
+            await asyncio.sleep(0)
+            self._io(build_sync_move(self._tx, moves))
+
+    async def torque_many(self, ids, on):
+        async with self.lock:
+            v = 1 if on else 0
+            await asyncio.sleep(0)
+            self._io(build_sync_write(self._tx, _TORQUE, 1, ids, bytes([v] * len(ids))))
+
+    async def state(self, sid):
+        async with self.lock:
+            o = await self._request(sid, p.build_read(self._tx, sid, _STATE_ADDR, _STATE_LEN), _STATE_LEN)
+            d = decode_state(self._rx, o, self._st[2])
+            d["position_raw"] = p.get_u16(self._rx, o)
+            d["load_raw"] = p.get_u16(self._rx, o + 4)
+            return d
+
+    async def read(self, sid, addr, count):
+        if count < 1 or count > len(self._rx) - _STATUS:
+            raise CommandError("ST3215 read of 1-%d bytes only" % (len(self._rx) - _STATUS))
+        async with self.lock:
+            o = await self._request(sid, p.build_read(self._tx, sid, addr, count), count)
+            return self._st[2], bytes(self._rx[o:o + count])
+
+    async def mode(self, sid):
+        # The MODE register, from the cache (scans fill it) or read now.
+        if sid not in self.modes:
+            self.modes[sid] = (await self.read(sid, _MODE, 1))[1][0]
+        return self.modes[sid]
+
+    async def set_mode(self, sid, mode):
+        async with self.lock:
+            self.modes.pop(sid, None)
+            await _eeprom_u8(self, sid, _MODE, mode)
+            self.modes[sid] = mode
+
+    async def set_id(self, old, new):
+        async with self.lock:
+            if await self._request(new, p.build_ping(self._tx, new), quiet=True) > 0:
+                raise CommandError("ST3215 id %d is already in use" % new, 409)
+            await self._request(old, p.build_ping(self._tx, old))
+            await _eeprom_u8(self, old, _ID, new, new)
+            if old in self.modes:
+                self.modes[new] = self.modes.pop(old)
+            try:
+                await self._request(new, p.build_ping(self._tx, new))
+            except CommandError:
+                raise CommandError("ST3215 id %d: no reply at the new id %d" % (old, new), _NO_REPLY)
