@@ -7,10 +7,6 @@ from .compat import const, mem_free, ticks_diff, ticks_ms
 from .errors import CommandError
 from .parse import parse_int
 
-ANGLE_ERROR = "Angle must be between 0 and 180"
-POWER_ERROR = "Power must be between -100 and 100"
-ST_ID_ERROR = "ST3215 id must be between 1 and 253"
-ST_POSITION_ERROR = "Position must be between 0 and 4095"
 _ST_SCAN_FROM = const(1)
 _ST_SCAN_TO = const(20)
 # Settings read only at boot; the rest (motor_timeout_ms, low_battery_mv,
@@ -18,20 +14,20 @@ _ST_SCAN_TO = const(20)
 AT_BOOT = ("wifi_ssid", "wifi_password", "radio_mode", "motor_mode", "hostname", "watchdog_s")
 
 
-def number(value, kind, lo, hi, message):
+def number(value, kind, lo, hi, what):
     # Text from HTTP/console goes through the Rust-exact parser; ints from
-    # BLE frames are range-checked the same way.
+    # BLE frames are range-checked the same way. The error names the range.
     if isinstance(value, str):
         value = parse_int(value, kind)
     elif isinstance(value, bool) or not isinstance(value, int):
         value = None
     if value is None or value < lo or value > hi:
-        raise CommandError(message)
+        raise CommandError("%s must be between %d and %d" % (what, lo, hi))
     return value
 
 
 def st_id(value):
-    return number(value, "u8", 1, 253, ST_ID_ERROR)
+    return number(value, "u8", 1, 253, "ST3215 id")
 
 
 class Commands:
@@ -81,54 +77,53 @@ class Commands:
                 )
         raise CommandError("Invalid motor id (motors: %s)" % ", ".join(ids))
 
-    def set_motors(self, values):
-        # values: {motor_id: power}; only these change, all at once.
-        new = list(self.state.motors)
-        for mid, power in values.items():
-            new[self.motor_index(mid)] = number(power, "i8", -100, 100, POWER_ERROR)
-        self._apply_motors(new)
+    def set_motors(self, values, check=True):
+        # values: {motor_id: power}, only these change, or every motor's
+        # power in order (BLE frames, console `m`); all at once. check=False:
+        # stop_motors, never refused.
+        st = self.state
+        new = list(st.motors)
+        if isinstance(values, dict):
+            for mid, power in values.items():
+                new[self.motor_index(mid)] = number(power, "i8", -100, 100, "Power")
+        elif len(values) != len(new):
+            raise CommandError("Need %d motor powers" % len(new))
+        else:
+            new = [number(p, "i8", -100, 100, "Power") for p in values]
+        if check and self.guard:
+            self.guard(new)
+        self.motors.apply(new)
+        if check:
+            self.last_control_ms = self.ticks()
+        changed = new != st.motors
+        st.motors = new
+        if changed:
+            st.notify(topics.MOTORS)
         return new
 
-    def set_motor_list(self, powers):
-        # Positional powers A, B, ... (BLE frames, console `m`).
-        if len(powers) != len(self.state.motors):
-            raise CommandError("Need %d motor powers" % len(self.state.motors))
-        new = [number(p, "i8", -100, 100, POWER_ERROR) for p in powers]
-        self._apply_motors(new)
-        return new
+    set_motor_list = set_motors
 
     def set_motor(self, mid, power):
         i = self.motor_index(mid)  # the id is checked before the power
         return self.set_motors({mid: power})[i]
 
     def set_all_motors(self, power):
-        return self.set_motor_list([power] * len(self.state.motors))[0]
+        return self.set_motors([power] * len(self.state.motors))[0]
 
     def stop_motors(self, reason):
         # Forced stop (loss of control, shutdown): never refused.
         self.state.last_stop = reason
         was_moving = any(self.state.motors)
-        self._apply_motors([0] * len(self.state.motors), check=False)
+        self.set_motors([0] * len(self.state.motors), False)
         if was_moving:
             self.log("motors stopped: " + reason)
         self.state.notify(topics.STOP)
-
-    def _apply_motors(self, new, check=True):
-        if check and self.guard:
-            self.guard(new)
-        self.motors.apply(new)
-        if check:
-            self.last_control_ms = self.ticks()
-        changed = new != self.state.motors
-        self.state.motors = new
-        if changed:
-            self.state.notify(topics.MOTORS)
 
     def heartbeat(self, timeout_ms=None):
         # A client says it is still in control; it may ask for a motor
         # timeout for its session (0 ends the request). Not stored in flash.
         if timeout_ms is not None:
-            self.lease_ms = number(timeout_ms, "u32", 0, 600000, "timeout_ms must be between 0 and 600000")
+            self.lease_ms = number(timeout_ms, "u32", 0, 600000, "timeout_ms")
         self.last_control_ms = self.ticks()
         return {"ok": True, "timeout_ms": self.motor_timeout_ms()}
 
@@ -142,7 +137,7 @@ class Commands:
 
     # --- PWM servo ----------------------------------------------------
     def set_servo(self, angle):
-        a = number(angle, "u8", 0, 180, ANGLE_ERROR)
+        a = number(angle, "u8", 0, 180, "Angle")
         self.servo.set_angle(a)
         self.state.servo_angle = a
         self.state.notify(topics.SERVO)
@@ -196,9 +191,6 @@ class Commands:
             raise CommandError("ST3215 bus is not available", 409)
         return self.st
 
-    def st_ids(self):
-        return list(self.state.st_ids)
-
     async def st_scan(self, frm=None, to=None):
         # The discovered list becomes what this scan found.
         lo = _ST_SCAN_FROM if frm is None else st_id(frm)
@@ -212,29 +204,24 @@ class Commands:
         self.log("st: scan %d-%d found %s in %d ms" % (lo, hi, found or "none", drv.scan_ms))
         return list(found)
 
-    async def st_poll(self):
-        # One telemetry round: a SYNC_READ of every discovered servo.
-        ids = self.st_ids()
-        if self.st is None or not ids:
-            return
-        got = await self.st.sync_state(ids)
-        if got != self.state.st_telemetry:
-            self.state.st_telemetry = got
-            self.state.notify(topics.ST_TELEMETRY)
-
     async def st_service(self, sleep_ms):
-        # Boot scan, then telemetry every st_telemetry_ms (0 = off, read live).
+        # Boot scan, then telemetry every st_telemetry_ms (0 = off, read
+        # live): a SYNC_READ of every discovered servo.
         if self.st is None:
             return
         try:
             await self.st_scan()
         except CommandError as e:
             self.log("st: boot scan failed (%s)" % e)
+        st = self.state
         while True:
             period = self.settings.get("st_telemetry_ms")
-            if period:
+            if period and st.st_ids:
                 try:
-                    await self.st_poll()
+                    got = await self.st.sync_state(list(st.st_ids))
+                    if got != st.st_telemetry:
+                        st.st_telemetry = got
+                        st.notify(topics.ST_TELEMETRY)
                 except CommandError as e:
                     self.log("st: telemetry (%s)" % e)
             await sleep_ms(period or 1000)

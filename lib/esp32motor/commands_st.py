@@ -2,13 +2,15 @@
 # calibrate): loaded on first use, as methods of Commands (see its
 # __getattr__). The scan and the telemetry the app runs stay in commands.
 from . import state as topics
-from .commands import ST_POSITION_ERROR, number, st_id
+from .commands import number, st_id
 from .errors import CommandError
 
-ST_SPEED_ERROR = "Speed must be between 0 and 4095"
-ST_ACC_ERROR = "Acceleration must be between 0 and 254"
 ST_SPEED_DEFAULT = 1000  # steps/s when a move gives none
 ST_ACC_DEFAULT = 50      # x100 steps/s^2, as the seed's app examples
+
+
+def st_ids(self):
+    return list(self.state.st_ids)
 
 
 async def st_list(self):
@@ -76,7 +78,7 @@ async def st_torque(self, sid, on):
 
 async def st_setid(self, sid, new):
     sid = st_id(sid)
-    new = number(new, "u8", 1, 253, "New ST3215 id must be between 1 and 253")
+    new = number(new, "u8", 1, 253, "New ST3215 id")
     if new == sid:
         raise CommandError("New ST3215 id must differ from the current one")
     await self._st().set_id(sid, new)
@@ -118,7 +120,7 @@ async def st_mode(self, sid, mode):
 async def st_wheel(self, sid, speed, acc=None):
     # Wheel mode only: turn at a signed speed (0 stops), WritePosEx layout.
     sid = st_id(sid)
-    speed = number(speed, "i16", -4095, 4095, "Wheel speed must be between -4095 and 4095")
+    speed = number(speed, "i16", -4095, 4095, "Wheel speed")
     acc = _acc(acc)
     drv = self._st()
     if await drv.mode(sid) != 1:
@@ -154,18 +156,21 @@ def _error(self, sid, err):
 
 
 def _position(value):
-    return number(value, "u16", 0, 4095, ST_POSITION_ERROR)
+    return number(value, "u16", 0, 4095, "Position")
 
 
 def _acc(acc):
-    return ST_ACC_DEFAULT if acc is None else number(acc, "u8", 0, 254, ST_ACC_ERROR)
+    return ST_ACC_DEFAULT if acc is None else number(acc, "u8", 0, 254, "Acceleration")
 
 
 def _speed_acc(speed, acc):
-    return ST_SPEED_DEFAULT if speed is None else number(speed, "u16", 0, 4095, ST_SPEED_ERROR), _acc(acc)
+    return ST_SPEED_DEFAULT if speed is None else number(speed, "u16", 0, 4095, "Speed"), _acc(acc)
 
 
 def _flag(value, message):
     if value is True or value is False:
         return value
-    return number(value, "u8", 0, 1, message) == 1
+    try:
+        return number(value, "u8", 0, 1, "") == 1
+    except CommandError:
+        raise CommandError(message)

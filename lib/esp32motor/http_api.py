@@ -20,19 +20,24 @@ Request.max_content_length = 256  # larger bodies: 413
 Request.max_body_length = 256
 _EDROP = const(104)  # a socket errno microdot mutes: it answers 400, no traceback
 _JSON = "application/json"
-_REASONS = {400: "Bad Request", 401: "Unauthorized", 404: "Not Found", 405: "Method Not Allowed", 409: "Conflict",
-            413: "Payload Too Large", 500: "Internal Server Error", 502: "Bad Gateway",
-            504: "Gateway Timeout"}
-_ERRORS = {400: "Bad request", 401: auth.UNAUTHORIZED, 404: "Not found (GET / lists the endpoints)",
-           405: "Method not allowed (the API takes GET only)", 413: "Request too large (the API takes no body)",
-           500: "Internal error"}
+# "|code text|" tables: one string costs far less heap than a dict of strings.
+_REASONS = ("|400 Bad Request|401 Unauthorized|404 Not Found|405 Method Not Allowed|409 Conflict"
+            "|413 Payload Too Large|500 Internal Server Error|502 Bad Gateway|504 Gateway Timeout|")
+_ERRORS = ("|400 Bad request|404 Not found (GET / lists the endpoints)|405 Method not allowed (the API takes GET only)"
+           "|413 Request too large (the API takes no body)|500 Internal error|")
+
+
+def _text(table, status):
+    # The text for status in a "|code text|" table, or None.
+    i = table.find("|%d " % status)
+    return None if i < 0 else table[i + 5:table.find("|", i + 1)]
 
 
 def reply(obj, status=200, headers=None):
     h = {"Content-Type": _JSON}
     if headers:
         h.update(headers)
-    return Response(json.dumps(obj), status, h, _REASONS.get(status))
+    return Response(json.dumps(obj), status, h, _text(_REASONS, status))
 
 
 def arg(req, name):
@@ -47,12 +52,55 @@ def arg(req, name):
 
 
 async def _run(req, **kw):
-    # Every route runs through here (see Server.find_route): sync or async
-    # handlers, a CommandError becomes its status and JSON.
+    # Every route runs through here (see Server.find_route): the routes every
+    # front end uses are answered here, the others by their module's handler
+    # (sync or async); a CommandError becomes its status and JSON.
+    s = req.app
+    c = s.cmd
+    f = req.g.handler
     try:
-        r = req.g.handler(req, **kw)
-        if hasattr(r, "send"):
-            r = await r
+        if f == "health":
+            r = {"healthy": True}
+        elif f == "state":
+            r = c.snapshot()
+        elif f == "battery":
+            r = c.battery()
+        elif f == "servo":
+            r = {"angle": c.set_servo(kw.get("angle") or arg(req, "angle"))}
+        elif f == "motors":  # only the given motors change, all at once; the others are null
+            values = {}
+            for m in s.ids:
+                v = arg(req, m)
+                if v is not None:
+                    values[m] = v
+            new = c.set_motors(values)
+            r = {}
+            for i, m in enumerate(s.ids):
+                r[m] = new[i] if m in values else None
+        elif f == "motor":
+            m = kw["mid"]
+            r = {"motor": m, "power": c.set_motor(m, kw.get("power") or arg(req, "power"))}
+        elif f == "heartbeat":
+            r = c.heartbeat(arg(req, "timeout_ms"))
+        else:
+            if f == "ws":
+                if s.ws is None:
+                    # loaded with the first client: ws.py and microdot.websocket, ~9 KiB of heap
+                    from . import ws
+
+                    s.hub = ws.Hub(s.app)
+                    s.ws = ws.route(s.hub)
+                f = s.ws
+            else:
+                # loaded on first use: rarely used routes (http_st ~1 KiB, http_admin ~3 KiB of heap)
+                if f[:3] == "st_":
+                    from . import http_st as m
+                else:
+                    from . import http_admin as m
+                f = getattr(m, f)
+            r = f(req, **kw)
+            if hasattr(r, "send"):
+                r = await r
     except CommandError as e:
         return reply({"error": e.message}, e.status)
     return reply(r) if isinstance(r, (dict, list)) else r
@@ -73,44 +121,42 @@ class _Head:
         self.lines = None
         self.rest = b""
 
-    async def _load(self):
-        data = b""
-        while True:
-            # the end of the head: just past its first blank line, or -1
-            a, b = data.find(b"\r\n\r\n"), data.find(b"\n\n")
-            a, b = a + 4 if a >= 0 else -1, b + 2 if b >= 0 else -1
-            end = min(a, b) if a >= 0 and b >= 0 else max(a, b)
-            if end >= 0 or len(data) > _HEAD_MAX:
-                break
-            chunk = await self.s.read(512)
-            if not chunk:
-                if data:
-                    _bad("Incomplete request")
-                self.lines = []
-                return
-            data += chunk
-        if end < 0 or end > _HEAD_MAX:
-            _bad("Request head too large (max %d bytes)" % _HEAD_MAX)
-        self.rest = data[end:]
-        lines = self.lines = [ln + b"\n" for ln in data[:end].split(b"\n")[:-1]]
-        try:  # the steps microdot's Request takes, so none of them can raise there
-            method, url, version = lines[0].strip().decode().split()
-            version.split("/", 1)[1]
-            for ln in lines[1:]:
-                ln = ln.strip()
-                if ln:
-                    name, value = ln.decode().split(":", 1)
-                    if name.strip().lower() == "content-length" and int(value.strip()) < 0:
-                        raise ValueError
-            if "?" in url:
-                Request._parse_urlencoded(None, url.split("?", 1)[1])
-        except Exception:
-            _bad("Malformed request")
-
     async def readline(self):
+        # The first call reads and checks the whole head; past the head
+        # microdot reads no line; none at all: an empty connection.
         if self.lines is None:
-            await self._load()
-        # past the head microdot reads no line; none at all: an empty connection
+            data = b""
+            while True:
+                # the end of the head: just past its first blank line, or -1
+                a, b = data.find(b"\r\n\r\n"), data.find(b"\n\n")
+                a, b = a + 4 if a >= 0 else -1, b + 2 if b >= 0 else -1
+                end = min(a, b) if a >= 0 and b >= 0 else max(a, b)
+                if end >= 0 or len(data) > _HEAD_MAX:
+                    break
+                chunk = await self.s.read(512)
+                if not chunk:
+                    if data:
+                        _bad("Incomplete request")
+                    self.lines = []
+                    return b""
+                data += chunk
+            if end < 0 or end > _HEAD_MAX:
+                _bad("Request head too large (max %d bytes)" % _HEAD_MAX)
+            self.rest = data[end:]
+            lines = self.lines = [ln + b"\n" for ln in data[:end].split(b"\n")[:-1]]
+            try:  # the steps microdot's Request takes, so none of them can raise there
+                method, url, version = lines[0].strip().decode().split()
+                version.split("/", 1)[1]
+                for ln in lines[1:]:
+                    ln = ln.strip()
+                    if ln:
+                        name, value = ln.decode().split(":", 1)
+                        if name.strip().lower() == "content-length" and int(value.strip()) < 0:
+                            raise ValueError
+                if "?" in url:
+                    Request._parse_urlencoded(None, url.split("?", 1)[1])
+            except Exception:
+                _bad("Malformed request")
         return self.lines.pop(0) if self.lines else b""
 
     async def read(self, n=-1):
@@ -138,6 +184,16 @@ async def _expire(head, writer):
         writer.close()
 
 
+# "Pattern handler" pairs, in microdot's order (the first that matches wins,
+# so the literal /st routes come before /st/<sid>). _run answers the first
+# seven itself; st_* are loaded from http_st, the others from http_admin.
+_ROUTES = ("/ index /ui ui /health health /config config /state state /battery battery /radio/ble radio_ble"
+           " /servo servo /servo/<angle> servo /motors motors /motor/<mid> motor /motor/<mid>/<power> motor"
+           " /settings settings /heartbeat heartbeat /st st_ids /st/scan st_scan /st/all st_all"
+           " /st/torque/<on> st_torque /st/<sid> st_state /st/<sid>/pos/<pos> st_move"
+           " /st/<sid>/torque/<on> st_torque /st/<sid>/setid/<new> st_setid /st/<sid>/ping st_ping /ws ws")
+
+
 class Server(Microdot):
     # microdot picks sync or async calling with inspect, which MicroPython's
     # inspect gets wrong for closures; so microdot only ever calls module
@@ -146,6 +202,7 @@ class Server(Microdot):
     # and segment dicts per route (~9 KiB for this API).
     bad_request = None  # why the last unparseable request was refused
     ws = None  # the /ws handler, once a client asked for it
+    hub = None  # its ws.Hub: every open /ws socket
 
     def __init__(self, app):
         Microdot.__init__(self)
@@ -153,7 +210,6 @@ class Server(Microdot):
         self.cmd = app.commands
         self.ids = list(app.state.motor_ids)
         self.options_handler = None  # OPTIONS is a method other than GET: 405
-        app.ws_hub = Hub(app)
 
     async def handle_request(self, reader, writer):
         head = _Head(reader)
@@ -170,8 +226,9 @@ class Server(Microdot):
         f = 404
         parts = req.path.split("/")
         n = len(parts) - 1
-        for i in range(0, len(_ROUTES), 2):
-            p = _ROUTES[i]
+        r = _ROUTES.split()
+        for i in range(0, len(r), 2):
+            p = r[i]
             if p.count("/") != n:
                 continue
             args = {}
@@ -183,7 +240,7 @@ class Server(Microdot):
                 elif q != s:
                     break
             else:
-                f = _ROUTES[i + 1]
+                f = r[i + 1]
                 req.url_args = args
                 break
         path = req.path
@@ -196,19 +253,12 @@ class Server(Microdot):
             return f, "", None
         if req.method != "GET":  # microdot would route HEAD to GET handlers
             return 405, "", None
-        if isinstance(f, str):
-            # loaded on first use: rarely used routes (http_st ~1 KiB, http_admin ~3 KiB of heap)
-            if f[:3] == "st_":
-                from . import http_st as m
-            else:
-                from . import http_admin as m
-            f = getattr(m, f)
         req.g.handler = f
         return _run, "", None
 
     async def error_response(self, req, status, reason=None):
         # Every error this API answers, as its JSON.
-        why = _ERRORS.get(status)
+        why = auth.UNAUTHORIZED if status == 401 else _text(_ERRORS, status)
         if why is None:
             return await Microdot.error_response(self, req, status, reason)
         h = None
@@ -222,121 +272,7 @@ class Server(Microdot):
         return reply({"error": why}, status, h)
 
 
-def health(req):
-    return {"healthy": True}
-
-
-def state(req):
-    return req.app.cmd.snapshot()
-
-
-def battery(req):
-    return req.app.cmd.battery()
-
-
-def servo(req, angle=None):
-    return {"angle": req.app.cmd.set_servo(arg(req, "angle") if angle is None else angle)}
-
-
-def motors(req):
-    # Only the given motors change, all at once; the others are null.
-    ids = req.app.ids
-    values = {}
-    for m in ids:
-        v = arg(req, m)
-        if v is not None:
-            values[m] = v
-    new = req.app.cmd.set_motors(values)
-    out = {}
-    for i, m in enumerate(ids):
-        out[m] = new[i] if m in values else None
-    return out
-
-
-def motor(req, mid, power=None):
-    return {"motor": mid, "power": req.app.cmd.set_motor(mid, arg(req, "power") if power is None else power)}
-
-
-def heartbeat(req):
-    return req.app.cmd.heartbeat(arg(req, "timeout_ms"))
-
-
-def ws_route(req):
-    s = req.app
-    if s.ws is None:
-        # loaded with the first client: ws.py and microdot.websocket, ~15 KiB of heap
-        from . import ws
-
-        s.ws = ws.route(s.app.ws_hub)
-    return s.ws(req)
-
-
-# Pattern, handler: microdot's order (the first that matches wins, so the
-# literal /st routes come before /st/<sid>). A handler named as text is
-# loaded on first use: st_* from http_st, the others from http_admin.
-_ROUTES = (
-    "/", "index",
-    "/ui", "ui",
-    "/health", health,
-    "/config", "config",
-    "/state", state,
-    "/battery", battery,
-    "/radio/ble", "radio_ble",
-    "/servo", servo,
-    "/servo/<angle>", servo,
-    "/motors", motors,
-    "/motor/<mid>", motor,
-    "/motor/<mid>/<power>", motor,
-    "/settings", "settings",
-    "/heartbeat", heartbeat,
-    "/st", "st_ids",
-    "/st/scan", "st_scan",
-    "/st/all", "st_all",
-    "/st/torque/<on>", "st_torque",
-    "/st/<sid>", "st_state",
-    "/st/<sid>/pos/<pos>", "st_move",
-    "/st/<sid>/torque/<on>", "st_torque",
-    "/st/<sid>/setid/<new>", "st_setid",
-    "/st/<sid>/ping", "st_ping",
-    "/ws", ws_route,
-)
-
-
 create_app = Server  # app.py, the tests and the bench build the API with this
-
-
-class Hub:
-    # Every open /ws socket (ws.py serves them). `drivers` are the clients
-    # that set a motor: when the last one leaves, on_last_driver_gone(client)
-    # runs (the seam for stopping the motors on loss of control).
-    def __init__(self, app):
-        self.app = app
-        self.clients = []
-        self.drivers = []
-
-    def on_last_driver_gone(self, c):
-        self.app.commands.stop_motors("websocket disconnect")
-
-    def join(self, c):
-        self.clients.append(c)
-
-    def drove(self, c):
-        if c not in self.drivers:
-            self.drivers.append(c)
-
-    def leave(self, c):
-        if c in self.clients:
-            self.clients.remove(c)
-        if c in self.drivers:
-            self.drivers.remove(c)
-            if not self.drivers and self.on_last_driver_gone:
-                self.on_last_driver_gone(c)
-        if not self.clients:
-            self.app.commands.lease_ms = 0  # a page's timeout request ends with it
-
-    def close_all(self):
-        for c in list(self.clients):
-            c.close()
 
 
 async def serve(app):
@@ -360,4 +296,5 @@ async def serve(app):
         task.cancel()
         if api.server is not None:
             api.server.close()
-        app.ws_hub.close_all()
+        if api.hub:
+            api.hub.close_all()

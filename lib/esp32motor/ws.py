@@ -9,6 +9,40 @@ from .errors import CommandError
 PUSH_MS = const(50)                  # at most 20 state messages a second
 
 
+class Hub:
+    # Every open /ws socket. `drivers` are the clients that set a motor: when
+    # the last one leaves, on_last_driver_gone(client) runs (the seam for
+    # stopping the motors on loss of control).
+    def __init__(self, app):
+        self.app = app
+        self.clients = []
+        self.drivers = []
+
+    def on_last_driver_gone(self, c):
+        self.app.commands.stop_motors("websocket disconnect")
+
+    def join(self, c):
+        self.clients.append(c)
+
+    def drove(self, c):
+        if c not in self.drivers:
+            self.drivers.append(c)
+
+    def leave(self, c):
+        if c in self.clients:
+            self.clients.remove(c)
+        if c in self.drivers:
+            self.drivers.remove(c)
+            if not self.drivers and self.on_last_driver_gone:
+                self.on_last_driver_gone(c)
+        if not self.clients:
+            self.app.commands.lease_ms = 0  # a page's timeout request ends with it
+
+    def close_all(self):
+        for c in list(self.clients):
+            c.close()
+
+
 class Client:
     def __init__(self, hub, send, closer=None):
         self.hub = hub
@@ -121,7 +155,7 @@ async def run_client(hub, ws):
 
 
 def route(hub):
-    # The /ws handler http_api loads with the first client (Hub lives there).
+    # The /ws handler http_api makes with the first client.
     from microdot.websocket import WebSocket, with_websocket
 
     WebSocket.max_message_length = 512  # a command is a few dozen bytes

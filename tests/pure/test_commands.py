@@ -1,9 +1,12 @@
 # Device model and command layer on the simulated board's pins.
 import unittest
 
-from esp32motor.commands import ANGLE_ERROR, POWER_ERROR
 from esp32motor.errors import CommandError
 from support import make_app
+
+# The command layer's texts, as the API reference gives them.
+ANGLE_ERROR = "Angle must be between 0 and 180"
+POWER_ERROR = "Power must be between -100 and 100"
 
 
 class FourMotorTest(unittest.TestCase):

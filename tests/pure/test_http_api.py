@@ -7,8 +7,11 @@ from microdot import AsyncBytesIO
 from microdot.test_client import TestClient
 
 from esp32motor import http_api
-from esp32motor.commands import ANGLE_ERROR, POWER_ERROR
 from support import AsyncTestCase, make_app
+
+# The command layer's texts, as the API reference gives them.
+ANGLE_ERROR = "Angle must be between 0 and 180"
+POWER_ERROR = "Power must be between -100 and 100"
 
 SEED_ENDPOINTS_FOUR = [
     "/servo/<angle>",

@@ -83,16 +83,20 @@ class TokenTest(Base):
 class WsStopTest(Base):
     mode = "two_motor"
 
+    def setUp(self):
+        Base.setUp(self)
+        self.hub = ws.Hub(self.app)
+
     def ws_client(self):
         async def send(obj):
             pass
 
-        c = ws.Client(self.app.ws_hub, send)
-        self.app.ws_hub.join(c)
+        c = ws.Client(self.hub, send)
+        self.hub.join(c)
         return c
 
     async def test_last_driver_leaving_stops_the_motors(self):
-        hub = self.app.ws_hub
+        hub = self.hub
         a, b, watcher = self.ws_client(), self.ws_client(), self.ws_client()
         await a.handle('{"cmd": "motors", "a": 40}')
         await b.handle('{"cmd": "motors", "b": 40}')
@@ -109,5 +113,5 @@ class WsStopTest(Base):
         r = await c.handle('{"cmd": "heartbeat", "timeout_ms": 1500}')
         self.assertEqual(r["result"], {"ok": True, "timeout_ms": 1500})
         self.assertEqual(self.app.commands.motor_timeout_ms(), 1500)
-        self.app.ws_hub.leave(c)
+        self.hub.leave(c)
         self.assertEqual(self.app.commands.motor_timeout_ms(), 0)

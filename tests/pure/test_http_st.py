@@ -5,8 +5,11 @@ import asyncio
 from microdot.test_client import TestClient
 
 from esp32motor import http_api
-from esp32motor.commands import ST_ID_ERROR, ST_POSITION_ERROR
 from support import AsyncTestCase, make_app
+
+# The command layer's texts, as the API reference gives them.
+ST_ID_ERROR = "ST3215 id must be between 1 and 253"
+ST_POSITION_ERROR = "Position must be between 0 and 4095"
 
 
 def goal(vbus, sid):

@@ -2,7 +2,6 @@
 # table for every front end), results, device state and the app wiring.
 import asyncio
 
-from esp32motor import commands as C
 from esp32motor import commands_st as CS
 from esp32motor.errors import CommandError
 from support import AsyncTestCase, make_app
@@ -61,8 +60,8 @@ class StCommandsTest(AsyncTestCase):
 
     async def test_validation_table(self):
         await self.ready()
-        id_err = C.ST_ID_ERROR
-        pos_err = C.ST_POSITION_ERROR
+        id_err = "ST3215 id must be between 1 and 253"
+        pos_err = "Position must be between 0 and 4095"
         for bad in (0, 254, 255, -1, "0", "254", "-1", "1.0", "", " 1", "0x01", True, None, 1.0):
             await self.rejected(400, id_err, self.cmd.st_move(bad, 100))
             await self.rejected(400, id_err, self.cmd.st_ping(bad))
@@ -72,10 +71,10 @@ class StCommandsTest(AsyncTestCase):
             await self.rejected(400, pos_err, self.cmd.st_move_discovered(bad))
             await self.rejected(400, pos_err, self.cmd.st_move_all({1: bad}))
         for bad in (-1, 4096, "x", "4096", 1.5):
-            await self.rejected(400, CS.ST_SPEED_ERROR, self.cmd.st_move(1, 100, speed=bad))
+            await self.rejected(400, "Speed must be between 0 and 4095", self.cmd.st_move(1, 100, speed=bad))
         for bad in (-1, 255, "255", "a"):
-            await self.rejected(400, CS.ST_ACC_ERROR, self.cmd.st_move(1, 100, acc=bad))
-            await self.rejected(400, CS.ST_ACC_ERROR, self.cmd.st_move_discovered(100, 100, bad))
+            await self.rejected(400, "Acceleration must be between 0 and 254", self.cmd.st_move(1, 100, acc=bad))
+            await self.rejected(400, "Acceleration must be between 0 and 254", self.cmd.st_move_discovered(100, 100, bad))
         for bad in (2, -1, "on", "2", None):
             await self.rejected(400, "Torque must be 0 or 1", self.cmd.st_torque(1, bad))
         await self.rejected(400, "New ST3215 id must be between 1 and 253", self.cmd.st_setid(1, 254))

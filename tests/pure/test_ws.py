@@ -4,8 +4,11 @@ import asyncio
 import json
 
 from esp32motor import http_api, ws
-from esp32motor.commands import ANGLE_ERROR, POWER_ERROR
 from support import AsyncTestCase, make_app
+
+# The command layer's texts, as the API reference gives them.
+ANGLE_ERROR = "Angle must be between 0 and 180"
+POWER_ERROR = "Power must be between -100 and 100"
 
 
 async def spin(n=20):
@@ -17,7 +20,7 @@ class WsTest(AsyncTestCase):
     def setUp(self):
         self.app = make_app("two_motor")
         http_api.create_app(self.app)
-        self.hub = self.app.ws_hub
+        self.hub = ws.Hub(self.app)
         self.sent = []
         self.client = self.new_client()
         self.st = self.app.state
