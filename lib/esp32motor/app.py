@@ -1,7 +1,7 @@
-# Wiring and lifecycle: builds the device state, the outputs, the command
-# layer, the safety checks and the tasks on one board, and stops every output
-# whenever the app ends. Safe mode, the watchdog and the battery sensor load
-# on first use.
+# Wiring and lifecycle: builds the device state and the command layer on one
+# board, drives the outputs for it, runs the tasks and the safety checks, and
+# stops every output whenever the app ends. Safe mode, the watchdog and the
+# battery sensor load on first use.
 import asyncio
 import sys
 
@@ -16,93 +16,13 @@ _MICROPYTHON = sys.implementation.name == "micropython"
 _SAFETY_MS = const(100)  # resolution of the motor timeout
 
 
-class Outputs:
-    # The motors and the PWM servo, as the command layer drives them (it
-    # holds this as both its motors and its servo). Power -100..100 is a
-    # PWM duty and H-bridge direction, every channel in one call so a
-    # multi-motor update is never half done; angle 0..180 a 500..2500 us
-    # pulse at 50 Hz.
-    active = False
-
-    def __init__(self, bank, servo, cfg):
-        self.bank = bank    # hw motor bank: apply(levels), enable(on), deinit()
-        self.out = servo    # hw servo output: pulse_us(us), 0 releases
-        self.cfg = cfg
-
-    def apply(self, powers):
-        # (duty_u16, in1, in2) per motor; 0 coasts with both inputs low.
-        bank = self.bank
-        active = any(powers)
-        if active and not self.active:
-            bank.enable(True)
-        out = []
-        for p in powers:
-            out.append((p * 65535 // 100, 1, 0) if p > 0 else (-p * 65535 // 100, 0, 1) if p else (0, 0, 0))
-        bank.apply(out)
-        if not active and self.active:
-            bank.enable(False)
-        self.active = active
-
-    def shutdown(self):
-        self.bank.apply([(0, 0, 0)] * self.bank.count)
-        self.bank.enable(False)
-        self.active = False
-
-    def set_angle(self, angle):
-        c = self.cfg
-        self.out.pulse_us(c.servo_min_us + (c.servo_max_us - c.servo_min_us) * angle // 180)
-
-    def release(self):
-        self.out.pulse_us(0)
-
-
-class Safety:
-    # Stop on loss of control and the low-battery cutoff. Settings are read on
-    # every check, so a change (console, HTTP) applies without a reboot.
-    low_since = None  # when the battery went below the cutoff
-    battery = None
-
-    def __init__(self, app):
-        self.app = app
-        if app.cfg.has_battery:
-            # loaded on first use: only boards with a battery sensor cut off
-            from .battery_watch import check
-
-            self.battery = check
-        app.commands.guard = self.guard
-
-    def guard(self, new):
-        # Called by the command layer before any non-forced motor change.
-        if self.app.state.low_battery and any(new):
-            from .battery_watch import refuse  # loaded: the cutoff is on
-
-            refuse(self.app)
-
-    def check(self):
-        app = self.app
-        now = app.board.ticks_ms()
-        cmd = app.commands
-        limit = cmd.motor_timeout_ms()
-        if limit and ticks_diff(now, cmd.last_control_ms) >= limit:
-            # A client's request ends with its stop, or when it went quiet
-            # while the motors were idle, so it never outlives the client.
-            cmd.lease_ms = 0
-            if any(app.state.motors):
-                cmd.stop_motors("timeout")
-        if self.battery:
-            self.battery(self, now)
-
-    async def run(self):
-        board = self.app.board
-        while True:
-            self.check()
-            await board.sleep_ms(_SAFETY_MS)
-
-
 class App:
     boot = None  # safemode.Boot when run() started this app
     i2c = display = st_bus = _done = exit_reason = failure = None
     watchdog_s = 0
+    low_since = None  # when the battery went below the cutoff
+    _cutoff = None    # battery_watch.check, on boards with a battery sensor
+    _active = False   # a motor runs: the driver is enabled
 
     def __init__(self, board, log=print):
         self.board = board
@@ -118,12 +38,19 @@ class App:
         self.state = st = DeviceState(cfg.motor_ids)
         st.log = log
         st.radio_mode = s.get("radio_mode")
-        self.outputs = o = Outputs(board.motor_bank(cfg), board.servo_output(cfg), cfg)
-        self.commands = c = Commands(st, cfg, o, o, s, log)
+        # the app is the command layer's motors (apply) and servo (set_angle, release)
+        self._bank = board.motor_bank(cfg)  # hw motor bank: apply(levels), enable(on), deinit()
+        self._servo = board.servo_output(cfg)  # hw servo output: pulse_us(us), 0 releases
+        self.commands = c = Commands(st, cfg, self, self, s, log)
         c.reboot_hook = self._request_reboot
         c.ticks = board.ticks_ms
         c.last_control_ms = board.ticks_ms()
-        self.safety = Safety(self)
+        c.guard = self.guard
+        if cfg.has_battery:
+            # loaded on first use: only boards with a battery sensor cut off
+            from .battery_watch import check
+
+            self._cutoff = check
         self._tasks = []
 
     # --- lifecycle ----------------------------------------------------
@@ -135,7 +62,7 @@ class App:
         self._init_i2c()
         self._init_st()
         spawn(self._battery_task())
-        spawn(self.safety.run())
+        spawn(self._safety())
         if self.boot is not None:
             spawn(self._boot_ok())
         s = self.settings.get("watchdog_s")
@@ -145,9 +72,9 @@ class App:
 
             arm(self, s)
         if self.display is not None:
-            from .display import Display
+            from . import display
 
-            spawn(Display(self).run())
+            spawn(display.run(self))
         from .radio import Radio
 
         self.radio = Radio(self)
@@ -194,8 +121,11 @@ class App:
         try:
             self.commands.stop_motors(reason)
         finally:
-            self.outputs.shutdown()
-            self.outputs.release()
+            bank = self._bank
+            bank.apply([(0, 0, 0)] * bank.count)
+            bank.enable(False)
+            self._active = False
+            self.release()
             if self.st_bus is not None:
                 self.st_bus.close()
                 self.st_bus = None
@@ -209,6 +139,59 @@ class App:
         while ticks_diff(board.ticks_ms(), t0) < CRASH_WINDOW_MS:
             await board.sleep_ms(1000)
         self.boot.healthy()
+
+    # --- outputs, as the command layer drives them --------------------
+    def apply(self, powers):
+        # Power -100..100 to (duty_u16, in1, in2) per motor, every channel in
+        # one call so a multi-motor update is never half done; 0 coasts.
+        bank = self._bank
+        active = any(powers)
+        if active and not self._active:
+            bank.enable(True)
+        out = []
+        for p in powers:
+            out.append((p * 65535 // 100, 1, 0) if p > 0 else (-p * 65535 // 100, 0, 1) if p else (0, 0, 0))
+        bank.apply(out)
+        if not active and self._active:
+            bank.enable(False)
+        self._active = active
+
+    def set_angle(self, angle):
+        # 0..180 to a 500..2500 us pulse at 50 Hz.
+        c = self.cfg
+        self._servo.pulse_us(c.servo_min_us + (c.servo_max_us - c.servo_min_us) * angle // 180)
+
+    def release(self):
+        self._servo.pulse_us(0)
+
+    # --- safety: stop on loss of control and the low-battery cutoff ---
+    # Settings are read on every check, so a change (console, HTTP)
+    # applies without a reboot.
+    def guard(self, new):
+        # Called by the command layer before any non-forced motor change.
+        if self.state.low_battery and any(new):
+            from .battery_watch import refuse  # loaded: the cutoff is on
+
+            refuse(self)
+
+    def check(self):
+        now = self.board.ticks_ms()
+        cmd = self.commands
+        limit = cmd.motor_timeout_ms()
+        if limit and ticks_diff(now, cmd.last_control_ms) >= limit:
+            # A client's request ends with its stop, or when it went quiet
+            # while the motors were idle, so it never outlives the client.
+            cmd.lease_ms = 0
+            if any(self.state.motors):
+                cmd.stop_motors("timeout")
+        if self._cutoff:
+            self._cutoff(self, now)
+
+    async def _safety(self):
+        board = self.board
+        while True:
+            self.check()
+            await board.sleep_ms(_SAFETY_MS)
 
     # --- front ends started by the radio manager ----------------------
     def start_http(self):

@@ -1,6 +1,6 @@
 # The battery of boards with an INA219 (two_motor): bus voltage, a 3S LiPo
 # percentage estimate, the battery task and the low-battery cutoff. Loaded on
-# first use by the app's battery task and Safety; four_motor builds report
+# first use by the app's battery task and safety check; four_motor builds report
 # zeroes and never load it.
 from . import state as topics
 from .battery import format_volts
@@ -69,7 +69,7 @@ async def poll(app):
 
 
 def refuse(app):
-    # Safety.guard while the cutoff is active: a non-zero motor command.
+    # App.guard while the cutoff is active: a non-zero motor command.
     th = app.settings.get("low_battery_mv")
     raise CommandError(
         "Battery low (%s V, cutoff %s V): motors stay off until it reads %s V"
@@ -83,17 +83,16 @@ def _set_low(st, on):
     st.notify(topics.BATTERY)
 
 
-def check(safety, now):
-    # The cutoff: below low_battery_mv for 5 s stops the motors and refuses
-    # them until the reading recovers.
-    app = safety.app
+def check(app, now):
+    # App.check's cutoff: below low_battery_mv for 5 s stops the motors and
+    # refuses them until the reading recovers.
     st = app.state
     th = app.settings.get("low_battery_mv")
     mv = st.battery_mv
     log = app.log
     if not app.cfg.has_battery or not th or not mv:
         # No cutoff: turned off, or no reading (INA219 absent).
-        safety.low_since = None
+        app.low_since = None
         if st.low_battery:
             _set_low(st, False)
         return
@@ -102,13 +101,13 @@ def check(safety, now):
             _set_low(st, False)
             log("battery: %s V, motors allowed again" % format_volts(mv))
         return
-    since = safety.low_since
+    since = app.low_since
     if mv >= th:
-        safety.low_since = None
+        app.low_since = None
     elif since is None:
-        safety.low_since = now
+        app.low_since = now
     elif ticks_diff(now, since) >= _LOW_FOR_MS:
-        safety.low_since = None
+        app.low_since = None
         _set_low(st, True)
         log("battery: %s V below %s V for 5 s" % (format_volts(mv), format_volts(th)))
         app.commands.stop_motors("low battery")

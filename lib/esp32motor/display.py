@@ -39,36 +39,35 @@ def status_lines(state, has_battery):
     return lines
 
 
-class Display:
-    def __init__(self, app):
-        self.app = app
-        self._dirty = True
-        self._flash_at = None
-        app.state.subscribe(self._changed)
+async def run(app):
+    # The display task: the status screen, redrawn when the state changes,
+    # or a flash message for 2 s.
+    board, fb, st = app.board, app.display, app.state
+    dirty = True
+    flash_at = None
 
-    def _changed(self, topic):
-        self._dirty = True
+    def changed(topic):
+        nonlocal dirty, flash_at
+        dirty = True
         if topic == "flash":
-            self._flash_at = self.app.board.ticks_ms()
+            flash_at = board.ticks_ms()
 
-    async def run(self):
-        app = self.app
-        board, fb, st = app.board, app.display, app.state
-        while True:
-            if self._flash_at is not None and ticks_diff(board.ticks_ms(), self._flash_at) > _FLASH_MS:
-                self._flash_at = None
-                self._dirty = True
-            if self._dirty:
-                self._dirty = False
-                try:
-                    fb.fill(0)
-                    if self._flash_at is not None and st.flash_message:
-                        fb.text(st.flash_message[:16], 0, 28, 1)
-                    else:
-                        for i, line in enumerate(status_lines(st, app.cfg.has_battery)[:8]):
-                            fb.text(line, 0, i * 8, 1)
-                    fb.show()
-                except OSError as e:  # a loose display must not stop the app
-                    app.log("display: %s" % e)
-                    return
-            await board.sleep_ms(_REFRESH_MS)
+    st.subscribe(changed)
+    while True:
+        if flash_at is not None and ticks_diff(board.ticks_ms(), flash_at) > _FLASH_MS:
+            flash_at = None
+            dirty = True
+        if dirty:
+            dirty = False
+            try:
+                fb.fill(0)
+                if flash_at is not None and st.flash_message:
+                    fb.text(st.flash_message[:16], 0, 28, 1)
+                else:
+                    for i, line in enumerate(status_lines(st, app.cfg.has_battery)[:8]):
+                        fb.text(line, 0, i * 8, 1)
+                fb.show()
+            except OSError as e:  # a loose display must not stop the app
+                app.log("display: %s" % e)
+                return
+        await board.sleep_ms(_REFRESH_MS)

@@ -1,7 +1,8 @@
 # App wiring on the simulated board: battery task, display, board config.
 import asyncio
 
-from esp32motor.display import Display, status_lines
+from esp32motor import display
+from esp32motor.display import status_lines
 from support import AsyncTestCase, make_app, spin
 
 
@@ -48,8 +49,7 @@ class DisplayTest(AsyncTestCase):
         st.radio_active, st.ip = "wifi", "192.168.1.100"
         st.battery_mv, st.battery_pct = 11720, 57
         app.commands.set_motors({"a": 75, "b": -50})
-        d = Display(app)
-        t = asyncio.create_task(d.run())
+        t = asyncio.create_task(display.run(app))
         await spin(5)
         self.assertEqual(oled.screen[:4], ["ESP32 Motor", "WiFi 192.168.1.100"[:16], "Bat 11.72V 57%", "A  75 B -50"])
         app.commands.flash("WiFi Saved!")

@@ -16,7 +16,7 @@ class TimeoutTest(unittest.TestCase):
 
     def later(self, ms):
         self.clock.now += ms
-        self.app.safety.check()
+        self.app.check()
 
     def test_off_by_default_keeps_set_and_hold(self):
         self.cmd.set_motor("a", 40)
@@ -95,7 +95,7 @@ class LowBatteryTest(unittest.TestCase):
         # The battery task's reading, then the safety check `ms` later.
         self.st.battery_mv = mv
         self.clock.now += ms
-        self.app.safety.check()
+        self.app.check()
 
     def test_cutoff_after_five_seconds_and_recovery(self):
         self.cmd.set_motors({"a": 60, "b": 60})
@@ -161,7 +161,7 @@ class LowBatteryTest(unittest.TestCase):
         app.commands.set_motor("a", 60)
         app.state.battery_mv = 5000
         app.board.clock.now += 10000
-        app.safety.check()
+        app.check()
         self.assertEqual(app.state.motors[0], 60)
 
 
