@@ -221,32 +221,76 @@ class DriverTest(AsyncTestCase):
         self.assertEqual((s["timeouts"], s["bad_replies"], s["retries"]), (0, 0, 0))
 
 
-class LazyAdminTest(AsyncTestCase):
-    async def test_the_running_app_never_loads_admin(self):
-        # Scan, ping, state, moves and telemetry use driver.py and protocol.py
-        # only; admin.py (setup operations, rare builders) loads on first use.
+class LazyLoadTest(AsyncTestCase):
+    def forget(self, names):
+        # Drops the modules so an import would register them again; returns
+        # what to put back.
         import sys
 
         import esp32motor.st3215 as pkg
 
-        name = "esp32motor.st3215.admin"
-        old = sys.modules.pop(name, None)
-        if old is not None:
-            delattr(pkg, "admin")  # so an import would register it again
+        old = {}
+        for name in names:
+            mod = sys.modules.pop("esp32motor.st3215." + name, None)
+            if mod is not None:
+                old[name] = mod
+                delattr(pkg, name)
+        return old
+
+    def restore(self, old):
+        import sys
+
+        import esp32motor.st3215 as pkg
+
+        for name, mod in old.items():
+            sys.modules["esp32motor.st3215." + name] = mod
+            setattr(pkg, name, mod)
+
+    def loaded(self, name):
+        import sys
+
+        return "esp32motor.st3215." + name in sys.modules
+
+    async def test_scan_and_telemetry_load_no_operations(self):
+        # The running app's boot scan and telemetry use driver.py and
+        # protocol.py only; the everyday operations (ops.py) load with the
+        # first such verb, the setup ones (admin.py) with the first of theirs,
+        # and the public API (api.py) never loads on the firmware.
+        from esp32motor.st3215.driver import Driver as D
+
+        names = ("ping", "state", "move", "move_many", "mode", "read", "torque", "torque_many",
+                 "calibrate", "set_mode", "set_id", "_ack")
+        saved = {}
+
+        def unbind():  # as a fresh boot: no verb has run yet
+            for n in names:
+                if n in D.__dict__:
+                    saved.setdefault(n, D.__dict__[n])
+                    delattr(D, n)
+
+        unbind()
+        old = self.forget(("ops", "admin", "api"))
         try:
             drv, vbus, stream, clock = rig()
             self.assertEqual(await drv.scan(1, 5), [1, 2, 3])
+            self.assertEqual(drv.modes, {1: 0, 2: 0, 3: 0})
+            self.assertEqual(sorted(await drv.sync_state([1, 2, 3])), [1, 2, 3])
+            self.assertEqual([self.loaded(m) for m in ("ops", "admin", "api")], [False, False, False])
             self.assertEqual(await drv.ping(1), 0)
             self.assertEqual((await drv.state(2))["position"], 2048)
             self.assertEqual(await drv.move(1, 1000, 0, 0), 0)
             await drv.move_many([(2, 1000, 0, 0), (3, 1000, 0, 0)])
-            self.assertEqual(sorted(await drv.sync_state([1, 2, 3])), [1, 2, 3])
+            await drv.torque_many([1, 2, 3], True)
             self.assertEqual(await drv.mode(1), 0)  # from the scan's cache
-            self.assertFalse(name in sys.modules)
+            self.assertEqual([self.loaded(m) for m in ("ops", "admin", "api")], [True, False, False])
+            await drv.set_mode(2, 0)
+            self.assertEqual((await drv.read(2, 33, 1))[1], b"\x00")
+            self.assertEqual([self.loaded(m) for m in ("ops", "admin", "api")], [True, True, False])
         finally:
-            if old is not None:
-                sys.modules[name] = old
-                pkg.admin = old
+            unbind()
+            for n, f in saved.items():
+                setattr(D, n, f)
+            self.restore(old)
 
 
 class WireTest(AsyncTestCase):

@@ -1,12 +1,10 @@
-# The rarely used half of the ST3215 package, loaded on first use: the codec's
-# public names, its other builders and the control table's names (protocol.py
-# serves them as its own), and the driver's setup operations (Driver.__getattr__
-# takes them from Ops): torque, calibration, mode and id changes, raw register reads.
-import asyncio
-
+# The codec's public API, which protocol.py serves as its own on first use:
+# its names (instructions, E_* codes, sizes, the control table), Status and
+# the builders the firmware never sends (those of the st verbs are in ops.py).
+# Hosts and tests use it; the firmware itself never loads it.
 from ..compat import const
-from ..errors import CommandError
 from . import protocol as p
+from .ops import build_move, build_sync_move, build_sync_write, build_write_u8, move_payload, sm_encode  # noqa: F401
 
 BROADCAST = const(0xFE)
 MAX_ID = const(0xFD)         # highest id a servo answers from
@@ -63,9 +61,6 @@ MODE_SERVO = const(0)
 MODE_WHEEL = const(1)
 CALIBRATE = const(128)       # written to TORQUE
 
-_STATUS = const(6)           # as driver's: a status packet without params
-_NO_REPLY = const(504)
-
 
 # --- codec ----------------------------------------------------------------------
 def Status():
@@ -103,91 +98,3 @@ def build_write(buf, sid, addr, data, inst=WRITE):
 
 def build_reg_write(buf, sid, addr, data):
     return build_write(buf, sid, addr, data, REG_WRITE)
-
-
-def build_write_u8(buf, sid, addr, value):
-    # One-byte WRITE without a data object (torque, lock, id, mode).
-    n = p._begin(buf, sid, WRITE, 2)
-    if n > 0:
-        buf[5] = addr
-        buf[6] = value & 0xFF
-    return p._finish(buf, n)
-
-
-def build_sync_write(buf, addr, dlen, ids, data):
-    # data: len(ids) rows of dlen bytes, row k for ids[k].
-    k = len(ids)
-    if k == 0 or dlen == 0 or k > (_MAX_PARAMS - 2) // (dlen + 1) or len(data) != k * dlen:
-        return E_ARG
-    n = p._begin(buf, BROADCAST, SYNC_WRITE, 2 + k * (dlen + 1))
-    if n < 0:
-        return n
-    buf[5] = addr
-    buf[6] = dlen
-    w = 7
-    for j in range(k):
-        if ids[j] < 0 or ids[j] > MAX_ID:
-            return E_ARG
-        buf[w] = ids[j]
-        w += 1
-        for i in range(dlen):
-            buf[w] = data[j * dlen + i]
-            w += 1
-    return p._finish(buf, n)
-
-
-# --- driver operations (called as Driver methods) -------------------------------
-async def _write_u8(drv, sid, addr, value, accept=None):
-    await drv._request(sid, build_write_u8(drv._tx, sid, addr, value), 0, accept)
-    return drv._st[2]
-
-
-async def _eeprom_u8(drv, sid, addr, value, new_id=None):
-    # Unlock, write, lock again (at the new id after an id change).
-    await _write_u8(drv, sid, LOCK, 0)
-    accept = None if new_id is None else (sid, new_id)
-    await _write_u8(drv, sid, addr, value, accept)
-    at = sid if new_id is None else new_id
-    await _write_u8(drv, at, LOCK, 1)
-
-
-class Ops:
-    # Methods of Driver, copied onto it by Driver.__getattr__ on first use.
-    async def read(self, sid, addr, count):
-        if count < 1 or count > len(self._rx) - _STATUS:
-            raise CommandError("ST3215 read of 1-%d bytes only" % (len(self._rx) - _STATUS))
-        async with self.lock:
-            o = await self._request(sid, p.build_read(self._tx, sid, addr, count), count)
-            return self._st[2], bytes(self._rx[o:o + count])
-
-    def torque(self, sid, on):
-        return self._ack(build_write_u8, sid, TORQUE, 1 if on else 0)
-
-    async def torque_many(self, ids, on):
-        async with self.lock:
-            v = 1 if on else 0
-            await asyncio.sleep(0)
-            self._io(build_sync_write(self._tx, TORQUE, 1, ids, bytes([v] * len(ids))))
-
-    def calibrate(self, sid):
-        # Torque register = 128: the present position becomes the middle (2048).
-        return self._ack(build_write_u8, sid, TORQUE, CALIBRATE)
-
-    async def set_mode(self, sid, mode):
-        async with self.lock:
-            self.modes.pop(sid, None)
-            await _eeprom_u8(self, sid, MODE, mode)
-            self.modes[sid] = mode
-
-    async def set_id(self, old, new):
-        async with self.lock:
-            if await self._request(new, p.build_ping(self._tx, new), quiet=True) > 0:
-                raise CommandError("ST3215 id %d is already in use" % new, 409)
-            await self._request(old, p.build_ping(self._tx, old))
-            await _eeprom_u8(self, old, ID, new, new)
-            if old in self.modes:
-                self.modes[new] = self.modes.pop(old)
-            try:
-                await self._request(new, p.build_ping(self._tx, new))
-            except CommandError:
-                raise CommandError("ST3215 id %d: no reply at the new id %d" % (old, new), _NO_REPLY)

@@ -2,8 +2,8 @@
 # HTTP, BLE, console and telemetry from interleaving transactions; every request
 # has the bus's bounded timeout, its reply is checked (id, length, checksum) and
 # a transient failure is retried once. Values are validated by the command layer.
-# Here: what the running app uses (scan, ping, state, moves, telemetry); the
-# setup operations (torque, calibrate, set_mode, set_id, read) are in admin.py.
+# Here: what the running app uses (the boot scan, the telemetry); the st verbs'
+# operations are in ops.py (ping, state, moves, torque) and admin.py (setup).
 import asyncio
 
 from ..compat import const, ticks_diff, ticks_ms
@@ -53,11 +53,17 @@ class Driver:
         self.modes = {}  # id -> MODE register, learnt by scans and set_mode
 
     def __getattr__(self, name):
-        # loaded on first use: the setup operations (admin.Ops), ~3 KiB of heap;
-        # each becomes a method of Driver, so this runs once per name.
-        from . import admin
+        # loaded on first use: the st verbs' everyday operations (ops.Ops, ~2 KiB
+        # of heap), else the setup ones (admin.Ops, ~1 KiB); each becomes a
+        # method of Driver, so this runs once per name.
+        from . import ops
 
-        setattr(Driver, name, getattr(admin.Ops, name))
+        f = getattr(ops.Ops, name, None)
+        if f is None:
+            from . import admin
+
+            f = getattr(admin.Ops, name)
+        setattr(Driver, name, f)
         return getattr(self, name)
 
     # --- one transaction (called with the lock held) -----------------------
@@ -108,20 +114,7 @@ class Driver:
         why = "no status packet/bad length/truncated/wrong id/bad checksum".split("/")[_E_NONE - r]
         raise CommandError("ST3215 id %d: bad reply (%s)" % (sid, why), _BAD_REPLY)
 
-    # --- operations ----------------------------------------------------------
-    async def _ack(self, build, sid, *args):
-        # One request built by build(_tx, sid, *args); the reply's status error
-        # byte (0 = healthy). Raises if the servo does not answer.
-        async with self.lock:
-            await self._request(sid, build(self._tx, sid, *args))
-            return self._st[2]
-
-    def ping(self, sid):
-        return self._ack(p.build_ping, sid)
-
-    def move(self, sid, pos, speed, acc):
-        return self._ack(p.build_move, sid, pos, speed, acc)
-
+    # --- the boot scan and the telemetry ------------------------------------
     async def scan(self, frm=1, to=20):
         # Ping each id in turn (its mode is read too, for mode checks),
         # yielding between ids so nothing else starves.
@@ -139,26 +132,6 @@ class Driver:
             await asyncio.sleep(0)
         self.scan_ms = ticks_diff(ticks_ms(), t0)
         return found
-
-    async def mode(self, sid):
-        # The MODE register, from the cache (scans fill it) or read now.
-        if sid not in self.modes:
-            self.modes[sid] = (await self.read(sid, _MODE, 1))[1][0]
-        return self.modes[sid]
-
-    async def state(self, sid):
-        async with self.lock:
-            o = await self._request(sid, p.build_read(self._tx, sid, _STATE_ADDR, _STATE_LEN), _STATE_LEN)
-            d = decode_state(self._rx, o, self._st[2])
-            d["position_raw"] = p.get_u16(self._rx, o)
-            d["load_raw"] = p.get_u16(self._rx, o + 4)
-            return d
-
-    async def move_many(self, moves):
-        # moves: [(id, pos, speed, acc), ...] in one SYNC_WRITE: they start together.
-        async with self.lock:
-            await asyncio.sleep(0)
-            self._io(p.build_sync_move(self._tx, moves))
 
     async def sync_state(self, ids):
         # SYNC_READ of the state block for ids, in chunks; None for a silent id.

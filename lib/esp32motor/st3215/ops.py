@@ -1,11 +1,10 @@
-# The driver's commanded operations (the st verbs: ping, state, moves, torque,
-# calibration, mode and id changes, raw reads) and the builders only they use,
-# loaded with the first verb: Driver.__getattr__ takes the methods from Ops.
-# The boot scan and the telemetry never need them (driver.py, protocol.py).
+# The driver's everyday operations (ping, state, moves, torque, the mode check)
+# and the builders only they use, loaded with the first such st verb:
+# Driver.__getattr__ takes the methods from Ops. The boot scan and the
+# telemetry never need them; the setup operations are in admin.py.
 import asyncio
 
 from ..compat import const
-from ..errors import CommandError
 from . import protocol as p
 from .driver import decode_state
 
@@ -17,15 +16,10 @@ _SYNC_WRITE = const(0x83)
 _E_ARG = const(-1)
 _ACC = const(41)              # WritePosEx starts here: acc, pos, time, speed
 _MOVE_LEN = const(7)
-_ID = const(5)
 _MODE = const(33)
 _TORQUE = const(40)
-_CALIBRATE = const(128)       # written to TORQUE: the present position becomes 2048
-_LOCK = const(55)
 _STATE_ADDR = const(56)       # present position .. present current (56..70)
 _STATE_LEN = const(15)
-_STATUS = const(6)            # a status packet without params
-_NO_REPLY = const(504)
 
 
 # --- codec (protocol's rules: each returns the packet length or an E_* code) ---
@@ -109,16 +103,6 @@ def build_sync_write(buf, addr, dlen, ids, data):
 
 
 # --- driver operations (called as Driver methods) -------------------------------
-async def _eeprom_u8(drv, sid, addr, value, new_id=None):
-    # Unlock, write, lock again (at the new id after an id change).
-    w = drv._request
-    tx = drv._tx
-    await w(sid, build_write_u8(tx, sid, _LOCK, 0))
-    await w(sid, build_write_u8(tx, sid, addr, value), 0, None if new_id is None else (sid, new_id))
-    at = sid if new_id is None else new_id
-    await w(at, build_write_u8(tx, at, _LOCK, 1))
-
-
 class Ops:
     # Methods of Driver, copied onto it by Driver.__getattr__ on first use.
     async def _ack(self, build, sid, *args):
@@ -136,9 +120,6 @@ class Ops:
 
     def torque(self, sid, on):
         return self._ack(build_write_u8, sid, _TORQUE, 1 if on else 0)
-
-    def calibrate(self, sid):
-        return self._ack(build_write_u8, sid, _TORQUE, _CALIBRATE)
 
     async def move_many(self, moves):
         # moves: [(id, pos, speed, acc), ...] in one SYNC_WRITE: they start together.
@@ -160,34 +141,8 @@ class Ops:
             d["load_raw"] = p.get_u16(self._rx, o + 4)
             return d
 
-    async def read(self, sid, addr, count):
-        if count < 1 or count > len(self._rx) - _STATUS:
-            raise CommandError("ST3215 read of 1-%d bytes only" % (len(self._rx) - _STATUS))
-        async with self.lock:
-            o = await self._request(sid, p.build_read(self._tx, sid, addr, count), count)
-            return self._st[2], bytes(self._rx[o:o + count])
-
     async def mode(self, sid):
         # The MODE register, from the cache (scans fill it) or read now.
         if sid not in self.modes:
             self.modes[sid] = (await self.read(sid, _MODE, 1))[1][0]
         return self.modes[sid]
-
-    async def set_mode(self, sid, mode):
-        async with self.lock:
-            self.modes.pop(sid, None)
-            await _eeprom_u8(self, sid, _MODE, mode)
-            self.modes[sid] = mode
-
-    async def set_id(self, old, new):
-        async with self.lock:
-            if await self._request(new, p.build_ping(self._tx, new), quiet=True) > 0:
-                raise CommandError("ST3215 id %d is already in use" % new, 409)
-            await self._request(old, p.build_ping(self._tx, old))
-            await _eeprom_u8(self, old, _ID, new, new)
-            if old in self.modes:
-                self.modes[new] = self.modes.pop(old)
-            try:
-                await self._request(new, p.build_ping(self._tx, new))
-            except CommandError:
-                raise CommandError("ST3215 id %d: no reply at the new id %d" % (old, new), _NO_REPLY)

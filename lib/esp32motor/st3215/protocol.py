@@ -1,10 +1,10 @@
 # ST3215 / STS3215 packet codec, the Python twin of the C core (stbus_core.c):
 # same packets, same parser rules and the same E_* codes. Packets are built into
 # a caller's buffer and parsed in place, so the device path allocates nothing
-# per packet beyond the reply. This module holds what the running app uses
-# (ping, read, WritePosEx, SYNC_WRITE moves, SYNC_READ) with private constants;
-# the public names (MAX_PACKET, E_*, ...), the other builders, Status and the
-# control table are in admin.py, served from here on first use.
+# per packet beyond the reply. This module holds what the boot scan and the
+# telemetry use (ping, read, SYNC_READ) with private constants; the st verbs'
+# builders are in ops.py, and the public API (MAX_PACKET, E_*, Status, every
+# builder, the control table's names) in api.py, served from here on first use.
 from ..compat import const
 
 _BROADCAST = const(0xFE)
@@ -13,12 +13,7 @@ _MAX_PARAMS = const(253)      # LEN byte = params + 2
 
 _PING = const(0x01)
 _READ = const(0x02)
-_WRITE = const(0x03)
 _SYNC_READ = const(0x82)
-_SYNC_WRITE = const(0x83)
-
-_ACC = const(41)              # WritePosEx starts here: acc, pos, time, speed
-_MOVE_LEN = const(7)
 
 # Parser failures, ordered like the C core: more negative = more specific.
 _E_ARG = const(-1)
@@ -31,10 +26,11 @@ _E_CHECKSUM = const(-7)
 
 
 def __getattr__(name):
-    # loaded on first use: the public names, rare builders and register names (admin.py, ~3 KiB of heap)
-    from . import admin
+    # loaded on first use: the public API for hosts and tests (api.py); the
+    # firmware itself never asks
+    from . import api
 
-    return getattr(admin, name)
+    return getattr(api, name)
 
 
 def checksum(buf, start, end):
@@ -42,12 +38,6 @@ def checksum(buf, start, end):
     for i in range(start, end):
         s += buf[i]
     return ~s & 0xFF
-
-
-def sm_encode(value, bit=15):
-    # Sign-magnitude as the C++ SDK: |value| clamped below the sign bit.
-    mag = min(abs(value), (1 << bit) - 1)
-    return mag | 1 << bit if value < 0 and mag else mag
 
 
 def sm_decode(raw, bit=15):
@@ -94,48 +84,6 @@ def build_read(buf, sid, addr, count):
     return _finish(buf, n)
 
 
-def move_payload(buf, off, pos, speed, acc):
-    # acc, position, goal time (unused: speed rules), speed; words little-endian
-    pos = sm_encode(pos)
-    speed = sm_encode(speed)
-    buf[off] = acc & 0xFF
-    buf[off + 1] = pos & 0xFF
-    buf[off + 2] = pos >> 8
-    buf[off + 3] = 0
-    buf[off + 4] = 0
-    buf[off + 5] = speed & 0xFF
-    buf[off + 6] = speed >> 8
-
-
-def build_move(buf, sid, pos, speed, acc, inst=_WRITE):
-    # The SDK's WritePosEx (inst=REG_WRITE: RegWritePosEx).
-    n = _begin(buf, sid, inst, _MOVE_LEN + 1)
-    if n > 0:
-        buf[5] = _ACC
-        move_payload(buf, 6, pos, speed, acc)
-    return _finish(buf, n)
-
-
-def build_sync_move(buf, moves):
-    # One SYNC_WRITE of WritePosEx rows; moves: [(id, pos, speed, acc), ...].
-    k = len(moves)
-    if k == 0 or k > (_MAX_PARAMS - 2) // (_MOVE_LEN + 1):
-        return _E_ARG
-    n = _begin(buf, _BROADCAST, _SYNC_WRITE, 2 + k * (_MOVE_LEN + 1))
-    if n < 0:
-        return n
-    buf[5] = _ACC
-    buf[6] = _MOVE_LEN
-    w = 7
-    for sid, pos, speed, acc in moves:
-        if sid < 0 or sid > _MAX_ID:
-            return _E_ARG
-        buf[w] = sid
-        move_payload(buf, w + 1, pos, speed, acc)
-        w += _MOVE_LEN + 1
-    return _finish(buf, n)
-
-
 def build_sync_read(buf, addr, dlen, ids):
     k = len(ids)
     if k == 0 or dlen == 0 or k > _MAX_PARAMS - 2:
@@ -153,7 +101,7 @@ def build_sync_read(buf, addr, dlen, ids):
 
 
 # --- parsing ------------------------------------------------------------------
-# st (Status() in admin): a list parse_status fills in place,
+# st (api.Status()): a list parse_status fills in place,
 # [start, id, error, params offset, params count]; the params are
 # buf[st[3]:st[3] + st[4]].
 def parse_status(buf, n, expect_id=-1, expect_params=-1, st=None, start=0):
