@@ -267,7 +267,10 @@ def run(board, log=print):
             try:
                 if app is not None:
                     app.shutdown("ctrl-c" if isinstance(e, KeyboardInterrupt) else "terminated" if stopped else "error")
-                    _watchdog_warning(app, log)
+                    if app.watchdog_s:
+                        from .watchdog import warn  # loaded: it armed the watchdog
+
+                        warn(app, log)
             finally:
                 boot.exited(not stopped, ticks_diff(board.ticks_ms(), t0), e)
             raise
@@ -277,15 +280,11 @@ def run(board, log=print):
         finally:
             boot.exited(crashed, ticks_diff(board.ticks_ms(), t0), app.failure)
         if crashed:
-            _watchdog_warning(app, log)
+            if app.watchdog_s:
+                from .watchdog import warn  # loaded: it armed the watchdog
+
+                warn(app, log)
             raise app.failure
         if reason != "reboot":
             return reason
         board.reset()
-
-
-def _watchdog_warning(app, log):
-    if app.watchdog_s:
-        from .watchdog import warn  # loaded: it armed the watchdog
-
-        warn(app, log)

@@ -27,12 +27,12 @@ class Log:
     def __call__(self, *args, **kw):
         g = self.guard
         if g is not None:
-            g.hide()
+            g.draw(False)
         try:
             self.out(*args, **kw)
         finally:
             if g is not None:
-                g.show()
+                g.draw(True)
 
 
 class Console:
@@ -51,33 +51,25 @@ class Console:
         self.busy = False  # a command is running: no prompt until it answers
 
     def edit(self, c):
-        # The editor's feed(c); an empty editor draws what hide/show do here.
+        # The editor's feed(c); until the first byte, draw() stands in for it.
         if self.editor is None:
             from .line_editor import LineEditor, secret_from
 
             self.editor = LineEditor(self.io.write, self.interactive, secret_from, self.nl)
         return self.editor.feed(c)
 
-    # Log guard (see Log).
-    def hide(self):
+    def draw(self, on):
+        # The Log guard (see Log): hides the prompt and the line being typed,
+        # or (on) draws them again; not while a command runs.
         if self.busy:
             pass
         elif self.editor:
-            self.editor.hide()
+            if on:
+                self.editor.show()
+            else:
+                self.editor.hide()
         elif self.interactive:
-            self.io.write(ERASE)
-
-    def show(self):
-        if self.busy:
-            pass
-        elif self.editor:
-            self.editor.show()
-        elif self.interactive:
-            self.io.write(PROMPT)
-
-    def answer(self, lines):
-        for line in lines:
-            self.io.write(line.encode() + self.nl)
+            self.io.write(PROMPT if on else ERASE)
 
     async def line(self, result):
         # Runs one finished line from the editor and prints its answer.
@@ -89,10 +81,11 @@ class Console:
                 from . import console_cmds  # loaded by the first line typed
 
                 lines = await console_cmds.execute(self.app, result)
-            self.answer(lines)
+            for s in lines:
+                self.io.write(s.encode() + self.nl)
         finally:
             self.busy = False
-        self.show()
+        self.draw(True)
 
     async def feed(self, data):
         # Bytes as they arrive (tests feed whole scripts this way).
@@ -104,8 +97,8 @@ class Console:
     async def serve(self):
         io = self.io
         if self.interactive:
-            self.answer(("console ready, type help",))
-            self.show()
+            io.write(b"console ready, type help" + self.nl)
+            self.draw(True)
         n = 0
         while True:
             c = io.getc()
