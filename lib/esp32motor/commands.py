@@ -143,11 +143,6 @@ class Commands:
         self.state.notify(topics.SERVO)
         return a
 
-    def release_servo(self):
-        self.servo.release()
-        self.state.servo_angle = None
-        self.state.notify(topics.SERVO)
-
     # --- battery, config, snapshot ------------------------------------
     def battery(self):
         # Every interface's reading; zeroes in four_motor builds, as the seed says.

@@ -1,5 +1,6 @@
-# The settings, WiFi, radio-mode and reboot commands: loaded on first use, as
-# methods of Commands (see its __getattr__).
+# The settings, WiFi, radio-mode and reboot commands and the servo's release
+# (no front end's): loaded on first use, as methods of Commands (see its
+# __getattr__).
 from . import settings as settings_mod, state as topics
 from .errors import CommandError
 
@@ -74,6 +75,12 @@ def reboot(self, why="requested"):
     self.log("rebooting: " + why)
     if self.reboot_hook:
         self.reboot_hook(why)
+
+
+def release_servo(self):
+    self.servo.release()
+    self.state.servo_angle = None
+    self.state.notify(topics.SERVO)
 
 
 def flash(self, message):

@@ -7,17 +7,10 @@ from microdot import Response
 
 from .http_api import _JSON, arg, reply
 
-_ADDED = ("/motors?<id>=<power>&...", "/state", "/ws", "/ui", "/settings", "/settings?<name>=<value>",
-          "/heartbeat?timeout_ms=<0-600000>",
-          "/st",
-          "/st/scan?from=<1-253>&to=<1-253>",
-          "/st/<id>",
-          "/st/<id>/pos/<0-4095>?speed=<0-4095>&acc=<0-254>",
-          "/st/all?<id>=<pos>&...&speed=<0-4095>&acc=<0-254>",
-          "/st/<id>/torque/<0|1>",
-          "/st/torque/<0|1>",
-          "/st/<id>/setid/<new>",
-          "/st/<id>/ping")
+_ADDED = ("/motors?<id>=<power>&... /state /ws /ui /settings /settings?<name>=<value>"
+          " /heartbeat?timeout_ms=<0-600000> /st /st/scan?from=<1-253>&to=<1-253> /st/<id>"
+          " /st/<id>/pos/<0-4095>?speed=<0-4095>&acc=<0-254> /st/all?<id>=<pos>&...&speed=<0-4095>&acc=<0-254>"
+          " /st/<id>/torque/<0|1> /st/torque/<0|1> /st/<id>/setid/<new> /st/<id>/ping")  # one text: less heap
 _HTML = "text/html; charset=UTF-8"
 PAGE = __file__.rsplit("/", 1)[0] + "/ui.html"
 
@@ -28,7 +21,7 @@ def endpoints(ids):
     for m in ids:
         e.append("/motor/%s/<power>" % m)
     e.append("/motor/<%s>?power=<-100 to 100>" % "|".join(ids))
-    e.extend(_ADDED)
+    e.extend(_ADDED.split())
     return e
 
 

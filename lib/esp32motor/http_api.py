@@ -93,7 +93,7 @@ async def _run(req, **kw):
                 f = s.ws
             else:
                 # loaded on first use: rarely used routes (http_st ~1 KiB, http_admin ~3 KiB of heap)
-                if f[:3] == "st_":
+                if f == "st" or f[:3] == "st_":
                     from . import http_st as m
                 else:
                     from . import http_admin as m
@@ -104,11 +104,6 @@ async def _run(req, **kw):
     except CommandError as e:
         return reply({"error": e.message}, e.status)
     return reply(r) if isinstance(r, (dict, list)) else r
-
-
-def _bad(why):
-    Server.bad_request = why
-    raise OSError(_EDROP, why)
 
 
 class _Head:
@@ -135,13 +130,15 @@ class _Head:
                     break
                 chunk = await self.s.read(512)
                 if not chunk:
-                    if data:
-                        _bad("Incomplete request")
+                    if data:  # refused: microdot answers 400 with Server.bad_request
+                        Server.bad_request = why = "Incomplete request"
+                        raise OSError(_EDROP, why)
                     self.lines = []
                     return b""
                 data += chunk
             if end < 0 or end > _HEAD_MAX:
-                _bad("Request head too large (max %d bytes)" % _HEAD_MAX)
+                Server.bad_request = why = "Request head too large (max %d bytes)" % _HEAD_MAX
+                raise OSError(_EDROP, why)
             self.rest = data[end:]
             lines = self.lines = [ln + b"\n" for ln in data[:end].split(b"\n")[:-1]]
             try:  # the steps microdot's Request takes, so none of them can raise there
@@ -156,7 +153,8 @@ class _Head:
                 if "?" in url:
                     Request._parse_urlencoded(None, url.split("?", 1)[1])
             except Exception:
-                _bad("Malformed request")
+                Server.bad_request = why = "Malformed request"
+                raise OSError(_EDROP, why)
         return self.lines.pop(0) if self.lines else b""
 
     async def read(self, n=-1):
@@ -184,14 +182,14 @@ async def _expire(head, writer):
         writer.close()
 
 
-# "Pattern handler" pairs, in microdot's order (the first that matches wins,
-# so the literal /st routes come before /st/<sid>). _run answers the first
-# seven itself; st_* are loaded from http_st, the others from http_admin.
-_ROUTES = ("/ index /ui ui /health health /config config /state state /battery battery /radio/ble radio_ble"
-           " /servo servo /servo/<angle> servo /motors motors /motor/<mid> motor /motor/<mid>/<power> motor"
-           " /settings settings /heartbeat heartbeat /st st_ids /st/scan st_scan /st/all st_all"
-           " /st/torque/<on> st_torque /st/<sid> st_state /st/<sid>/pos/<pos> st_move"
-           " /st/<sid>/torque/<on> st_torque /st/<sid>/setid/<new> st_setid /st/<sid>/ping st_ping /ws ws")
+# The patterns, in microdot's order (the first that matches wins, so the
+# literal /st routes come before /st/<sid>). A route's handler is named by its
+# literal segments joined with "_" ("/" is index, /st/<sid>/pos/<pos> st_pos):
+# _run answers the core routes itself; st* are in http_st, the others in
+# http_admin.
+_ROUTES = ("/ /ui /health /config /state /battery /radio/ble /servo /servo/<angle> /motors /motor/<mid>"
+           " /motor/<mid>/<power> /settings /heartbeat /st /st/scan /st/all /st/torque/<on> /st/<sid>"
+           " /st/<sid>/pos/<pos> /st/<sid>/torque/<on> /st/<sid>/setid/<new> /st/<sid>/ping /ws")
 
 
 class Server(Microdot):
@@ -226,12 +224,11 @@ class Server(Microdot):
         f = 404
         parts = req.path.split("/")
         n = len(parts) - 1
-        r = _ROUTES.split()
-        for i in range(0, len(r), 2):
-            p = r[i]
+        for p in _ROUTES.split():
             if p.count("/") != n:
                 continue
             args = {}
+            name = []
             for q, s in zip(p.split("/"), parts):
                 if q[:1] == "<":
                     if not s:
@@ -239,8 +236,10 @@ class Server(Microdot):
                     args[q[1:-1]] = s
                 elif q != s:
                     break
+                elif q:
+                    name.append(q)
             else:
-                f = r[i + 1]
+                f = "_".join(name) or "index"
                 req.url_args = args
                 break
         path = req.path

@@ -8,11 +8,10 @@ def _ids(r):
     return r if isinstance(r, dict) else {"ids": list(r)}
 
 
-async def st_ids(req):
-    r = req.app.cmd.st_ids()
-    if hasattr(r, "send"):
-        r = await r
-    return _ids(r)
+def st(req, sid=None):
+    # /st: the discovered ids; /st/<sid>: that servo's state.
+    c = req.app.cmd
+    return _ids(c.st_ids()) if sid is None else c.st_state(sid)
 
 
 async def st_scan(req):
@@ -31,11 +30,7 @@ def st_torque(req, on, sid=None):
     return req.app.cmd.st_torque(sid, on)  # no id: every discovered servo
 
 
-def st_state(req, sid):
-    return req.app.cmd.st_state(sid)
-
-
-def st_move(req, sid, pos):
+def st_pos(req, sid, pos):
     return req.app.cmd.st_move(sid, pos, speed=arg(req, "speed"), acc=arg(req, "acc"))
 
 

@@ -21,13 +21,6 @@ class Hub:
     def on_last_driver_gone(self, c):
         self.app.commands.stop_motors("websocket disconnect")
 
-    def join(self, c):
-        self.clients.append(c)
-
-    def drove(self, c):
-        if c not in self.drivers:
-            self.drivers.append(c)
-
     def leave(self, c):
         if c in self.clients:
             self.clients.remove(c)
@@ -53,6 +46,7 @@ class Client:
         self.dirty = asyncio.Event()
         self.closed = False
         self.last_heartbeat_ms = None
+        hub.clients.append(self)  # joins its hub
 
     def changed(self, topic):
         self.dirty.set()
@@ -101,7 +95,9 @@ class Client:
                     if m in msg:
                         values[m] = msg[m]
                 new = cmd.set_motors(values)
-                self.hub.drove(self)
+                d = self.hub.drivers
+                if self not in d:
+                    d.append(self)
                 r = {}
                 for i, m in enumerate(ids):
                     r[m] = new[i] if m in values else None
@@ -134,7 +130,6 @@ async def run_client(hub, ws):
 
     c = Client(hub, send, getattr(ws.request.sock[1], "close", None))
     state = hub.app.state
-    hub.join(c)
     state.subscribe(c.changed)
     c.dirty.set()  # the state right away
     pusher = asyncio.create_task(c.pusher())

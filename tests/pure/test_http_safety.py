@@ -92,7 +92,6 @@ class WsStopTest(Base):
             pass
 
         c = ws.Client(self.hub, send)
-        self.hub.join(c)
         return c
 
     async def test_last_driver_leaving_stops_the_motors(self):

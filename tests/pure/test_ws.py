@@ -32,7 +32,6 @@ class WsTest(AsyncTestCase):
             sent.append((self.app.board.ticks_ms(), json.loads(json.dumps(obj))))
 
         c = ws.Client(self.hub, send)
-        self.hub.join(c)
         return c
 
     async def test_motors_servo_state(self):
