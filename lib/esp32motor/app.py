@@ -75,10 +75,9 @@ class App:
             from . import display
 
             spawn(display.run(self))
-        from .radio import Radio
+        from . import radio
 
-        self.radio = Radio(self)
-        spawn(self.radio.run())
+        spawn(radio.run(self))
         try:
             await self._done.wait()
         finally:

@@ -12,81 +12,76 @@ _POLL_MS = const(100)
 _WATCH_MS = const(1000)
 
 
-class Radio:
-    wlan = None
+def report(st, active, wifi_status=None, ip=None):
+    # The radio's part of the state, and its topic.
+    st.radio_active = active
+    if wifi_status:
+        st.wifi_status = wifi_status
+    st.ip = ip
+    st.notify(RADIO)
 
-    def __init__(self, app):
-        self.app = app
 
-    def _set(self, active, wifi_status=None, ip=None):
-        st = self.app.state
-        st.radio_active = active
-        if wifi_status:
-            st.wifi_status = wifi_status
-        st.ip = ip
-        st.notify(RADIO)
+def _join(app, wlan):
+    get = app.settings.get
+    try:
+        wlan.connect(get("wifi_ssid"), get("wifi_password"))
+        return True
+    except OSError as e:
+        app.log("wifi: connect failed (%s)" % e)
+        return False
 
-    async def run(self):
-        app = self.app
-        board, st, log, get = app.board, app.state, app.log, app.settings.get
-        st.radio_mode = mode = get("radio_mode")
-        ssid = get("wifi_ssid")
-        up = timed_out = False
-        if mode == "wifi" and ssid:
-            wlan = self.wlan = board.wlan()
-            board.set_hostname(get("hostname"))  # before the interface is up
-            wlan.active(True)
-            self._set(None, "connecting")
-            log("wifi: connecting to '%s'" % ssid)
-            t0 = board.ticks_ms()
-            up = self._join()
-            while up:
-                if ticks_diff(board.ticks_ms(), t0) >= WIFI_TIMEOUT_MS:
-                    up = False
-                    timed_out = True
-                elif wlan.isconnected():
-                    break
-                else:
-                    await board.sleep_ms(_POLL_MS)
-            if not up:
-                wlan.disconnect()
-                wlan.active(False)
-        if not up:
-            # loaded on first use: BLE mode, or WiFi's fallback to BLE for this boot
-            from .radio_ble import start
 
-            start(self, mode, ssid, timed_out)
-            return
-        # Connected: HTTP starts. After that a drop is reported and the
-        # station asked again every RETRY_MS; no reboot, no second server.
-        start = app.start_http
-        asked = None
-        while True:
-            if up:
-                if st.wifi_status != "connected":
-                    ip = wlan.ifconfig()[0]
-                    self._set("wifi", "connected", ip)
-                    log("WiFi connected, IP: " + ip)  # users read the address here
-                    if start:
-                        start()
-                        start = None
-                asked = None
+async def run(app):
+    # The app's radio task.
+    board, st, log, get = app.board, app.state, app.log, app.settings.get
+    st.radio_mode = mode = get("radio_mode")
+    ssid = get("wifi_ssid")
+    up = timed_out = False
+    if mode == "wifi" and ssid:
+        wlan = board.wlan()
+        board.set_hostname(get("hostname"))  # before the interface is up
+        wlan.active(True)
+        report(st, None, "connecting")
+        log("wifi: connecting to '%s'" % ssid)
+        t0 = board.ticks_ms()
+        up = _join(app, wlan)
+        while up:
+            if ticks_diff(board.ticks_ms(), t0) >= WIFI_TIMEOUT_MS:
+                up = False
+                timed_out = True
+            elif wlan.isconnected():
+                break
             else:
-                if st.wifi_status == "connected":
-                    self._set("wifi", "reconnecting")
-                    log("wifi: connection lost, reconnecting")
-                if asked is None or ticks_diff(board.ticks_ms(), asked) >= RETRY_MS:
-                    asked = board.ticks_ms()
-                    self._join()
-            await board.sleep_ms(_WATCH_MS)
-            up = wlan.isconnected()
+                await board.sleep_ms(_POLL_MS)
+        if not up:
+            wlan.disconnect()
+            wlan.active(False)
+    if not up:
+        # loaded on first use: BLE mode, or WiFi's fallback to BLE for this boot
+        from .radio_ble import start
 
-    def _join(self):
-        app = self.app
-        get = app.settings.get
-        try:
-            self.wlan.connect(get("wifi_ssid"), get("wifi_password"))
-            return True
-        except OSError as e:
-            app.log("wifi: connect failed (%s)" % e)
-            return False
+        start(app, mode, ssid, timed_out)
+        return
+    # Connected: HTTP starts. After that a drop is reported and the
+    # station asked again every RETRY_MS; no reboot, no second server.
+    start = app.start_http
+    asked = None
+    while True:
+        if up:
+            if st.wifi_status != "connected":
+                ip = wlan.ifconfig()[0]
+                report(st, "wifi", "connected", ip)
+                log("WiFi connected, IP: " + ip)  # users read the address here
+                if start:
+                    start()
+                    start = None
+            asked = None
+        else:
+            if st.wifi_status == "connected":
+                report(st, "wifi", "reconnecting")
+                log("wifi: connection lost, reconnecting")
+            if asked is None or ticks_diff(board.ticks_ms(), asked) >= RETRY_MS:
+                asked = board.ticks_ms()
+                _join(app, wlan)
+        await board.sleep_ms(_WATCH_MS)
+        up = wlan.isconnected()

@@ -3,7 +3,8 @@
 import asyncio
 
 from esp32motor import display
-from esp32motor.radio import RETRY_MS, WIFI_TIMEOUT_MS, Radio
+from esp32motor import radio
+from esp32motor.radio import RETRY_MS, WIFI_TIMEOUT_MS
 from support import AsyncTestCase, make_app
 
 
@@ -26,8 +27,7 @@ class RadioTest(AsyncTestCase):
         self.started = []
         app.start_http = lambda: self.started.append(("http", app.board.ticks_ms()))
         app.start_ble = lambda: self.started.append(("ble", app.board.ticks_ms()))
-        self.radio = Radio(app)
-        self.task = asyncio.create_task(self.radio.run())
+        self.task = asyncio.create_task(radio.run(app))
         return app
 
     async def stop(self):
