@@ -13,8 +13,8 @@ def st_ids(self):
     return list(self.state.st_ids)
 
 
-async def st_list(self):
-    return await self.st_scan()
+def st_list(self):
+    return self.st_scan()
 
 
 async def st_ping(self, sid):
@@ -26,7 +26,7 @@ async def st_ping(self, sid):
 
 async def st_move(self, sid, pos, speed=None, acc=None):
     sid = st_id(sid)
-    pos = _position(pos)
+    pos = number(pos, "u16", 0, 4095, "Position")
     speed, acc = _speed_acc(speed, acc)
     _not_wheel(self, [sid])
     _error(self, sid, await self._st().move(sid, pos, speed, acc))
@@ -43,7 +43,7 @@ async def st_move_all(self, targets, speed=None, acc=None):
         if sid in seen:
             raise CommandError("ST3215 id %d given twice" % sid)
         seen.append(sid)
-        moves.append((sid, _position(pos), speed, acc))
+        moves.append((sid, number(pos, "u16", 0, 4095, "Position"), speed, acc))
     if not moves:
         raise CommandError("Give at least one <id>=<position>")
     for sid in seen:
@@ -56,7 +56,7 @@ async def st_move_all(self, targets, speed=None, acc=None):
 
 
 async def st_move_discovered(self, pos, speed=None, acc=None):
-    pos = _position(pos)
+    pos = number(pos, "u16", 0, 4095, "Position")
     speed, acc = _speed_acc(speed, acc)
     ids = _discovered(self)
     _not_wheel(self, ids)
@@ -153,10 +153,6 @@ def _discovered(self):
 def _error(self, sid, err):
     if err:
         self.log("st: id %d reports error 0x%02X" % (sid, err))
-
-
-def _position(value):
-    return number(value, "u16", 0, 4095, "Position")
 
 
 def _acc(acc):

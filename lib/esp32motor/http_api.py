@@ -7,7 +7,6 @@ import json
 
 from microdot import Microdot, Request, Response
 
-from . import auth
 from .compat import const
 from .errors import CommandError
 
@@ -23,8 +22,21 @@ _JSON = "application/json"
 # "|code text|" tables: one string costs far less heap than a dict of strings.
 _REASONS = ("|400 Bad Request|401 Unauthorized|404 Not Found|405 Method Not Allowed|409 Conflict"
             "|413 Payload Too Large|500 Internal Server Error|502 Bad Gateway|504 Gateway Timeout|")
-_ERRORS = ("|400 Bad request|404 Not found (GET / lists the endpoints)|405 Method not allowed (the API takes GET only)"
+_ERRORS = ("|400 Bad request|401 Missing or wrong API token (send Authorization: Bearer <token> or ?token=<token>)"
+           "|404 Not found (GET / lists the endpoints)|405 Method not allowed (the API takes GET only)"
            "|413 Request too large (the API takes no body)|500 Internal error|")
+
+
+def same(expected, given):
+    # The token check: constant time in the length of `expected` (every byte
+    # is compared, a wrong length too, with no early exit).
+    a = expected.encode() if isinstance(expected, str) else bytes(expected)
+    b = given.encode() if isinstance(given, str) else bytes(given)
+    n = len(b)
+    diff = len(a) ^ n
+    for i in range(len(a)):
+        diff |= a[i] ^ (b[i] if i < n else 0)
+    return diff == 0
 
 
 def _text(table, status):
@@ -83,22 +95,16 @@ async def _run(req, **kw):
         elif f == "heartbeat":
             r = c.heartbeat(arg(req, "timeout_ms"))
         else:
+            # loaded on first use: the WebSocket (ws.py and microdot.websocket
+            # ~8 KiB of heap) and the rarely used routes (http_st ~1 KiB,
+            # http_admin ~2.5 KiB)
             if f == "ws":
-                if s.ws is None:
-                    # loaded with the first client: ws.py and microdot.websocket, ~9 KiB of heap
-                    from . import ws
-
-                    s.hub = ws.Hub(s.app)
-                    s.ws = ws.route(s.hub)
-                f = s.ws
+                from . import ws as m
+            elif f == "st" or f[:3] == "st_":
+                from . import http_st as m
             else:
-                # loaded on first use: rarely used routes (http_st ~1 KiB, http_admin ~3 KiB of heap)
-                if f == "st" or f[:3] == "st_":
-                    from . import http_st as m
-                else:
-                    from . import http_admin as m
-                f = getattr(m, f)
-            r = f(req, **kw)
+                from . import http_admin as m
+            r = getattr(m, f)(req, **kw)
             if hasattr(r, "send"):
                 r = await r
     except CommandError as e:
@@ -242,12 +248,19 @@ class Server(Microdot):
                 f = "_".join(name) or "index"
                 req.url_args = args
                 break
+        # The optional API token (setting api_token; empty = none, as the API
+        # reference has it): a Bearer header or one ?token=, either right.
+        # /health (monitors) and the page (no data: it asks for the token;
+        # a browser at the board's address gets it) are open.
+        token = self.app.settings.get("api_token")
         path = req.path
-        if path == "/" and "text/html" in req.headers.get("Accept", ""):
-            path = "/ui"  # a browser at the board's address gets the page
-        if not auth.allowed(self.app.settings.get("api_token"), path, req.headers.get("Authorization"),
-                            req.args.getlist("token") if "token" in req.args else None):
-            return 401, "", None
+        if token and path not in ("/health", "/ui") and not (
+                path == "/" and "text/html" in req.headers.get("Accept", "")):
+            h = req.headers.get("Authorization")
+            q = req.args.getlist("token") if "token" in req.args else ()
+            if not (h and h[:7].lower() == "bearer " and same(token, h[7:].strip())
+                    or len(q) == 1 and same(token, q[0])):
+                return 401, "", None
         if f == 404:
             return f, "", None
         if req.method != "GET":  # microdot would route HEAD to GET handlers
@@ -257,7 +270,7 @@ class Server(Microdot):
 
     async def error_response(self, req, status, reason=None):
         # Every error this API answers, as its JSON.
-        why = auth.UNAUTHORIZED if status == 401 else _text(_ERRORS, status)
+        why = _text(_ERRORS, status)
         if why is None:
             return await Microdot.error_response(self, req, status, reason)
         h = None

@@ -149,10 +149,13 @@ async def run_client(hub, ws):
         hub.leave(c)
 
 
-def route(hub):
-    # The /ws handler http_api makes with the first client.
-    from microdot.websocket import WebSocket, with_websocket
+def ws(req):
+    # The /ws route: http_api loads this module with the first client.
+    s = req.app  # the http_api Server: its hub is closed on shutdown
+    if s.ws is None:
+        from microdot.websocket import WebSocket, with_websocket
 
-    WebSocket.max_message_length = 512  # a command is a few dozen bytes
-
-    return with_websocket(lambda req, ws: run_client(hub, ws))
+        WebSocket.max_message_length = 512  # a command is a few dozen bytes
+        hub = s.hub = Hub(s.app)
+        s.ws = with_websocket(lambda req, ws: run_client(hub, ws))
+    return s.ws(req)

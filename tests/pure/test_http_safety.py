@@ -2,8 +2,10 @@
 # disconnect stop, through microdot's TestClient on the real application.
 import json
 
-from esp32motor import auth, ws
+from esp32motor import http_api, ws
 from test_http_api import Base
+
+UNAUTHORIZED = "Missing or wrong API token (send Authorization: Bearer <token> or ?token=<token>)"
 
 
 class SettingsHttpTest(Base):
@@ -52,7 +54,7 @@ class TokenTest(Base):
                      "/settings?api_token=", "/radio/ble", "/st/all?1=100", "/ws"):
             before = (self.outputs(), self.app.settings.public(), len(self.reboots))
             r = await self.get(path, 401)
-            self.assertEqual(r.json, {"error": auth.UNAUTHORIZED})
+            self.assertEqual(r.json, {"error": UNAUTHORIZED})
             self.assertEqual((self.outputs(), self.app.settings.public(), len(self.reboots)), before, path)
         for bad in ("Bearer wrong", "Bearer s3cret-tokenX", "Bearer s3cret-toke", "Basic s3cret-token", "s3cret-token"):
             await self.get("/motor/a/50", 401, headers={"Authorization": bad})
@@ -70,14 +72,14 @@ class TokenTest(Base):
         await self.json("/settings?api_token=&token=s3cret-token")
         await self.json("/config")
 
+    async def test_bearer_in_any_case(self):
+        r = await self.get("/motor/a/50", headers={"Authorization": "bearer s3cret-token"})
+        self.assertEqual(r.json, {"motor": "a", "power": 50})
+
     def test_constant_time_compare(self):
-        self.assertTrue(auth.same("abc", "abc"))
+        self.assertTrue(http_api.same("abc", "abc"))
         for other in ("abd", "ab", "abcd", "", "\u00e9bc"):
-            self.assertFalse(auth.same("abc", other), other)
-        self.assertTrue(auth.allowed("", "/x"))
-        self.assertTrue(auth.allowed("t", "/health"))
-        self.assertTrue(auth.allowed("t", "/x", "bearer t"))
-        self.assertFalse(auth.allowed("t", "/x", None, ["t", "t"]))
+            self.assertFalse(http_api.same("abc", other), other)
 
 
 class WsStopTest(Base):
