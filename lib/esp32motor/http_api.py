@@ -1,7 +1,8 @@
 # REST API on microdot: URLs become command calls, results become the API
 # reference's JSON. Validation is the command layer's; this file translates.
 # Only what every request needs lives here; the rarely used routes are in
-# http_st (/st...) and http_admin (/, /ui, /config, /settings, /radio/ble).
+# http_st (/st...) and http_admin (/, /ui, /config, /settings, /radio/ble),
+# the answers to refused requests in http_errors.
 import asyncio
 import json
 
@@ -19,19 +20,15 @@ Request.max_content_length = 256  # larger bodies: 413
 Request.max_body_length = 256
 _EDROP = const(104)  # a socket errno microdot mutes: it answers 400, no traceback
 _JSON = "application/json"
-# "|code text|" tables: one string costs far less heap than a dict of strings.
+# A "|code text|" table: one string costs far less heap than a dict of strings.
 _REASONS = ("|400 Bad Request|401 Unauthorized|404 Not Found|405 Method Not Allowed|409 Conflict"
             "|413 Payload Too Large|500 Internal Server Error|502 Bad Gateway|504 Gateway Timeout|")
-_ERRORS = ("|400 Bad request|401 Missing or wrong API token (send Authorization: Bearer <token> or ?token=<token>)"
-           "|404 Not found (GET / lists the endpoints)|405 Method not allowed (the API takes GET only)"
-           "|413 Request too large (the API takes no body)|500 Internal error|")
 
 
 def same(expected, given):
     # The token check: constant time in the length of `expected` (every byte
     # is compared, a wrong length too, with no early exit).
-    a = expected.encode() if isinstance(expected, str) else bytes(expected)
-    b = given.encode() if isinstance(given, str) else bytes(given)
+    a, b = expected.encode(), given.encode()  # the setting and the client's text
     n = len(b)
     diff = len(a) ^ n
     for i in range(len(a)):
@@ -269,19 +266,10 @@ class Server(Microdot):
         return _run, "", None
 
     async def error_response(self, req, status, reason=None):
-        # Every error this API answers, as its JSON.
-        why = _text(_ERRORS, status)
-        if why is None:
-            return await Microdot.error_response(self, req, status, reason)
-        h = None
-        if status == 400:
-            why = (Server.bad_request if req is None else None) or why
-            Server.bad_request = None
-        elif status == 401:
-            h = {"WWW-Authenticate": "Bearer"}
-        elif status == 405:
-            h = {"Allow": "GET"}
-        return reply({"error": why}, status, h)
+        # loaded on first use: a refused request is rare (http_errors ~0.8 KiB of heap)
+        from .http_errors import error_response
+
+        return await error_response(self, req, status, reason)
 
 
 create_app = Server  # app.py, the tests and the bench build the API with this
