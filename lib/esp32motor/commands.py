@@ -171,7 +171,7 @@ class Commands:
                       "wifi": st.wifi_status, "ip": st.ip},
             "st": {"ids": list(st.st_ids), "bus": st.st_impl, "telemetry": tele, "errors": dict(st.st_errors)},
             "last_stop": st.last_stop,
-            "low_battery": getattr(st, "low_battery", False),
+            "low_battery": st.low_battery,
             "uptime_ms": ticks_diff(ticks_ms(), self.boot_ms),
             "free_heap": mem_free(),
         }

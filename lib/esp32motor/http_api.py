@@ -25,17 +25,6 @@ _REASONS = ("|400 Bad Request|401 Unauthorized|404 Not Found|405 Method Not Allo
             "|413 Payload Too Large|500 Internal Server Error|502 Bad Gateway|504 Gateway Timeout|")
 
 
-def same(expected, given):
-    # The token check: constant time in the length of `expected` (every byte
-    # is compared, a wrong length too, with no early exit).
-    a, b = expected.encode(), given.encode()  # the setting and the client's text
-    n = len(b)
-    diff = len(a) ^ n
-    for i in range(len(a)):
-        diff |= a[i] ^ (b[i] if i < n else 0)
-    return diff == 0
-
-
 def _text(table, status):
     # The text for status in a "|code text|" table, or None.
     i = table.find("|%d " % status)
@@ -246,17 +235,16 @@ class Server(Microdot):
                 req.url_args = args
                 break
         # The optional API token (setting api_token; empty = none, as the API
-        # reference has it): a Bearer header or one ?token=, either right.
-        # /health (monitors) and the page (no data: it asks for the token;
-        # a browser at the board's address gets it) are open.
+        # reference has it). /health (monitors) and the page (no data: it
+        # asks for the token; a browser at the board's address gets it) are open.
         token = self.app.settings.get("api_token")
         path = req.path
         if token and path not in ("/health", "/ui") and not (
                 path == "/" and "text/html" in req.headers.get("Accept", "")):
-            h = req.headers.get("Authorization")
-            q = req.args.getlist("token") if "token" in req.args else ()
-            if not (h and h[:7].lower() == "bearer " and same(token, h[7:].strip())
-                    or len(q) == 1 and same(token, q[0])):
+            # loaded on first use: only a board with a token checks it (~0.5 KiB of heap)
+            from .http_token import allowed
+
+            if not allowed(req, token):
                 return 401, "", None
         if f == 404:
             return f, "", None
