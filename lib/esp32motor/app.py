@@ -61,7 +61,8 @@ class App:
         spawn(console.run(self))
         self._init_i2c()
         self._init_st()
-        spawn(self._battery_task())
+        if self.cfg.has_battery:  # no task that would end at once
+            spawn(self._battery_task())
         spawn(self._safety())
         if self.boot is not None:
             spawn(self._boot_ok())
@@ -100,6 +101,9 @@ class App:
             self.log("task failed: " + repr(e))
             self.failure = e
             self.stop("error")
+        t = asyncio.current_task()
+        if t in self._tasks:  # a finished task would keep its frames
+            self._tasks.remove(t)
 
     def stop(self, reason):
         self.exit_reason = reason

@@ -217,6 +217,7 @@ class Commands:
                     if got != st.st_telemetry:
                         st.st_telemetry = got
                         st.notify(topics.ST_TELEMETRY)
+                    got = None  # an unchanged read is not kept over the sleep
                 except CommandError as e:
                     self.log("st: telemetry (%s)" % e)
             await sleep_ms(period or 1000)
