@@ -123,7 +123,8 @@ def import_order():
 def lines(script, config, libs):
     # One fresh VM running tools/bench/<script>: everything it printed.
     check_node()
-    out = subprocess.run(["node", RUNNER, os.path.join(HERE, script), json.dumps(config)] + libs,
+    # --expose-gc: vm_heap.py runs JavaScript's collector (see its used()).
+    out = subprocess.run(["node", "--expose-gc", RUNNER, os.path.join(HERE, script), json.dumps(config)] + libs,
                          capture_output=True, text=True, cwd=ROOT, timeout=300)
     if out.returncode or "BENCH " not in out.stdout:
         raise RuntimeError("VM run failed (%s %s): %s" % (script, config.get("mode", ""), (out.stderr or out.stdout)[-800:]))

@@ -25,10 +25,18 @@ async def used():
     # Measured once the JavaScript event loop has turned: right after an
     # import, the VM's conservative scan of the WebAssembly stack still finds
     # the loader's buffers (~20 KiB for this package). A board's scan starts
-    # at the live stack pointer and never sees them.
+    # at the live stack pointer and never sees them. JavaScript's collector
+    # runs first: the VM frees what each asyncio timer handed to JavaScript
+    # only when that collector finalizes it (a few KiB a minute otherwise,
+    # which a board's asyncio never allocates).
     import asyncio
 
-    await asyncio.sleep_ms(2)
+    import js
+
+    for _ in range(2):
+        if hasattr(js, "gc"):
+            js.gc()
+        await asyncio.sleep_ms(2)
     gc.collect()
     gc.collect()
     return gc.mem_alloc()
