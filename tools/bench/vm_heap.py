@@ -162,9 +162,12 @@ async def whole_app():
         if task.done() or time.ticks_diff(time.ticks_ms(), t0) > 20000:
             break
         if len(served) == 2:
+            # what the simulator keeps for the tests (console output, the
+            # log, the virtual servos' record of packets) is not the app's
             if hasattr(board.console_io, "take"):
                 board.console_io.take()
             del logs[:]
+            del board.stbus.received[:]
             samples.append(await used() - before)
     samples.sort()
     loaded = [k for k in sys.modules if k.startswith("esp32motor")]
