@@ -1,16 +1,13 @@
-# Serial console: the loop that feeds the line editor (line_editor) one byte
-# at a time, so the event loop never blocks on input, and runs each line
-# through the command table (console_cmds). The board gives the byte stream:
-# UART0 on the ESP32, stdin/stdout in the simulator. The editor loads with
-# the first byte typed, the table with the first line: a console nobody uses
-# costs little heap.
-import asyncio
-
+# Serial console: the app's log and the console task. The task only polls
+# until the first byte typed; the session that feeds the line editor one
+# byte at a time (line_editor.Console) loads then, the command table
+# (console_cmds) with the first line: a console nobody uses costs little
+# heap. The board gives the byte stream: UART0 on the ESP32, stdin/stdout
+# in the simulator.
 from .compat import const
 
 MAX_LINE = const(256)   # bytes; longer lines are rejected whole
 _POLL_MS = const(20)
-_BURST = const(64)      # bytes handled before yielding to other tasks
 TOO_LONG = -1           # LineEditor.feed() result for an overlong line
 
 PROMPT = b"> "
@@ -35,102 +32,54 @@ class Log:
                 g.draw(True)
 
 
-class Console:
-    # One console on one byte stream `io`:
-    #   io.interactive  a terminal: echo, prompt and redraws
-    #   io.getc()       next byte, None when none is waiting, -1 when input closed
-    #   io.write(bytes)
-    #   io.newline      optional: what ends a line (CRLF on a terminal, else LF)
-    def __init__(self, app, io):
-        self.app = app
+def __getattr__(name):
+    # Console lives with the editor (line_editor), loaded with the first byte
+    # typed; tests and tools still import it from here
+    from . import line_editor
+
+    return getattr(line_editor, name)
+
+
+class _Prompt:
+    # The Log guard until the first byte typed: the empty editor's drawing.
+    def __init__(self, io):
         self.io = io
-        self.interactive = bool(io.interactive)
-        # a terminal on UART0 needs CRLF; a host tty adds the CR itself
-        self.nl = getattr(io, "newline", b"\r\n" if self.interactive else b"\n")
-        self.editor = None  # a LineEditor from the first byte typed
-        self.busy = False  # a command is running: no prompt until it answers
-
-    def edit(self, c):
-        # The editor's feed(c); until the first byte, draw() stands in for it.
-        if self.editor is None:
-            from .line_editor import LineEditor, secret_from
-
-            self.editor = LineEditor(self.io.write, self.interactive, secret_from, self.nl)
-        return self.editor.feed(c)
 
     def draw(self, on):
-        # The Log guard (see Log): hides the prompt and the line being typed,
-        # or (on) draws them again; not while a command runs.
-        if self.busy:
-            pass
-        elif self.editor:
-            if on:
-                self.editor.show()
-            else:
-                self.editor.hide()
-        elif self.interactive:
+        if self.io.interactive:
             self.io.write(PROMPT if on else ERASE)
-
-    async def line(self, result):
-        # Runs one finished line from the editor and prints its answer.
-        self.busy = True
-        try:
-            if result == TOO_LONG:
-                lines = ["error: line longer than %d bytes, discarded" % MAX_LINE]
-            else:
-                from . import console_cmds  # loaded by the first line typed
-
-                lines = await console_cmds.execute(self.app, result)
-            for s in lines:
-                self.io.write(s.encode() + self.nl)
-        finally:
-            self.busy = False
-        self.draw(True)
-
-    async def feed(self, data):
-        # Bytes as they arrive (tests feed whole scripts this way).
-        for c in data:
-            r = self.edit(c)
-            if r is not None:
-                await self.line(r)
-
-    async def serve(self):
-        io = self.io
-        if self.interactive:
-            io.write(b"console ready, type help" + self.nl)
-            self.draw(True)
-        n = 0
-        while True:
-            c = io.getc()
-            if c is None:
-                n = 0
-                await self.app.board.sleep_ms(_POLL_MS)
-                continue
-            if c < 0:
-                return
-            r = self.edit(c)
-            if r is not None:
-                await self.line(r)
-            n += 1
-            if n >= _BURST:
-                n = 0
-                await asyncio.sleep(0)
 
 
 async def run(app):
     # The app's console task; ends when the board has none or input closes.
+    # It only polls until the first byte: the session (line_editor.Console)
+    # loads then.
     make = getattr(app.board, "console", None)
     io = make() if make else None
     if io is None:
         return
-    con = Console(app, io)
+    guard = _Prompt(io)
     log = app.log
     guarded = isinstance(log, Log)
     if guarded:
-        log.guard = con
+        log.guard = guard
     try:
-        await con.serve()
+        if io.interactive:
+            # a terminal on UART0 needs CRLF; a host tty adds the CR itself
+            io.write(b"console ready, type help" + getattr(io, "newline", b"\r\n"))
+            guard.draw(True)
+        c = io.getc()
+        while c is None:
+            await app.board.sleep_ms(_POLL_MS)
+            c = io.getc()
+        if c >= 0:
+            from .line_editor import Console  # loaded with the first byte typed
+
+            con = Console(app, io)
+            if guarded and log.guard is guard:
+                log.guard = guard = con
+            await con.serve(c)
     finally:
-        if guarded and log.guard is con:
+        if guarded and log.guard is guard:
             log.guard = None
     app.log("console: input closed, other interfaces keep running")

@@ -1,10 +1,14 @@
 # The console's line editor: bytes in, finished lines out, with echo,
-# backspace, history and '*' for secret words. Loaded with the first byte
-# typed on the console.
+# backspace, history and '*' for secret words; and the console session that
+# feeds it and runs each line. Loaded with the first byte typed on the console.
+import asyncio
+
 from .compat import const
 from .console import ERASE, MAX_LINE, PROMPT, TOO_LONG
 
 _HISTORY = const(8)
+_POLL_MS = const(20)
+_BURST = const(64)      # bytes handled before yielding to other tasks
 _RUBOUT = b"\x08 \x08"
 
 
@@ -201,3 +205,71 @@ class LineEditor:
             self._draft = self.text()
         self._hpos = pos
         self._set(h[-pos] if pos else self._draft)
+
+
+class Console:
+    # One console on one byte stream `io`:
+    #   io.interactive  a terminal: echo, prompt and redraws
+    #   io.getc()       next byte, None when none is waiting, -1 when input closed
+    #   io.write(bytes)
+    #   io.newline      optional: what ends a line (CRLF on a terminal, else LF)
+    def __init__(self, app, io):
+        self.app = app
+        self.io = io
+        interactive = bool(io.interactive)
+        # a terminal on UART0 needs CRLF; a host tty adds the CR itself
+        self.nl = getattr(io, "newline", b"\r\n" if interactive else b"\n")
+        self.editor = LineEditor(io.write, interactive, secret_from, self.nl)
+        self.busy = False  # a command is running: no prompt until it answers
+
+    def draw(self, on):
+        # The Log guard (see console.Log): hides the prompt and the line being
+        # typed, or (on) draws them again; not while a command runs.
+        if not self.busy:
+            if on:
+                self.editor.show()
+            else:
+                self.editor.hide()
+
+    async def line(self, result):
+        # Runs one finished line from the editor and prints its answer.
+        self.busy = True
+        try:
+            if result == TOO_LONG:
+                lines = ["error: line longer than %d bytes, discarded" % MAX_LINE]
+            else:
+                from . import console_cmds  # loaded by the first line typed
+
+                lines = await console_cmds.execute(self.app, result)
+            for s in lines:
+                self.io.write(s.encode() + self.nl)
+        finally:
+            self.busy = False
+        self.draw(True)
+
+    async def feed(self, data):
+        # Bytes as they arrive (tests feed whole scripts this way).
+        for c in data:
+            r = self.editor.feed(c)
+            if r is not None:
+                await self.line(r)
+
+    async def serve(self, c):
+        # The console task from the first byte typed (c) until input closes.
+        io = self.io
+        n = 0
+        while True:
+            if c is None:
+                n = 0
+                await self.app.board.sleep_ms(_POLL_MS)
+            elif c < 0:
+                return
+            else:
+                r = self.editor.feed(c)
+                if r is not None:
+                    await self.line(r)
+                n += 1
+                if n >= _BURST:
+                    n = 0
+                    await asyncio.sleep(0)
+            c = io.getc()
