@@ -2,7 +2,6 @@
 # percentage estimate, the battery task and the low-battery cutoff. Loaded on
 # first use by the app's battery task and safety check; four_motor builds report
 # zeroes and never load it.
-from . import state as topics
 from .battery import format_volts
 from .compat import const, ticks_diff
 from .errors import CommandError
@@ -64,7 +63,7 @@ async def poll(app):
         pct = percentage(mv) if mv else 0
         if mv != st.battery_mv or pct != st.battery_pct:
             st.battery_mv, st.battery_pct = mv, pct
-            st.notify(topics.BATTERY)
+            st.notify("battery")
         await app.board.sleep_ms(_PERIOD_MS)
 
 
@@ -80,7 +79,7 @@ def refuse(app):
 
 def _set_low(st, on):
     st.low_battery = on
-    st.notify(topics.BATTERY)
+    st.notify("battery")
 
 
 def check(app, now):

@@ -6,7 +6,6 @@
 import asyncio
 from binascii import hexlify
 
-from . import state as topics
 from .compat import const
 from .errors import CommandError
 
@@ -108,7 +107,7 @@ class Gatt:
     def _changed(self, topic):
         # Every readable characteristic follows its state topic; the ones
         # with N in the table are notified.
-        key = ST_LIST if topic == topics.ST_IDS else topic
+        key = ST_LIST if topic == "st_ids" else topic
         c = _row(key)
         if c and self.update is not None and "R" in c[3]:
             self.update(key, self.read(key), "N" in c[3])

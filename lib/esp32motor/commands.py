@@ -2,7 +2,7 @@
 # these, and validation lives only here. A rejected command changes nothing.
 # What the running app uses all the time is here; the rarely used commands
 # are in commands_st and commands_setup, loaded on first use (__getattr__).
-from . import battery, state as topics
+from . import battery
 from .compat import const, mem_free, ticks_diff, ticks_ms
 from .errors import CommandError
 from .parse import parse_int
@@ -98,7 +98,7 @@ class Commands:
         changed = new != st.motors
         st.motors = new
         if changed:
-            st.notify(topics.MOTORS)
+            st.notify("motors")
         return new
 
     set_motor_list = set_motors
@@ -117,7 +117,7 @@ class Commands:
         self.set_motors([0] * len(self.state.motors), False)
         if was_moving:
             self.log("motors stopped: " + reason)
-        self.state.notify(topics.STOP)
+        self.state.notify("stop")
 
     def heartbeat(self, timeout_ms=None):
         # A client says it is still in control; it may ask for a motor
@@ -140,7 +140,7 @@ class Commands:
         a = number(angle, "u8", 0, 180, "Angle")
         self.servo.set_angle(a)
         self.state.servo_angle = a
-        self.state.notify(topics.SERVO)
+        self.state.notify("servo")
         return a
 
     # --- battery, config, snapshot ------------------------------------
@@ -195,7 +195,7 @@ class Commands:
         drv = self._st()
         found = await drv.scan(lo, hi)
         self.state.st_ids = found
-        self.state.notify(topics.ST_IDS)
+        self.state.notify("st_ids")
         self.log("st: scan %d-%d found %s in %d ms" % (lo, hi, found or "none", drv.scan_ms))
         return list(found)
 
@@ -216,7 +216,7 @@ class Commands:
                     got = await self.st.sync_state(list(st.st_ids))
                     if got != st.st_telemetry:
                         st.st_telemetry = got
-                        st.notify(topics.ST_TELEMETRY)
+                        st.notify("st_telemetry")
                     got = None  # an unchanged read is not kept over the sleep
                 except CommandError as e:
                     self.log("st: telemetry (%s)" % e)

@@ -1,7 +1,7 @@
 # The settings, WiFi, radio-mode and reboot commands and the servo's release
 # (no front end's): loaded on first use, as methods of Commands (see its
 # __getattr__).
-from . import settings as settings_mod, state as topics
+from . import settings as settings_mod
 from .errors import CommandError
 
 # Settings with a command of their own, whose rules (an SSID of 1-32 bytes, a
@@ -37,7 +37,7 @@ def set_settings(self, texts):
     for name in values:
         shown = "(hidden)" if name in settings_mod.SECRETS else repr(values[name])
         self.log("settings: %s = %s" % (name, shown))
-    self.state.notify(topics.SETTINGS)
+    self.state.notify("settings")
     return get_settings(self)
 
 
@@ -65,7 +65,7 @@ def set_radio_mode(self, mode, reboot=True):
         raise CommandError("Radio mode must be ble or wifi")
     self.settings.update({"radio_mode": mode})
     self.state.radio_mode = mode
-    self.state.notify(topics.RADIO)
+    self.state.notify("radio")
     if reboot:
         self.reboot("radio mode " + mode)
     return mode
@@ -80,12 +80,12 @@ def reboot(self, why="requested"):
 def release_servo(self):
     self.servo.release()
     self.state.servo_angle = None
-    self.state.notify(topics.SERVO)
+    self.state.notify("servo")
 
 
 def flash(self, message):
     self.state.flash_message = message
-    self.state.notify(topics.FLASH)
+    self.state.notify("flash")
 
 
 def _text(value, what):

@@ -1,7 +1,6 @@
 # The ST3215 bus-servo verbs (ping, move, torque, id, state, mode, wheel,
 # calibrate): loaded on first use, as methods of Commands (see its
 # __getattr__). The scan and the telemetry the app runs stay in commands.
-from . import state as topics
 from .commands import number, st_id
 from .errors import CommandError
 
@@ -87,7 +86,7 @@ async def st_setid(self, sid, new):
     if new not in found:  # outside the default range, but it answered
         found = sorted(found + [new])
         self.state.st_ids = found
-        self.state.notify(topics.ST_IDS)
+        self.state.notify("st_ids")
     return found
 
 
@@ -97,10 +96,10 @@ async def st_state(self, sid):
         d = await self._st().state(sid)
     except CommandError:
         self.state.st_state = (sid, 0xFF, 0, 0, 0, 0)
-        self.state.notify(topics.ST_STATE)
+        self.state.notify("st_state")
         raise
     self.state.st_state = (sid, 0, d.pop("position_raw"), d.pop("load_raw"), d["voltage"], d["temperature"])
-    self.state.notify(topics.ST_STATE)
+    self.state.notify("st_state")
     _error(self, sid, d["error"])
     d["id"] = sid
     return d

@@ -4,7 +4,6 @@
 # boot is reported and the station reconnects without a reboot. BLE (the
 # mode, or the fallback) starts from radio_ble, loaded on first use.
 from .compat import const, ticks_diff
-from .state import RADIO
 
 WIFI_TIMEOUT_MS = const(10000)
 RETRY_MS = const(10000)  # while dropped: ask the station again this often
@@ -18,7 +17,7 @@ def report(st, active, wifi_status=None, ip=None):
     if wifi_status:
         st.wifi_status = wifi_status
     st.ip = ip
-    st.notify(RADIO)
+    st.notify("radio")
 
 
 def _join(app, wlan):

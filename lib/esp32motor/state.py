@@ -1,17 +1,9 @@
 # The one device state. Only the command layer writes it; front ends that
 # push (BLE notify, WebSocket, OLED) subscribe to the topics they show.
 
-MOTORS = "motors"
-SERVO = "servo"
-BATTERY = "battery"
-ST_IDS = "st_ids"
-ST_STATE = "st_state"
-ST_TELEMETRY = "st_telemetry"
-RADIO = "radio"
-STOP = "stop"
-FLASH = "flash"
-SETTINGS = "settings"
-
+# Topics (notify's argument), as plain strings: "motors", "servo",
+# "battery", "st_ids", "st_state", "st_telemetry", "radio", "stop", "flash",
+# "settings".
 
 class DeviceState:
     def __init__(self, motor_ids):
