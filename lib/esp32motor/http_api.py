@@ -174,14 +174,18 @@ async def _expire(head, writer):
         writer.close()
 
 
-# The patterns, in microdot's order (the first that matches wins, so the
-# literal /st routes come before /st/<sid>). A route's handler is named by its
-# literal segments joined with "_" ("/" is index, /st/<sid>/pos/<pos> st_pos):
-# _run answers the core routes itself; st* are in http_st, the others in
-# http_admin.
-_ROUTES = ("/ /ui /health /config /state /battery /radio/ble /servo /servo/<angle> /motors /motor/<mid>"
-           " /motor/<mid>/<power> /settings /heartbeat /st /st/scan /st/all /st/torque/<on> /st/<sid>"
-           " /st/<sid>/pos/<pos> /st/<sid>/torque/<on> /st/<sid>/setid/<new> /st/<sid>/ping /ws")
+# The patterns, one text per number of segments (a path can only fit those
+# with its own, so a request splits just one), each in microdot's order (the
+# first that matches wins, so the literal /st routes come before /st/<sid>).
+# A route's handler is named by its literal segments joined with "_" ("/" is
+# index, /st/<sid>/pos/<pos> st_pos): _run answers the core routes itself;
+# st* are in http_st, the others in http_admin.
+_ROUTES = (
+    "/ /ui /health /config /state /battery /servo /motors /settings /heartbeat /st /ws",
+    "/radio/ble /servo/<angle> /motor/<mid> /st/scan /st/all /st/<sid>",
+    "/motor/<mid>/<power> /st/torque/<on> /st/<sid>/ping",
+    "/st/<sid>/pos/<pos> /st/<sid>/torque/<on> /st/<sid>/setid/<new>",
+)
 
 
 class Server(Microdot):
@@ -216,9 +220,7 @@ class Server(Microdot):
         f = 404
         parts = req.path.split("/")
         n = len(parts) - 1
-        for p in _ROUTES.split():
-            if p.count("/") != n:
-                continue
+        for p in (_ROUTES[n - 1] if 0 < n <= len(_ROUTES) else "").split():
             args = {}
             name = []
             for q, s in zip(p.split("/"), parts):
