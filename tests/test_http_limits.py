@@ -3,6 +3,8 @@
 # shortened here), and serve() prints its one line and releases the port.
 import asyncio
 import contextlib
+import json
+import os
 
 from esp32motor import http_api
 from http_sim import free_port
@@ -31,6 +33,57 @@ def test_stalled_head_is_dropped(monkeypatch):
     app, data = asyncio.run(main())
     assert b"200" not in data
     assert app.state.motors == [0, 0, 0, 0]
+
+
+def _ws_frame(text):
+    # One masked client text frame (short payloads only).
+    data = text.encode()
+    mask = os.urandom(4)
+    return bytes([0x81, 0x80 | len(data)]) + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(data))
+
+
+def test_head_timeout_spares_connections_past_their_head(monkeypatch):
+    # One sweep closes the stalled connection; a WebSocket opened before it
+    # (its head long done) still answers after several sweeps.
+    monkeypatch.setattr(http_api, "_HEAD_TIMEOUT_S", 0.3)
+
+    async def main():
+        app = make_app(manual=False)
+        api = http_api.create_app(app)
+        port = free_port()
+        task = asyncio.create_task(api.start_server(host="127.0.0.1", port=port))
+        while api.server is None:
+            await asyncio.sleep(0.01)
+        wr, ww = await asyncio.open_connection("127.0.0.1", port)
+        ww.write(b"GET /ws HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                 b"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n")
+        await ww.drain()
+        upgrade = await asyncio.wait_for(wr.readuntil(b"\r\n\r\n"), 5)
+        sr, sw = await asyncio.open_connection("127.0.0.1", port)
+        sw.write(b"GET /motor/a/50 HTTP/1.1\r\n")  # and nothing more
+        await sw.drain()
+        stalled = await asyncio.wait_for(sr.read(), 5)
+        await asyncio.sleep(0.7)
+        ww.write(_ws_frame(json.dumps({"cmd": "motors", "a": 20, "id": 1})))
+        await ww.drain()
+        replies = []
+        while not any(r.get("type") == "reply" for r in replies):
+            b0, n = await asyncio.wait_for(wr.readexactly(2), 5)
+            if n == 126:
+                n = int.from_bytes(await wr.readexactly(2), "big")
+            replies.append(json.loads(await wr.readexactly(n)))
+        moving = list(app.state.motors)  # the socket's close stops them
+        ww.close()
+        sw.close()
+        api.shutdown()
+        await asyncio.wait_for(task, 5)
+        return moving, upgrade, stalled, replies
+
+    moving, upgrade, stalled, replies = asyncio.run(main())
+    assert b" 101 " in upgrade.split(b"\r\n", 1)[0]
+    assert stalled == b""
+    assert [r["result"] for r in replies if r.get("type") == "reply"] == [{"a": 20, "b": None, "c": None, "d": None}]
+    assert moving == [20, 0, 0, 0]
 
 
 def test_serve_prints_one_line_and_frees_the_port():

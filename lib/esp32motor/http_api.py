@@ -8,7 +8,7 @@ import json
 
 from microdot import Microdot, Request, Response
 
-from .compat import const
+from .compat import const, ticks_diff, ticks_ms
 from .errors import CommandError
 
 # Limits, set deliberately: every endpoint is a short GET, so a request
@@ -107,6 +107,7 @@ class _Head:
         self.s = stream
         self.lines = None
         self.rest = b""
+        self.t0 = ticks_ms()
 
     async def readline(self):
         # The first call reads and checks the whole head; past the head
@@ -131,19 +132,23 @@ class _Head:
             if end < 0 or end > _HEAD_MAX:
                 Server.bad_request = why = "Request head too large (max %d bytes)" % _HEAD_MAX
                 raise OSError(_EDROP, why)
-            self.rest = data[end:]
-            lines = self.lines = [ln + b"\n" for ln in data[:end].split(b"\n")[:-1]]
-            try:  # the steps microdot's Request takes, so none of them can raise there
+            head, self.rest = data[:end], data[end:]
+            lines = self.lines = [ln + b"\n" for ln in head.split(b"\n")[:-1]]
+            # The steps of microdot's Request that can raise, so none can
+            # there; each as cheap as it can be (this runs on every request).
+            try:
+                head.decode()  # microdot decodes every line ("\n" ends no UTF-8 sequence)
                 method, url, version = lines[0].strip().decode().split()
                 version.split("/", 1)[1]
                 for ln in lines[1:]:
-                    ln = ln.strip()
-                    if ln:
-                        name, value = ln.decode().split(":", 1)
-                        if name.strip().lower() == "content-length" and int(value.strip()) < 0:
+                    i = ln.find(b":")
+                    if i < 0:
+                        if ln.strip():
                             raise ValueError
-                if "?" in url:
-                    Request._parse_urlencoded(None, url.split("?", 1)[1])
+                    elif i >= 14 and ln[:i].decode().strip().lower() == "content-length" and int(ln[i + 1:]) < 0:
+                        raise ValueError
+                if "?" in url and "%" in url:  # microdot's decoding fails only on a %-escape
+                    Request._parse_urlencoded(None, url.split("?", 1)[-1])
             except Exception:
                 Server.bad_request = why = "Malformed request"
                 raise OSError(_EDROP, why)
@@ -164,14 +169,6 @@ class _Head:
         if len(b) < n:
             b += await self.s.readexactly(n - len(b))
         return b
-
-
-async def _expire(head, writer):
-    # An idle connection (a browser's spare preconnect, a stalled client)
-    # would hold one of the board's few sockets forever.
-    await asyncio.sleep(_HEAD_TIMEOUT_S)
-    if head.lines is None:
-        writer.close()
 
 
 # The patterns, one text per number of segments (a path can only fit those
@@ -204,23 +201,52 @@ class Server(Microdot):
         self.cmd = app.commands
         self.ids = list(app.state.motor_ids)
         self.options_handler = None  # OPTIONS is a method other than GET: 405
+        self._heads = {}  # connection still in its head -> its writer (_sweep)
+        self._sweeper = None
 
     async def handle_request(self, reader, writer):
         head = _Head(reader)
-        timer = asyncio.create_task(_expire(head, writer))
+        heads = self._heads
+        heads[head] = writer
+        if self._sweeper is None:
+            self._sweeper = asyncio.create_task(self._sweep())
         try:
             await Microdot.handle_request(self, head, writer)
         finally:
-            timer.cancel()
+            heads.pop(head, None)
+
+    async def _sweep(self):
+        # An idle connection (a browser's spare preconnect, a stalled client)
+        # would hold one of the board's few sockets forever: one task closes
+        # every connection still in its head after _HEAD_TIMEOUT_S (a task
+        # per request would cost each request its creation and cancel).
+        heads = self._heads
+        limit = int(_HEAD_TIMEOUT_S * 1000)
+        while heads:
+            await asyncio.sleep(min(1000, limit) / 1000)
+            now = ticks_ms()
+            for head in list(heads):
+                if head.lines is not None:  # past its head: a request running, a WebSocket
+                    del heads[head]
+                elif ticks_diff(now, head.t0) >= limit:
+                    heads.pop(head).close()
+        self._sweeper = None
 
     def find_route(self, req):
         # The first pattern that fits, as microdot's regex for it would (a
         # <name> is one non-empty segment); the token is checked before any
         # route, so a refused request changes nothing.
         f = 404
-        parts = req.path.split("/")
+        path = req.path
+        parts = path.split("/")
         n = len(parts) - 1
         for p in (_ROUTES[n - 1] if 0 < n <= len(_ROUTES) else "").split():
+            if "<" not in p:  # a literal pattern fits only its own path
+                if p == path:
+                    f = p[1:].replace("/", "_") or "index"
+                    req.url_args = {}
+                    break
+                continue
             args = {}
             name = []
             for q, s in zip(p.split("/"), parts):
@@ -240,7 +266,6 @@ class Server(Microdot):
         # reference has it). /health (monitors) and the page (no data: it
         # asks for the token; a browser at the board's address gets it) are open.
         token = self.app.settings.get("api_token")
-        path = req.path
         if token and path not in ("/health", "/ui") and not (
                 path == "/" and "text/html" in req.headers.get("Accept", "")):
             # loaded on first use: only a board with a token checks it (~0.5 KiB of heap)
