@@ -25,18 +25,23 @@ async def used():
     # Measured once the JavaScript event loop has turned: right after an
     # import, the VM's conservative scan of the WebAssembly stack still finds
     # the loader's buffers (~20 KiB for this package). A board's scan starts
-    # at the live stack pointer and never sees them. JavaScript's collector
-    # runs first: the VM frees what each asyncio timer handed to JavaScript
-    # only when that collector finalizes it (a few KiB a minute otherwise,
-    # which a board's asyncio never allocates).
+    # at the live stack pointer and never sees them.
+    # The VM's asyncio runs on JavaScript timers: every wakeup hands a Python
+    # callback to JavaScript and gets a JavaScript timer back, each side
+    # holding the other's object until both collectors have run in turn:
+    # Python's frees the timer proxies, so JavaScript's can finalize the
+    # callbacks, which frees them on the Python side. Three rounds (the
+    # first collector alone left a few KiB per second of wakeups, none of
+    # which a board's asyncio allocates).
     import asyncio
 
     import js
 
-    for _ in range(2):
+    for _ in range(3):
+        gc.collect()
         if hasattr(js, "gc"):
             js.gc()
-        await asyncio.sleep_ms(2)
+        await asyncio.sleep_ms(10)
     gc.collect()
     gc.collect()
     return gc.mem_alloc()
