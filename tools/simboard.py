@@ -64,10 +64,13 @@ class SimMotorBank:
             pins.set(self.stby, value=0)
 
     def apply(self, levels):
+        # Straight into the record __init__ made: on a board these writes are
+        # C calls, so the simulator should not add its own cost per command.
+        st = self.pins.state
         for (pwm, in1, in2), (duty, a, b) in zip(self.channels, levels):
-            self.pins.set(in1, value=a)
-            self.pins.set(in2, value=b)
-            self.pins.set(pwm, duty_u16=duty)
+            st[in1]["value"] = a
+            st[in2]["value"] = b
+            st[pwm]["duty_u16"] = duty
         self.applied += 1
 
     def enable(self, on):

@@ -35,7 +35,7 @@ def reply(obj, status=200, headers=None):
     h = {"Content-Type": _JSON}
     if headers:
         h.update(headers)
-    return Response(json.dumps(obj), status, h, _text(_REASONS, status))
+    return Response(json.dumps(obj), status, h, None if status == 200 else _text(_REASONS, status))
 
 
 def arg(req, name):
@@ -68,9 +68,8 @@ async def _run(req, **kw):
         elif f == "motors":  # only the given motors change, all at once; the others are null
             values = {}
             for m in s.ids:
-                v = arg(req, m)
-                if v is not None:
-                    values[m] = v
+                if m in req.args:
+                    values[m] = arg(req, m)
             new = c.set_motors(values)
             r = {}
             for i, m in enumerate(s.ids):
@@ -100,7 +99,7 @@ async def _run(req, **kw):
 
 class _Head:
     # Wraps the client stream: reads the request head in bounded chunks
-    # (_expire times it out) and checks it parses before microdot sees it,
+    # (Server._sweep times it out) and checks it parses before microdot sees it,
     # so no client can make the board buffer unbounded lines or log a
     # traceback. After the head, reads pass through (WebSocket frames).
     def __init__(self, stream):
