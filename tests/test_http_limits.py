@@ -11,16 +11,22 @@ from http_sim import free_port
 from support import make_app
 
 
+async def _listening():
+    # The app's REST server on a free loopback port -> app, api, port, its task.
+    app = make_app(manual=False)
+    api = http_api.create_app(app)
+    port = free_port()
+    task = asyncio.create_task(api.start_server(host="127.0.0.1", port=port))
+    while api.server is None:
+        await asyncio.sleep(0.01)
+    return app, api, port, task
+
+
 def test_stalled_head_is_dropped(monkeypatch):
     monkeypatch.setattr(http_api, "_HEAD_TIMEOUT_S", 0.3)
 
     async def main():
-        app = make_app(manual=False)
-        api = http_api.create_app(app)
-        port = free_port()
-        task = asyncio.create_task(api.start_server(host="127.0.0.1", port=port))
-        while api.server is None:
-            await asyncio.sleep(0.01)
+        app, api, port, task = await _listening()
         r, w = await asyncio.open_connection("127.0.0.1", port)
         w.write(b"GET /motor/a/50 HTTP/1.1\r\nHost: x\r\n")  # and nothing more
         await w.drain()
@@ -48,12 +54,7 @@ def test_head_timeout_spares_connections_past_their_head(monkeypatch):
     monkeypatch.setattr(http_api, "_HEAD_TIMEOUT_S", 0.3)
 
     async def main():
-        app = make_app(manual=False)
-        api = http_api.create_app(app)
-        port = free_port()
-        task = asyncio.create_task(api.start_server(host="127.0.0.1", port=port))
-        while api.server is None:
-            await asyncio.sleep(0.01)
+        app, api, port, task = await _listening()
         wr, ww = await asyncio.open_connection("127.0.0.1", port)
         ww.write(b"GET /ws HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
                  b"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n")
