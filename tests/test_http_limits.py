@@ -132,3 +132,49 @@ def test_port_in_use_is_logged():
 
     lines = asyncio.run(main())
     assert len(lines) == 1 and lines[0].startswith("http: cannot listen on 127.0.0.1:"), lines
+
+
+def test_a_close_that_fails_does_not_end_the_sweeps(monkeypatch):
+    # A socket the client already reset may raise on close: the others in
+    # their head are closed all the same, and later ones still are.
+    monkeypatch.setattr(http_api, "_HEAD_TIMEOUT_S", 0.2)
+
+    class Stalled:  # a client that never sends its head
+        async def read(self, n):
+            await asyncio.Event().wait()
+
+    class Writer:
+        def __init__(self, fails=False):
+            self.fails = fails
+            self.closed = False
+
+        def get_extra_info(self, name):
+            return ("127.0.0.1", 1234)
+
+        def close(self):
+            self.closed = True
+            if self.fails:
+                raise OSError(104)
+
+    async def until_closed(writers):
+        for _ in range(200):
+            if all(w.closed for w in writers):
+                return
+            await asyncio.sleep(0.01)
+
+    async def main():
+        api = http_api.create_app(make_app(manual=False))
+        first = [Writer(fails=True), Writer()]
+        tasks = [asyncio.create_task(api.handle_request(Stalled(), w)) for w in first]
+        await until_closed(first)
+        late = Writer()
+        tasks.append(asyncio.create_task(api.handle_request(Stalled(), late)))
+        await until_closed([late])
+        for t in tasks:
+            t.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)
+        return [w.closed for w in first + [late]], api._heads
+
+    closed, heads = asyncio.run(main())
+    assert closed == [True, True, True]
+    assert heads == {}

@@ -221,15 +221,20 @@ class Server(Microdot):
         # per request would cost each request its creation and cancel).
         heads = self._heads
         limit = int(_HEAD_TIMEOUT_S * 1000)
-        while heads:
-            await asyncio.sleep(min(1000, limit) / 1000)
-            now = ticks_ms()
-            for head in list(heads):
-                if head.lines is not None:  # past its head: a request running, a WebSocket
-                    del heads[head]
-                elif ticks_diff(now, head.t0) >= limit:
-                    heads.pop(head).close()
-        self._sweeper = None
+        try:
+            while heads:
+                await asyncio.sleep(min(1000, limit) / 1000)
+                now = ticks_ms()
+                for head in list(heads):
+                    if head.lines is not None:  # past its head: a request running, a WebSocket
+                        del heads[head]
+                    elif ticks_diff(now, head.t0) >= limit:
+                        try:
+                            heads.pop(head).close()
+                        except OSError:  # a socket the client already reset
+                            pass
+        finally:
+            self._sweeper = None  # the next request starts another
 
     def find_route(self, req):
         # The first pattern that fits, as microdot's regex for it would (a

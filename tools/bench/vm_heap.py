@@ -30,9 +30,9 @@ async def used():
     # callback to JavaScript and gets a JavaScript timer back, each side
     # holding the other's object until both collectors have run in turn:
     # Python's frees the timer proxies, so JavaScript's can finalize the
-    # callbacks, which frees them on the Python side. Three rounds (the
-    # first collector alone left a few KiB per second of wakeups, none of
-    # which a board's asyncio allocates).
+    # callbacks, which frees them on the Python side. Three rounds
+    # (JavaScript's collector alone left a few KiB for a few hundred wakeups
+    # a second; a board's asyncio allocates nothing of the kind).
     import asyncio
 
     import js
