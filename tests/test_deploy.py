@@ -284,3 +284,33 @@ def test_board_side_scripts_compile_for_micropython(tmp_path):
         r = subprocess.run([deploy._mpy_cross(), "-o", str(tmp_path / "out.mpy"), str(src)],
                            capture_output=True, text=True)
         assert r.returncode == 0, r.stderr
+
+
+def test_default_mpremote_is_this_pythons_module_without_an_activated_venv(tmp_path):
+    # A newcomer runs .venv/bin/python tools/deploy.py with nothing on PATH:
+    # the plan names the venv's own mpremote, run as a module.
+    env = {k: v for k, v in os.environ.items() if k not in ("MPREMOTE", "VIRTUAL_ENV")}
+    env["PATH"] = str(tmp_path)  # no mpremote anywhere on PATH
+    r = subprocess.run([sys.executable, os.path.join(ROOT, "tools", "deploy.py"), "--dry-run", "--motors", "two"],
+                       cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    lines = [line for line in r.stdout.splitlines() if line.startswith("$ ")]
+    assert lines and all(shlex.split(line[2:])[1:3] == ["-m", "mpremote"] for line in lines)
+    assert os.path.samefile(shlex.split(lines[0][2:])[0], sys.executable)
+    assert "# deploying esp32motor %s" % deploy.VERSION in r.stdout
+
+
+def test_missing_mpremote_is_one_line_saying_what_to_install(monkeypatch):
+    monkeypatch.setitem(sys.modules, "mpremote", None)  # import fails
+    monkeypatch.setattr(deploy.shutil, "which", lambda name: None)
+    with pytest.raises(SystemExit) as e:
+        deploy.mpremote_command(None)
+    msg = str(e.value)
+    assert "\n" not in msg and "mpremote" in msg and "make venv" in msg and "pip install mpremote" in msg
+    assert deploy.mpremote_command("my-mpremote --x") == ["my-mpremote", "--x"]
+
+
+def test_deploy_reports_the_version_the_board_holds(tmp_path):
+    b = board(tmp_path)
+    r = run(b, "--port", "p", "--motors", "two")
+    assert "# the board holds esp32motor %s" % deploy.VERSION in r.stdout

@@ -21,6 +21,7 @@ sys.path.insert(0, _HERE)
 sys.path.insert(0, os.path.join(ROOT, "lib"))
 
 import frozen  # noqa: E402
+from esp32motor import VERSION  # noqa: E402
 from esp32motor.commands import Commands  # noqa: E402
 from esp32motor.errors import CommandError  # noqa: E402
 from esp32motor.settings import SECRETS, from_text  # noqa: E402
@@ -93,7 +94,8 @@ if %(lib)r not in sys.path:
     sys.path.append(%(lib)r)  # the unix port's path lacks it
 from esp32motor.settings import Settings
 Settings(%(root)r).update(json.loads(%(values)r))
-print(%(mark)r, 'ok')
+import esp32motor
+print(%(mark)r, 'ok', esp32motor.VERSION)
 """
 
 
@@ -115,7 +117,8 @@ def parse_args(argv=None):
     p.add_argument("--no-mip", action="store_true", help="skip the mip install (no internet; parts already there)")
     p.add_argument("--unix-root", metavar="DIR",
                    help="target a MicroPython unix port REPL whose files live under DIR: no resets, any platform")
-    p.add_argument("--mpremote", default=os.environ.get("MPREMOTE", "mpremote"), help="mpremote command")
+    p.add_argument("--mpremote", default=os.environ.get("MPREMOTE"),
+                   help="mpremote command (default: the one installed with this Python, as `python -m mpremote`)")
     p.add_argument("--write-package-json", action="store_true", help="regenerate package.json (for mip) and exit")
     return p.parse_args(argv)
 
@@ -271,9 +274,26 @@ def package_json_text():
 
 
 # --- the board --------------------------------------------------------------
+def mpremote_command(given):
+    # The mpremote of this interpreter (the venv's, pinned), run as a module
+    # so an unactivated venv works; else one on PATH; else say what to do.
+    if given:
+        return shlex.split(given)
+    try:
+        import mpremote  # noqa: F401
+    except ImportError:
+        found = shutil.which("mpremote")
+        if found:
+            return [found]
+        raise SystemExit("deploy: mpremote is not installed: run `make venv` and use .venv/bin/python "
+                         "tools/deploy.py (or `pip install mpremote==1.28.0`)")
+    return [sys.executable, "-m", "mpremote"]
+
+
 class Mpremote:
     def __init__(self, args, root):
-        self.cmd = shlex.split(args.mpremote)
+        self.cmd = mpremote_command(args.mpremote)
+        self.own = not args.mpremote  # this interpreter's module
         self.connect = ["connect", args.port] if args.port else []
         if args.unix_root:
             self.connect.append("resume")  # a soft reset would end the unix port
@@ -284,7 +304,12 @@ class Mpremote:
         return self.cmd + self.connect + list(words)
 
     def show(self, words):
-        print("$ " + shlex.join(self.argv(words)), flush=True)
+        # Our interpreter relative to here when it is the venv's, so the line
+        # can be copied and run again.
+        cmd = self.argv(words)
+        if self.own and cmd[0].startswith(os.getcwd() + os.sep):
+            cmd = [os.path.relpath(cmd[0])] + cmd[1:]
+        print("$ " + shlex.join(cmd), flush=True)
 
     def run(self, words, capture=False, read_only=False, shown=None):
         self.show(shown or words)
@@ -365,6 +390,7 @@ def deploy(args):
     values = settings_values(args)
     mpy_version = mpy_cross_version()
     mp = Mpremote(args, root)
+    print("# deploying esp32motor %s" % VERSION)
     if args.dry_run and not args.port:
         print("# dry run without --port: a stock MicroPython v%s board with nothing deployed"
               % ".".join(map(str, MIN_VERSION)))
@@ -417,6 +443,8 @@ def deploy(args):
             os.unlink(path)
         if _SETTINGS_MARK + " ok" not in out:
             raise SystemExit("writing the settings failed:\n" + out)
+        got = out.split(_SETTINGS_MARK + " ok", 1)[1].split()
+        print("# the board holds esp32motor %s" % (got[0] if got else "?"))
 
     if args.unix_root:
         print("# reset: skipped (unix port)")
