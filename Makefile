@@ -58,6 +58,7 @@ bench: venv node $(BUILD)/c/stbus_core_bench
 # Firmware image (README "Getting firmware on a board"): ESP-IDF set up
 # (. export.sh) and a MicroPython v1.28.0 checkout with its submodules.
 MPY_DIR ?=
+MPY = $(abspath $(patsubst ~/%,$(HOME)/%,$(MPY_DIR)))
 BOARD ?= four
 FW_BOARD = $(if $(filter two,$(BOARD)),ESP32_TWO_MOTOR,$(if $(filter four,$(BOARD)),ESP32_FOUR_MOTOR,))
 FW_BUILD = $(abspath $(BUILD))/firmware-$(BOARD)
@@ -70,13 +71,14 @@ frozen-deps: venv
 package-json: venv
 	$(BIN)/python tools/deploy.py --write-package-json
 
-firmware: frozen-deps
+# ESP-IDF first (the submodules target needs idf.py too), then the checkout.
+firmware: venv
 	@test -n "$(FW_BOARD)" || { echo "BOARD must be four or two"; exit 2; }
-	@test -f "$(MPY_DIR)/ports/esp32/Makefile" || { echo "MPY_DIR must name a MicroPython v1.28.0 checkout"; exit 2; }
-	@test -f "$(MPY_DIR)/lib/micropython-lib/README.md" || { echo "micropython-lib missing: make -C $(MPY_DIR)/ports/esp32 BOARD_DIR=$(CURDIR)/firmware/boards/$(FW_BOARD) submodules"; exit 2; }
-	@command -v idf.py >/dev/null || { echo "ESP-IDF is not set up: source its export.sh first"; exit 2; }
+	@command -v idf.py >/dev/null || { echo "ESP-IDF is not set up in this shell: run . ~/esp-idf/export.sh (README \"Build an image\"), then make firmware again"; exit 2; }
+	@$(BIN)/python tools/mpy_checkout.py "$(MPY_DIR)" $(CURDIR)/firmware/boards/$(FW_BOARD)
+	$(BIN)/python tools/frozen.py deps
 	$(BIN)/python tools/frozen.py gen
-	$(MAKE) -C $(MPY_DIR)/ports/esp32 \
+	$(MAKE) -C $(MPY)/ports/esp32 \
 	  BOARD_DIR=$(CURDIR)/firmware/boards/$(FW_BOARD) \
 	  USER_C_MODULES=$(CURDIR)/firmware/cmodules/micropython.cmake \
 	  FROZEN_MANIFEST=$(CURDIR)/firmware/boards/$(FW_BOARD)/manifest.py \

@@ -265,6 +265,49 @@ def test_board_definition_is_esp32_generic_with_ble_and_the_c_module(build):
     assert "%s_motor" % build in h
 
 
+def _mpconfig(mp, minor):
+    (mp / "py").mkdir(parents=True, exist_ok=True)
+    (mp / "py" / "mpconfig.h").write_text("#define MICROPY_VERSION_MAJOR (1)\n#define MICROPY_VERSION_MINOR (%d)\n"
+                                          "#define MICROPY_VERSION_MICRO (0)\n" % minor)
+
+
+def _make_firmware(tmp_path, mp, idf):
+    # make firmware with a PATH that has idf.py or not (nothing else of ours).
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir(exist_ok=True)
+    if idf:
+        (bin_dir / "idf.py").write_text("#!/bin/sh\n")
+        (bin_dir / "idf.py").chmod(0o755)
+    env = dict(os.environ, PATH="%s:/usr/bin:/bin" % bin_dir)
+    r = subprocess.run(["make", "--no-print-directory", "firmware", "BOARD=four", "MPY_DIR=%s" % mp],
+                       cwd=ROOT, env=env, capture_output=True, text=True)
+    assert r.returncode != 0
+    return r.stdout + r.stderr
+
+
+def test_make_firmware_checks_esp_idf_first_then_shows_and_checks_the_checkout(tmp_path):
+    # The order a newcomer meets them: no idf.py is said before anything about
+    # the checkout (its submodules target needs idf.py too).
+    mp = tmp_path / "mp"
+    (mp / "ports" / "esp32").mkdir(parents=True)
+    (mp / "ports" / "esp32" / "Makefile").write_text("all:\n\t@echo PORT RAN\n")
+    out = _make_firmware(tmp_path, mp, idf=False)
+    assert "ESP-IDF is not set up" in out and "export.sh" in out and "micropython-lib" not in out
+
+    out = _make_firmware(tmp_path, mp, idf=True)
+    assert "MPY_DIR = %s" % mp in out and "is not a MicroPython checkout" in out
+
+    _mpconfig(mp, 27)
+    out = _make_firmware(tmp_path, mp, idf=True)
+    assert "MicroPython checkout: v1.27.0" in out and "needs MicroPython v1.28" in out
+    assert "submodules" not in out and "PORT RAN" not in out
+
+    _mpconfig(mp, 28)
+    out = _make_firmware(tmp_path, mp, idf=True)
+    assert "MicroPython checkout: v1.28.0" in out
+    assert "micropython-lib missing: make -C %s/ports/esp32 BOARD_DIR=" % mp in out and "PORT RAN" not in out
+
+
 def test_make_firmware_runs_the_port_with_the_board_the_c_module_and_the_manifest(tmp_path, inputs):
     # A stand-in for the esp32 port's make and for idf.py: the recipe runs for
     # real and the port sees exactly these variables.
@@ -276,6 +319,7 @@ def test_make_firmware_runs_the_port_with_the_board_the_c_module_and_the_manifes
         "\tmkdir -p $(BUILD) && echo image > $(BUILD)/firmware.bin\n")
     (tmp_path / "mp" / "lib" / "micropython-lib").mkdir(parents=True)
     (tmp_path / "mp" / "lib" / "micropython-lib" / "README.md").write_text("")
+    _mpconfig(tmp_path / "mp", 28)
     bin_dir = tmp_path / "bin"
     bin_dir.mkdir()
     (bin_dir / "idf.py").write_text("#!/bin/sh\n")
