@@ -7,7 +7,7 @@ BUILD ?= build
 SIM_ARGS ?=
 DEVICE_FILES = $(shell find lib -name '*.py') boot.py main.py
 
-.PHONY: venv node sim test test-py test-vm test-mpy clean fuzz frozen-deps firmware package-json
+.PHONY: venv node sim sim-reset test test-py test-vm test-mpy clean fuzz frozen-deps firmware package-json
 
 venv: $(VENV)/.installed
 $(VENV)/.installed: requirements.txt requirements-test.txt requirements.lock
@@ -20,8 +20,14 @@ tests/vm/node_modules/.installed: tests/vm/package.json tests/vm/package-lock.js
 	cd tests/vm && npm ci --no-audit --no-fund --loglevel=error
 	touch $@
 
+# SIM_VIA: the simulator's hints name make sim, not tools/sim.py.
 sim: venv
-	$(BIN)/python tools/sim.py $(SIM_ARGS)
+	SIM_VIA=make $(BIN)/python tools/sim.py $(SIM_ARGS)
+
+# The simulator from factory state: the state dir's settings and boot record
+# erased first (the same as the console's factory-reset).
+sim-reset: venv
+	SIM_VIA=make $(BIN)/python tools/sim.py --factory-reset $(SIM_ARGS)
 
 test: venv node
 	$(MAKE) test-mpy

@@ -89,7 +89,7 @@ def test_boot_button_safe_mode(tmp_path):
     sim.p.wait(20)
     log = sim.stop()
     assert "SAFE MODE: the BOOT button was held at reset." in log
-    assert "--leave-safe-mode" in log
+    assert "To start the app again:" in log  # tests/test_sim_traps.py: the command
     assert "HTTP on" not in log
 
 

@@ -3,7 +3,9 @@
 # simulated board. Nothing here re-implements device behaviour.
 import argparse
 import os
+import shlex
 import signal
+import socket
 import sys
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
@@ -37,10 +39,44 @@ def parse_args(argv=None):
     p.add_argument("--exit-at-eof", action="store_true", help="stop when stdin ends (scripts)")
     p.add_argument("--hold-boot", action="store_true", help="the BOOT button is held at reset: safe mode")
     p.add_argument("--leave-safe-mode", action="store_true", help="clear the crash count before booting")
+    p.add_argument("--factory-reset", action="store_true",
+                   help="start from factory state: erase the state dir's settings and boot record first")
     return p.parse_args(argv)
 
 
-def make_board(args):
+def started_as(argv, drop=(), add=()):
+    # The command that started this simulator, with flags dropped or added:
+    # what to type to leave safe mode. `make sim` sets SIM_VIA.
+    words = [w for w in argv if w not in drop] + [w for w in add if w not in argv or w in drop]
+    if os.environ.get("SIM_VIA") == "make":
+        return "make sim" + (" SIM_ARGS=" + shlex.quote(" ".join(words)) if words else "")
+    py = sys.executable
+    if py.startswith(os.getcwd() + os.sep):
+        py = os.path.relpath(py)
+    return shlex.join([py, sys.argv[0]] + words)
+
+
+def port_in_use(host, port):
+    # The reason the HTTP port cannot be had (as the server binds it), or None.
+    s = socket.socket()
+    try:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        s.bind((host, port))
+    except OSError as e:
+        return e.strerror or str(e)
+    finally:
+        s.close()
+    return None
+
+
+def boot_mode(args):
+    # The radio mode this start boots into: the state dir's, else --radio.
+    from esp32motor.settings import Settings
+
+    return Settings(args.state_dir, log=lambda *a: None, defaults={"radio_mode": args.radio}).get("radio_mode")
+
+
+def make_board(args, argv=()):
     os.makedirs(args.state_dir, exist_ok=True)
     board = SimBoard(
         args.state_dir,
@@ -54,6 +90,14 @@ def make_board(args):
     board.ble_transport = args.ble
     board.st_fault_rate = args.fault_rate
     board.boot_held = args.hold_boot
+    board.leave_hint = started_as(argv, drop=("--hold-boot",), add=("--leave-safe-mode",))
+    board.release_hint = started_as(argv, drop=("--hold-boot",))
+    if args.factory_reset:
+        from esp32motor.factory import reset
+        from esp32motor.safemode import Boot
+        from esp32motor.settings import Settings
+
+        reset(Settings(args.state_dir), Boot(args.state_dir))
     if args.leave_safe_mode:
         from esp32motor.safemode import Boot
 
@@ -68,21 +112,41 @@ def _terminate(signum, frame):
     raise SystemExit(0)
 
 
+def say(line):
+    print("sim: " + line, file=sys.stderr, flush=True)
+
+
 def main(argv=None):
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = parse_args(argv)
+    # A busy port is no crash: one line, before the app (and its crash count) starts.
+    why = port_in_use("127.0.0.1", args.http_port)
+    if why:
+        say("127.0.0.1:%d is in use (%s): stop what holds it (another simulator?) or choose another port, "
+            "e.g. %s" % (args.http_port, why, started_as(argv, drop=("--http-port", str(args.http_port)),
+                                                         add=("--http-port", str(args.http_port + 1)))))
+        return 2
     signal.signal(signal.SIGTERM, _terminate)
-    board = make_board(args)
+    board = make_board(args, argv)
+    if args.radio != "ble" and boot_mode(args) == "ble":
+        say("the state dir %s holds BLE as the boot mode (stored by `ble` or \"Switch to BLE\"; --radio only "
+            "applies when it holds none), so there is no HTTP: type `wi` here to switch back to WiFi, or start "
+            "from factory state with %s"
+            % (args.state_dir, "make sim-reset" if os.environ.get("SIM_VIA") == "make"
+               else started_as(argv, add=("--factory-reset",))))
     con = board.console_io = None if args.no_console else StdioConsole(exit_at_eof=args.exit_at_eof)
     # Commands piped in: stdout carries only their answers, the log goes to stderr.
     out = sys.stdout if con is None or con.interactive else sys.stderr
+    rc = 0
     try:
-        app.run(board, log=lambda *a: print(*a, file=out, flush=True))
+        if app.run(board, log=lambda *a: print(*a, file=out, flush=True)) == "safe-mode":
+            rc = 3  # nothing runs: a script sees it
     except (KeyboardInterrupt, SystemExit):
         print("simulator stopped, motors off", file=out, flush=True)
     finally:
         if con is not None:
             con.close()
-    return 0
+    return rc
 
 
 if __name__ == "__main__":

@@ -367,6 +367,7 @@ class SimBoard:
 
     cause = "power"  # what reset_cause() reports for the next boot
     leave_hint = "tools/sim.py --leave-safe-mode ..."
+    release_hint = "tools/sim.py without --hold-boot"
 
     def reset_cause(self):
         return self.cause

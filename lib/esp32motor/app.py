@@ -251,12 +251,13 @@ def run(board, log=print):
 
     boot = Boot(board.storage, log)
     while True:
-        why = boot.start(board.reset_cause(), board.boot_button())
+        button = board.boot_button()
+        why = boot.start(board.reset_cause(), button)
         if why:
             # loaded on first use: safe mode's outputs off and explanation
             from .safemode_enter import enter
 
-            return enter(board, log, why)
+            return enter(board, log, why, button)
         t0 = board.ticks_ms()
         app = None
         try:

@@ -1,0 +1,20 @@
+# Factory reset: every setting back to its default (WiFi credentials, API
+# token, radio mode, timeouts, ...) in one atomic write, and the crash count
+# cleared. The firmware stays, and so does what describes the hardware
+# (motor_mode and board, written by the deploy tool): a board reset this way
+# boots as it did when it was new. Loaded on first use.
+KEEP = ("motor_mode", "board")
+
+
+def reset(settings, boot):
+    # -> the names kept. `settings` is the app's own store, so nothing that
+    # still holds it can write an old value back before the reboot.
+    kept = {}
+    for k in KEEP:
+        if k in settings._values:
+            kept[k] = settings._values[k]
+    settings._values = {}
+    settings.update(kept)
+    if boot is not None:
+        boot.leave()
+    return sorted(kept)

@@ -1,0 +1,114 @@
+# The simulator's first-hour traps: a busy HTTP port, safe mode entered by
+# crashes or the BOOT button, a stored BLE mode. Each says what it is and
+# names the command that gets out of it, for the way the simulator was
+# started (make sim or tools/sim.py).
+import json
+import os
+import socket
+import subprocess
+import sys
+
+from sim_proc import ROOT, Sim, free_port
+
+SIM = os.path.join(ROOT, "tools", "sim.py")
+
+
+def run_sim(args, env=None, timeout=60, stdin=b""):
+    e = dict(os.environ)
+    e.pop("SIM_VIA", None)
+    e.update(env or {})
+    return subprocess.run([sys.executable, SIM] + args, cwd=ROOT, env=e, input=stdin,
+                          capture_output=True, timeout=timeout)
+
+
+def test_busy_port_is_one_line_a_nonzero_exit_and_no_crash(tmp_path):
+    port = free_port()
+    with socket.socket() as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        s.bind(("127.0.0.1", port))
+        s.listen()
+        for _ in range(4):  # more than the three crashes that would mean safe mode
+            r = run_sim(["--state-dir", str(tmp_path), "--http-port", str(port), "--exit-at-eof"])
+            assert r.returncode == 2
+            err = r.stderr.decode().strip()
+            assert "\n" not in err and "Traceback" not in err
+            assert err.startswith("sim: 127.0.0.1:%d is in use" % port)
+            assert "--http-port %d" % (port + 1) in err
+            assert r.stdout == b""
+    assert not os.path.exists(tmp_path / "boot.json")  # the app never started: no crash counted
+    # The port free again: the simulator runs at once.
+    sim = Sim(tmp_path)
+    try:
+        assert sim.get("/health") == (200, {"healthy": True})
+    finally:
+        sim.stop()
+
+
+def crashed_three_times(state):
+    (state / "boot.json").write_text(json.dumps({"crashes": 3, "running": False, "last": "ValueError"}))
+
+
+def test_safe_mode_names_the_tools_sim_command_that_leaves_it(tmp_path):
+    crashed_three_times(tmp_path)
+    args = ["--state-dir", str(tmp_path), "--http-port", str(free_port()), "--motors", "two"]
+    r = run_sim(args)
+    log = (r.stdout + r.stderr).decode()
+    assert r.returncode == 3, log
+    assert "SAFE MODE: the app crashed within 60 s of boot on 3 boots in a row (last: ValueError)." in log
+    hint = log.splitlines()[-1].strip()
+    assert hint.endswith("tools/sim.py " + " ".join(args) + " --leave-safe-mode")
+    # The hint as printed works.
+    sim = Sim(tmp_path, "--motors", "two", "--leave-safe-mode")
+    try:
+        assert sim.get("/config")[1]["motor_mode"] == "two_motor"
+    finally:
+        sim.stop()
+
+
+def test_safe_mode_under_make_sim_names_make_sim(tmp_path):
+    crashed_three_times(tmp_path)
+    args = ["--state-dir", str(tmp_path), "--http-port", str(free_port())]
+    log = (lambda r: (r.stdout + r.stderr).decode())(run_sim(args, env={"SIM_VIA": "make"}))
+    assert "  make sim SIM_ARGS='%s --leave-safe-mode'" % " ".join(args) in log
+    assert "tools/sim.py" not in log
+
+
+def test_held_boot_button_says_to_start_without_it(tmp_path):
+    args = ["--state-dir", str(tmp_path), "--http-port", str(free_port())]
+    for env, want in ((None, "tools/sim.py " + " ".join(args)), ({"SIM_VIA": "make"}, "make sim SIM_ARGS='%s'" % " ".join(args))):
+        r = run_sim(args + ["--hold-boot"], env=env)
+        log = (r.stdout + r.stderr).decode()
+        assert "SAFE MODE: the BOOT button was held at reset." in log
+        assert "To start the app again:" in log and "settings.json" not in log
+        assert log.splitlines()[-1].strip().endswith(want) and "--hold-boot" not in log.splitlines()[-1]
+
+
+def test_stored_ble_mode_is_announced_with_the_ways_out(tmp_path):
+    sim = Sim(tmp_path)
+    try:
+        assert sim.say("ble") == "radio: ble boot mode stored, rebooting"
+        sim.wait_for("radio: BLE mode")
+    finally:
+        sim.stop()
+    # Started again, even with --radio wifi: it says why there is no HTTP.
+    port = free_port()
+    r = run_sim(["--state-dir", str(tmp_path), "--http-port", str(port), "--radio", "wifi", "--exit-at-eof"])
+    err = r.stderr.decode()
+    line = [x for x in err.splitlines() if x.startswith("sim: ")][0]
+    assert "holds BLE as the boot mode" in line and "`wi`" in line and "--factory-reset" in line
+    r = run_sim(["--state-dir", str(tmp_path), "--exit-at-eof"], env={"SIM_VIA": "make"})
+    assert "make sim-reset" in r.stderr.decode()
+    # `wi` gets out of it; so does starting from factory state.
+    sim = Sim(tmp_path, http=False)
+    try:
+        assert sim.say("wi").startswith("radio: wifi boot mode stored, rebooting")
+        sim.wait_for("HTTP on http://127.0.0.1:%d/" % sim.port)
+        sim.say("ble")
+    finally:
+        sim.stop()
+    sim = Sim(tmp_path, "--factory-reset")
+    try:
+        assert sim.get("/state")[1]["radio"]["mode"] == "wifi"
+        assert "holds BLE" not in sim.log()
+    finally:
+        sim.stop()
