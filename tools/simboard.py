@@ -339,6 +339,12 @@ class SimBoard:
         us = 0 if self.clock.manual else 3000
         return Bus(self.stbus_stream, echo=cfg.st_echo, timeout_us=us), "python"
 
+    def st_codec(self):
+        # None: the driver's Python codec, as on stock MicroPython; a host tool
+        # may set codec to the gcc-built C core (tools/stbus_ccodec.py).
+        return self.codec
+
+    codec = None
     stbus = None         # the in-process VirtualBus (tests reach the servos here)
     st_fault_rate = 0.0  # fraction of its replies dropped or corrupted
     stbus_stream = None

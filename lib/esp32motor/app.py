@@ -228,9 +228,13 @@ class App:
 
         self.st_bus = bus
         c = self.commands
-        c.st = Driver(bus, self.log)
-        self.state.st_impl = impl
-        self.state.st_errors = c.st.stats
+        # the C module's codec, or None: the Python one (a board without st_codec has none)
+        codec = self.board.st_codec() if hasattr(self.board, "st_codec") else None
+        c.st = Driver(bus, self.log, codec)
+        st = self.state
+        st.st_impl = impl
+        st.st_codec = "python" if codec is None else "c"
+        st.st_errors = c.st.stats
         self.log("st3215: %s bus" % ("C module" if impl == "c" else "Python"))
         self.spawn(c.st_service(self.board.sleep_ms))
 

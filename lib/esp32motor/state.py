@@ -18,6 +18,7 @@ class DeviceState:
         self.st_state = (0, 0, 0, 0, 0, 0)
         self.st_telemetry = {}         # id -> dict of last sync-read values
         self.st_impl = None            # "c" or "python": which bus is active
+        self.st_codec = None           # "c" or "python": which packet codec
         self.st_errors = {}            # ST3215 bus counters: timeouts, bad_replies, retries
         self.radio_mode = "ble"        # persisted boot mode
         self.radio_active = None       # "wifi", "ble" or "ble-fallback"

@@ -129,6 +129,18 @@ static void test_rx(const rx_case_t *c) {
                     "%s: id %d data differs", c->name, c->sync_ids[k]);
             }
         }
+        // The same replies located in place: offsets into buf, error byte before them.
+        int *offs = malloc((ni ? ni : 1) * sizeof(int));
+        r = stbus_parse_sync_offsets(buf, c->n, c->sync_ids, ni, c->sync_len, offs);
+        CHECK(r == (int)c->n_replies, "%s: sync offsets found %d, want %zu", c->name, r, c->n_replies);
+        for (size_t k = 0; k < ni; k++) {
+            CHECK((offs[k] >= 0) == (found[k] != 0), "%s: id %d offset %d", c->name, c->sync_ids[k], offs[k]);
+            if (offs[k] > 0 && found[k]) {
+                CHECK(buf[offs[k] - 1] == err[k] && memcmp(buf + offs[k], data + k * c->sync_len, c->sync_len) == 0,
+                    "%s: id %d offset points elsewhere", c->name, c->sync_ids[k]);
+            }
+        }
+        free(offs);
         free(data);
         free(err);
         free(found);
@@ -203,6 +215,8 @@ static void test_bad_args(void) {
     CHECK(stbus_build_sync_read(out, sizeof out, 56, 2, ids, 1) == STBUS_E_ARG, "broadcast id in a list");
     CHECK(stbus_parse_status(NULL, 0, -1, -1, NULL) == STBUS_E_NONE, "empty parse");
     CHECK(stbus_parse_sync_read(NULL, 0, NULL, 0, 2, NULL, NULL, NULL) == 0, "empty sync parse");
+    CHECK(stbus_parse_sync_offsets(NULL, 0, NULL, 0, 2, NULL) == 0, "empty sync offsets");
+    CHECK(stbus_parse_sync_offsets(NULL, 4, NULL, 0, 2, NULL) == STBUS_E_ARG, "sync offsets without a buffer");
 }
 
 static uint32_t rng = 12345;

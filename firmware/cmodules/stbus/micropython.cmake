@@ -8,6 +8,7 @@ target_sources(usermod_stbus INTERFACE
     ${CMAKE_CURRENT_LIST_DIR}/stbus_esp32.c
     ${CMAKE_CURRENT_LIST_DIR}/stbus_posix.c
     ${CMAKE_CURRENT_LIST_DIR}/stbus_bindings.c
+    ${CMAKE_CURRENT_LIST_DIR}/stbus_codec.c
 )
 
 target_include_directories(usermod_stbus INTERFACE

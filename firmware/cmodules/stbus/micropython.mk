@@ -7,5 +7,6 @@ SRC_USERMOD_C += $(STBUS_MOD_DIR)/stbus_link.c
 SRC_USERMOD_C += $(STBUS_MOD_DIR)/stbus_esp32.c
 SRC_USERMOD_C += $(STBUS_MOD_DIR)/stbus_posix.c
 SRC_USERMOD_C += $(STBUS_MOD_DIR)/stbus_bindings.c
+SRC_USERMOD_C += $(STBUS_MOD_DIR)/stbus_codec.c
 
 CFLAGS_USERMOD += -I$(STBUS_MOD_DIR)

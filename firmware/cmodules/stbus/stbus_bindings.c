@@ -562,10 +562,13 @@ static mp_obj_t mod_parse_sync_read(mp_obj_t buf_in, mp_obj_t ids_in, mp_obj_t d
 }
 static MP_DEFINE_CONST_FUN_OBJ_3(mod_parse_sync_read_obj, mod_parse_sync_read);
 
+extern const mp_obj_module_t stbus_codec_module;  // stbus_codec.c
+
 static const mp_rom_map_elem_t stbus_globals_table[] = {
     { MP_ROM_QSTR(MP_QSTR___name__), MP_ROM_QSTR(MP_QSTR_stbus) },
     { MP_ROM_QSTR(MP_QSTR_Bus), MP_ROM_PTR(&stbus_type_bus) },
     { MP_ROM_QSTR(MP_QSTR_MotorPWM), MP_ROM_PTR(&stbus_type_motor) },
+    { MP_ROM_QSTR(MP_QSTR_codec), MP_ROM_PTR(&stbus_codec_module) },
     { MP_ROM_QSTR(MP_QSTR_checksum), MP_ROM_PTR(&mod_checksum_obj) },
     { MP_ROM_QSTR(MP_QSTR_build_ping), MP_ROM_PTR(&mod_build_ping_obj) },
     { MP_ROM_QSTR(MP_QSTR_build_read), MP_ROM_PTR(&mod_build_read_obj) },

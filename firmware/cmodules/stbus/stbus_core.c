@@ -238,10 +238,39 @@ int stbus_parse_status(const uint8_t *buf, size_t n, int expect_id, int expect_p
     return reason;
 }
 
+// The next reply to SYNC_READ(ids) from *pos on: its index in ids (searched from
+// *next on, as replies come in list order) with st filled, or -1 at the end.
+// A stray or duplicate reply is skipped.
+static int next_sync_reply(const uint8_t *buf, size_t n, size_t *pos, const uint8_t *ids,
+    size_t n_ids, size_t *next, uint8_t data_len, stbus_status_t *st) {
+    while (*next < n_ids && *pos < n) {
+        int r = stbus_parse_status(buf + *pos, n - *pos, -1, data_len, st);
+        if (r <= 0) {
+            return -1;
+        }
+        st->start += *pos;  // from the start of buf
+        *pos += (size_t)r;
+        size_t j = *next;
+        while (j < n_ids && ids[j] != st->id) {
+            j++;
+        }
+        if (j < n_ids) {
+            *next = j + 1;
+            return (int)j;
+        }
+    }
+    return -1;
+}
+
+static int sync_args_ok(const uint8_t *buf, size_t n, const uint8_t *ids, size_t n_ids,
+    uint8_t data_len, const void *out) {
+    return !((buf == NULL && n > 0) || (n_ids > 0 && (ids == NULL || out == NULL))
+        || data_len > STBUS_MAX_PARAMS);
+}
+
 int stbus_parse_sync_read(const uint8_t *buf, size_t n, const uint8_t *ids, size_t n_ids,
     uint8_t data_len, uint8_t *data, uint8_t *err, uint8_t *found) {
-    if ((buf == NULL && n > 0) || (n_ids > 0 && (ids == NULL || found == NULL))
-        || data_len > STBUS_MAX_PARAMS) {
+    if (!sync_args_ok(buf, n, ids, n_ids, data_len, found)) {
         return STBUS_E_ARG;
     }
     if (n > (size_t)INT_MAX) {
@@ -250,32 +279,39 @@ int stbus_parse_sync_read(const uint8_t *buf, size_t n, const uint8_t *ids, size
     for (size_t k = 0; k < n_ids; k++) {
         found[k] = 0;
     }
-    size_t pos = 0;
-    size_t next = 0;  // replies come in list order: search ids from here on
-    int count = 0;
-    while (next < n_ids && pos < n) {
-        stbus_status_t st;
-        int r = stbus_parse_status(buf + pos, n - pos, -1, data_len, &st);
-        if (r <= 0) {
-            break;
-        }
-        pos += (size_t)r;
-        size_t j = next;
-        while (j < n_ids && ids[j] != st.id) {
-            j++;
-        }
-        if (j == n_ids) {
-            continue;  // stray or duplicate reply
-        }
+    size_t pos = 0, next = 0;
+    int count = 0, j;
+    stbus_status_t st;
+    while ((j = next_sync_reply(buf, n, &pos, ids, n_ids, &next, data_len, &st)) >= 0) {
         found[j] = 1;
         if (err != NULL) {
             err[j] = st.error;
         }
         if (data != NULL && data_len > 0) {
-            memcpy(data + j * data_len, st.params, data_len);
+            memcpy(data + (size_t)j * data_len, st.params, data_len);
         }
         count++;
-        next = j + 1;
+    }
+    return count;
+}
+
+int stbus_parse_sync_offsets(const uint8_t *buf, size_t n, const uint8_t *ids, size_t n_ids,
+    uint8_t data_len, int *offs) {
+    if (!sync_args_ok(buf, n, ids, n_ids, data_len, offs)) {
+        return STBUS_E_ARG;
+    }
+    if (n > (size_t)INT_MAX) {
+        n = (size_t)INT_MAX;
+    }
+    for (size_t k = 0; k < n_ids; k++) {
+        offs[k] = -1;
+    }
+    size_t pos = 0, next = 0;
+    int count = 0, j;
+    stbus_status_t st;
+    while ((j = next_sync_reply(buf, n, &pos, ids, n_ids, &next, data_len, &st)) >= 0) {
+        offs[j] = (int)(st.start + 5);
+        count++;
     }
     return count;
 }

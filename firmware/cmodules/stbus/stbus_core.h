@@ -86,4 +86,10 @@ int stbus_parse_status(const uint8_t *buf, size_t n, int expect_id, int expect_p
 int stbus_parse_sync_read(const uint8_t *buf, size_t n, const uint8_t *ids, size_t n_ids,
     uint8_t data_len, uint8_t *data, uint8_t *err, uint8_t *found);
 
+// The same replies, located in place for a caller that decodes them from buf itself
+// (no copy): offs[k] = offset of ids[k]'s params in buf (its error byte is at
+// offs[k] - 1), or -1 when it did not answer. Returns how many answered, or STBUS_E_ARG.
+int stbus_parse_sync_offsets(const uint8_t *buf, size_t n, const uint8_t *ids, size_t n_ids,
+    uint8_t data_len, int *offs);
+
 #endif // STBUS_CORE_H

@@ -148,6 +148,11 @@ class Board:
         uart = machine.UART(cfg.st_uart, baudrate=cfg.st_baud, tx=cfg.st_tx, rx=cfg.st_rx, timeout=0, rxbuf=512)
         return Bus(uart, echo=cfg.st_echo), "python"
 
+    def st_codec(self):
+        # The ST3215 packet codec: the C module's when it has one, else None
+        # (the driver's Python codec).
+        return getattr(_c, "codec", None)
+
     def wlan(self):
         import network
 

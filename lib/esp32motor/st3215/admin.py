@@ -2,8 +2,6 @@
 # reads), loaded on first use: Driver.__getattr__ takes the methods from Ops.
 from ..compat import const
 from ..errors import CommandError
-from . import protocol as p
-from .ops import build_write_u8
 
 _ID = const(5)
 _MODE = const(33)
@@ -18,10 +16,11 @@ async def _eeprom_u8(drv, sid, addr, value, new_id=None):
     # Unlock, write, lock again (at the new id after an id change).
     w = drv._request
     tx = drv._tx
-    await w(sid, build_write_u8(tx, sid, _LOCK, 0))
-    await w(sid, build_write_u8(tx, sid, addr, value), 0, None if new_id is None else (sid, new_id))
+    build = drv.codec.build_write_u8
+    await w(sid, build(tx, sid, _LOCK, 0))
+    await w(sid, build(tx, sid, addr, value), 0, None if new_id is None else (sid, new_id))
     at = sid if new_id is None else new_id
-    await w(at, build_write_u8(tx, at, _LOCK, 1))
+    await w(at, build(tx, at, _LOCK, 1))
 
 
 class Ops:
@@ -30,11 +29,11 @@ class Ops:
         if count < 1 or count > len(self._rx) - _STATUS:
             raise CommandError("ST3215 read of 1-%d bytes only" % (len(self._rx) - _STATUS))
         async with self.lock:
-            o = await self._request(sid, p.build_read(self._tx, sid, addr, count), count)
+            o = await self._request(sid, self.codec.build_read(self._tx, sid, addr, count), count)
             return self._st[2], bytes(self._rx[o:o + count])
 
     def calibrate(self, sid):
-        return self._ack(build_write_u8, sid, _TORQUE, _CALIBRATE)
+        return self._ack(self.codec.build_write_u8, sid, _TORQUE, _CALIBRATE)
 
     async def set_mode(self, sid, mode):
         async with self.lock:
@@ -44,13 +43,14 @@ class Ops:
 
     async def set_id(self, old, new):
         async with self.lock:
-            if await self._request(new, p.build_ping(self._tx, new), quiet=True) > 0:
+            ping = self.codec.build_ping
+            if await self._request(new, ping(self._tx, new), quiet=True) > 0:
                 raise CommandError("ST3215 id %d is already in use" % new, 409)
-            await self._request(old, p.build_ping(self._tx, old))
+            await self._request(old, ping(self._tx, old))
             await _eeprom_u8(self, old, _ID, new, new)
             if old in self.modes:
                 self.modes[new] = self.modes.pop(old)
             try:
-                await self._request(new, p.build_ping(self._tx, new))
+                await self._request(new, ping(self._tx, new))
             except CommandError:
                 raise CommandError("ST3215 id %d: no reply at the new id %d" % (old, new), _NO_REPLY)

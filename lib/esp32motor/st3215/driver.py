@@ -2,6 +2,11 @@
 # HTTP, BLE, console and telemetry from interleaving transactions; every request
 # has the bus's bounded timeout, its reply is checked (id, length, checksum) and
 # a transient failure is retried once. Values are validated by the command layer.
+# Packets are built and parsed through one codec object: stbus.codec when the
+# firmware has the C module, else the Python codec (protocol.py), same functions
+# and results. The buffers are the driver's own, allocated once: a transaction
+# allocates no packet, slice or list, only the result it returns (and the
+# coroutine frames of the calls, which every async call costs).
 # Here: what the running app uses (the boot scan, the telemetry); the st verbs'
 # operations are in ops.py (ping, state, moves, torque) and admin.py (setup).
 import asyncio
@@ -41,12 +46,17 @@ def decode_state(buf, o, error):
 
 
 class Driver:
-    def __init__(self, bus, log=print):  # log: kept for callers, unused
+    def __init__(self, bus, log=print, codec=None):  # log: kept for callers, unused
         self.bus = bus
+        self.codec = p if codec is None else codec
         self.lock = asyncio.Lock()
         self._tx = memoryview(bytearray(_MAX_PACKET))  # builders fill it, the bus sends slices
+        self._txv = {}  # packet length -> the slice of _tx sent, made once per length
         self._rx = bytearray(_CHUNK * (_STATUS + _STATE_LEN))
         self._st = [0] * 5  # parse_status's [start, id, error, params offset, count]
+        self._offs = [-1] * _CHUNK  # parse_sync_offsets' output
+        self._ids = None  # the last id list sync_state read, and its chunks as bytes
+        self._chunks = ()
         # error counters for /state; scan_ms: how long the last scan took
         self.stats = {"transactions": 0, "timeouts": 0, "bad_replies": 0, "retries": 0}
         self.scan_ms = None
@@ -73,10 +83,13 @@ class Driver:
         if ntx <= 0:  # a builder's E_* code must never become a slice of the last packet
             raise CommandError("ST3215 packet not built (%s)" % ("too big" if ntx == _E_SPACE else "bad arguments"))
         self.stats["transactions"] += 1
+        tx = self._txv.get(ntx)
+        if tx is None:
+            tx = self._txv[ntx] = self._tx[:ntx]
         try:
             if n < 0:
-                return self.bus.write(self._tx[:ntx])
-            return self.bus.transact(self._tx[:ntx], self._rx, n)
+                return self.bus.write(tx)
+            return self.bus.transact(tx, self._rx, n)
         except OSError as e:
             raise CommandError("ST3215 bus error (%s)" % e, _BAD_REPLY)
 
@@ -97,7 +110,7 @@ class Driver:
                         pass
             await asyncio.sleep(0)
             n = self._io(ntx, _STATUS + nparams)
-            r = p.parse_status(self._rx, n, sid if accept is None else -1, nparams, st)
+            r = self.codec.parse_status(self._rx, n, sid if accept is None else -1, nparams, st)
             if r >= 0 and accept is not None and st[1] not in accept:
                 r = _E_ID
             if r >= 0:
@@ -120,13 +133,14 @@ class Driver:
         # yielding between ids so nothing else starves.
         t0 = ticks_ms()
         found = []
+        c = self.codec
         for sid in range(frm, to + 1):
             async with self.lock:
-                if await self._request(sid, p.build_ping(self._tx, sid), quiet=True) < 0:
+                if await self._request(sid, c.build_ping(self._tx, sid), quiet=True) < 0:
                     self.modes.pop(sid, None)
                 else:
                     found.append(sid)
-                    o = await self._request(sid, p.build_read(self._tx, sid, _MODE, 1), 1, quiet=True)
+                    o = await self._request(sid, c.build_read(self._tx, sid, _MODE, 1), 1, quiet=True)
                     if o > 0:
                         self.modes[sid] = self._rx[o]
             await asyncio.sleep(0)
@@ -134,17 +148,28 @@ class Driver:
         return found
 
     async def sync_state(self, ids):
-        # SYNC_READ of the state block for ids, in chunks; None for a silent id.
+        # SYNC_READ of the state block for ids, one transaction per chunk (the
+        # lock is released between them, so a command waits at most one);
+        # {id: state, or None for a silent id}.
+        if ids != self._ids:  # the chunks are made again only when the ids change
+            self._ids = list(ids)
+            self._chunks = [bytes(ids[k:k + _CHUNK]) for k in range(0, len(ids), _CHUNK)]
         out = {}
-        for k in range(0, len(ids), _CHUNK):
-            chunk = ids[k:k + _CHUNK]
+        c = self.codec
+        rx = self._rx
+        offs = self._offs
+        for chunk in self._chunks:
             async with self.lock:
                 await asyncio.sleep(0)
-                got = self._io(p.build_sync_read(self._tx, _STATE_ADDR, _STATE_LEN, chunk),
+                got = self._io(c.build_sync_read(self._tx, _STATE_ADDR, _STATE_LEN, chunk),
                                len(chunk) * (_STATUS + _STATE_LEN))
-                for sid, r in zip(chunk, p.parse_sync_read(self._rx, got, chunk, _STATE_LEN, self._st)):
-                    if r is None:
+                c.parse_sync_offsets(rx, got, chunk, _STATE_LEN, offs)
+                for j in range(len(chunk)):
+                    o = offs[j]
+                    if o < 0:
                         self.stats["timeouts"] += 1
-                    out[sid] = r and decode_state(self._rx, r[1], r[0])
+                        out[chunk[j]] = None
+                    else:
+                        out[chunk[j]] = decode_state(rx, o, rx[o - 1])
             await asyncio.sleep(0)
         return out

@@ -106,36 +106,37 @@ def build_sync_write(buf, addr, dlen, ids, data):
 class Ops:
     # Methods of Driver, copied onto it by Driver.__getattr__ on first use.
     async def _ack(self, build, sid, *args):
-        # One request built by build(_tx, sid, *args); the reply's status error
-        # byte (0 = healthy). Raises if the servo does not answer.
+        # One request built by build(_tx, sid, *args) (a function of the
+        # codec); the reply's status error byte (0 = healthy). Raises if the
+        # servo does not answer.
         async with self.lock:
             await self._request(sid, build(self._tx, sid, *args))
             return self._st[2]
 
     def ping(self, sid):
-        return self._ack(p.build_ping, sid)
+        return self._ack(self.codec.build_ping, sid)
 
     def move(self, sid, pos, speed, acc):
-        return self._ack(build_move, sid, pos, speed, acc)
+        return self._ack(self.codec.build_move, sid, pos, speed, acc)
 
     def torque(self, sid, on):
-        return self._ack(build_write_u8, sid, _TORQUE, 1 if on else 0)
+        return self._ack(self.codec.build_write_u8, sid, _TORQUE, 1 if on else 0)
 
     async def move_many(self, moves):
         # moves: [(id, pos, speed, acc), ...] in one SYNC_WRITE: they start together.
         async with self.lock:
             await asyncio.sleep(0)
-            self._io(build_sync_move(self._tx, moves))
+            self._io(self.codec.build_sync_move(self._tx, moves))
 
     async def torque_many(self, ids, on):
         async with self.lock:
             v = 1 if on else 0
             await asyncio.sleep(0)
-            self._io(build_sync_write(self._tx, _TORQUE, 1, ids, bytes([v] * len(ids))))
+            self._io(self.codec.build_sync_write(self._tx, _TORQUE, 1, ids, bytes([v] * len(ids))))
 
     async def state(self, sid):
         async with self.lock:
-            o = await self._request(sid, p.build_read(self._tx, sid, _STATE_ADDR, _STATE_LEN), _STATE_LEN)
+            o = await self._request(sid, self.codec.build_read(self._tx, sid, _STATE_ADDR, _STATE_LEN), _STATE_LEN)
             d = decode_state(self._rx, o, self._st[2])
             d["position_raw"] = p.get_u16(self._rx, o)
             d["load_raw"] = p.get_u16(self._rx, o + 4)

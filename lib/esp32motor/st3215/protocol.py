@@ -25,12 +25,21 @@ _E_ID = const(-6)             # a valid packet from another id
 _E_CHECKSUM = const(-7)
 
 
-def __getattr__(name):
-    # loaded on first use: the public API for hosts and tests (api.py); the
-    # firmware itself never asks
-    from . import api
+# This module is the Python codec object the driver builds and parses with
+# (the C module's stbus.codec has the same functions): the hot ones here, the
+# st verbs' builders in ops.py, both served through this module.
+_OPS = ("build_move", "build_sync_move", "build_write_u8", "build_sync_write")
 
-    return getattr(api, name)
+
+def __getattr__(name):
+    # loaded on first use: the st verbs' builders (ops.py, which the first st
+    # verb loads anyway), else the public API for hosts and tests (api.py);
+    # the firmware itself never asks for the latter
+    if name in _OPS:
+        from . import ops as m
+    else:
+        from . import api as m
+    return getattr(m, name)
 
 
 def checksum(buf, start, end):
@@ -140,14 +149,16 @@ def parse_status(buf, n, expect_id=-1, expect_params=-1, st=None, start=0):
     return why
 
 
-def parse_sync_read(buf, n, ids, dlen, st=None):
-    # Back-to-back replies to SYNC_READ(ids, dlen) in list order. Returns a list
-    # aligned with ids: (error, params offset) per answer, None where missing.
-    if st is None:
-        st = [0] * 5
+def parse_sync_offsets(buf, n, ids, dlen, offs):
+    # The driver's hot path: the replies to SYNC_READ(ids, dlen) located in
+    # place, nothing allocated. offs[k] = params offset of ids[k]'s reply in
+    # buf (its error byte is at offs[k] - 1), or -1 when it did not answer.
+    # Returns how many answered.
+    st = _ST
     k = len(ids)
-    out = [None] * k
-    pos = nxt = 0
+    for j in range(k):
+        offs[j] = -1
+    pos = nxt = count = 0
     while nxt < k and pos < n:
         pos = parse_status(buf, n, -1, dlen, st, pos)
         if pos <= 0:
@@ -156,6 +167,19 @@ def parse_sync_read(buf, n, ids, dlen, st=None):
         while j < k and ids[j] != st[1]:
             j += 1
         if j < k:  # else a stray or duplicate reply
-            out[j] = (st[2], st[3])
+            offs[j] = st[3]
+            count += 1
             nxt = j + 1
-    return out
+    return count
+
+
+_ST = [0] * 5  # parse_sync_offsets' scratch status
+
+
+def parse_sync_read(buf, n, ids, dlen, st=None):
+    # The same as a list aligned with ids: (error, params offset) per answer,
+    # None where missing (st: kept for callers, unused).
+    k = len(ids)
+    offs = [-1] * k
+    parse_sync_offsets(buf, n, ids, dlen, offs)
+    return [None if o < 0 else (buf[o - 1], o) for o in offs]
