@@ -48,7 +48,9 @@ def end_process(p, sig=None):
 class Sim:
     def __init__(self, state_dir, *args, http=True):
         self.port = free_port()
-        cmd = [sys.executable, os.path.join(ROOT, "tools", "sim.py"), "--state-dir", str(state_dir),
+        # A coroutine left un-awaited anywhere is an error (its warning is
+        # printed, and tests look for it: tests/test_console_sim.py).
+        cmd = [sys.executable, "-W", "error::RuntimeWarning", os.path.join(ROOT, "tools", "sim.py"), "--state-dir", str(state_dir),
                "--http-port", str(self.port)] + list(args)
         self.p = subprocess.Popen(cmd, cwd=ROOT, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                   stderr=subprocess.PIPE)

@@ -242,3 +242,32 @@ def test_script_with_exit_at_eof(tmp_path):
         "motor a: 5", "config: four_motor, 4 motors (a, b, c, d)",
         "error: Angle must be between 0 and 180 (usage: servo <angle>)"]
     assert b"motors stopped: terminated" in r.stderr
+
+
+def test_readme_piped_script_runs_after_boot_and_leaves_no_coroutine(tmp_path):
+    # The README's example on a two_motor build: the lines arrive before the
+    # board has booted and run once it is up (WiFi and HTTP, the ST3215 scan,
+    # the battery read); un-awaited coroutines are errors in this process.
+    r = subprocess.run(
+        [sys.executable, "-W", "error::RuntimeWarning"] + SIM[1:]
+        + ["--state-dir", str(tmp_path / "state"), "--http-port", str(free_port()), "--exit-at-eof",
+           "--motors", "two"],
+        input=b"ma 50\nservo 90\nstatus\n", capture_output=True, timeout=60, cwd=ROOT)
+    err = r.stderr.decode()
+    assert r.returncode == 0, err
+    out = r.stdout.decode().splitlines()
+    assert out[:2] == ["motor a: 50", "servo: 90"]
+    assert "  radio: boot mode wifi, active wifi, wifi connected, IP 127.0.0.1" in out
+    assert "  battery: 11.72 V (11720 mV), 57%" in out
+    assert "  st3215: ids 1 2 3, bus Python" in out
+    assert "never awaited" not in err and "RuntimeWarning" not in err and "Traceback" not in err
+    assert err.index("HTTP on http://") < err.index("motors stopped: terminated")
+
+
+def test_lines_typed_during_boot_wait_for_the_fallback(tmp_path):
+    # No IP: the console runs the line once BLE has taken over (10 s).
+    r = subprocess.run(
+        SIM + ["--state-dir", str(tmp_path / "state"), "--http-port", str(free_port()), "--exit-at-eof",
+               "--wifi-fail"],
+        input=b"status\n", capture_output=True, timeout=60, cwd=ROOT)
+    assert "  radio: boot mode wifi, active ble-fallback, wifi failed" in r.stdout.decode().splitlines()

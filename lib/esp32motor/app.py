@@ -18,6 +18,7 @@ _SAFETY_MS = const(100)  # resolution of the motor timeout
 
 class App:
     boot = None  # safemode.Boot when run() started this app
+    up = None    # asyncio.Event made by run(): every boot step done (booted())
     i2c = display = st_bus = _done = exit_reason = failure = None
     watchdog_s = 0
     low_since = None  # when the battery went below the cutoff
@@ -52,20 +53,24 @@ class App:
 
             self._cutoff = check
         self._tasks = []
+        self._waiting = ["radio"]  # boot steps left; see booted()
 
     # --- lifecycle ----------------------------------------------------
     async def run(self):
         # Returns "reboot" when a reboot was requested; raises on failure.
         self._done = asyncio.Event()
+        self.up = asyncio.Event()
         spawn = self.spawn
-        spawn(console.run(self))
+        spawn(console.run, self)
         self._init_i2c()
         self._init_st()
         if self.cfg.has_battery:  # no task that would end at once
-            spawn(self._battery_task())
-        spawn(self._safety())
+            if self.i2c is not None:
+                self._waiting.append("battery")
+            spawn(self._battery_task)
+        spawn(self._safety)
         if self.boot is not None:
-            spawn(self._boot_ok())
+            spawn(self._boot_ok)
         s = self.settings.get("watchdog_s")
         if s:
             # loaded on first use: the watchdog is off unless set
@@ -75,10 +80,10 @@ class App:
         if self.display is not None:
             from . import display
 
-            spawn(display.run(self))
+            spawn(display.run, self)
         from . import radio
 
-        spawn(radio.run(self))
+        spawn(radio.run, self)
         try:
             await self._done.wait()
         finally:
@@ -86,15 +91,17 @@ class App:
                 t.cancel()
         return self.exit_reason
 
-    def spawn(self, coro):
-        # Every task reports an escaping exception and stops the app.
-        t = asyncio.create_task(self._guard(coro))
+    def spawn(self, fn, *args):
+        # Every task reports an escaping exception and stops the app. The
+        # coroutine is made inside the task, so a task cancelled before its
+        # first step (the app stopping during boot) leaves none un-awaited.
+        t = asyncio.create_task(self._guard(fn, args))
         self._tasks.append(t)
         return t
 
-    async def _guard(self, coro):
+    async def _guard(self, fn, args):
         try:
-            await coro
+            await fn(*args)
         except asyncio.CancelledError:
             raise
         except Exception as e:
@@ -104,6 +111,16 @@ class App:
         t = asyncio.current_task()
         if t in self._tasks:  # a finished task would keep its frames
             self._tasks.remove(t)
+
+    def booted(self, step):
+        # A boot step is done: "radio" (HTTP or BLE serving), "st" (the boot
+        # scan), "battery" (the first reading). With the last one the app is
+        # up, and the console runs the lines typed (or piped) meanwhile.
+        w = self._waiting
+        if step in w:
+            w.remove(step)
+            if not w and self.up is not None:
+                self.up.set()
 
     def stop(self, reason):
         self.exit_reason = reason
@@ -200,12 +217,12 @@ class App:
     def start_http(self):
         from . import http_api
 
-        self.spawn(http_api.serve(self))
+        self.spawn(http_api.serve, self)
 
     def start_ble(self):
         from . import ble_gatt
 
-        self.spawn(ble_gatt.serve(self))
+        self.spawn(ble_gatt.serve, self)
 
     # --- board parts ----------------------------------------------------
     def _init_i2c(self):
@@ -236,7 +253,8 @@ class App:
         st.st_codec = "python" if codec is None else "c"
         st.st_errors = c.st.stats
         self.log("st3215: %s bus" % ("C module" if impl == "c" else "Python"))
-        self.spawn(c.st_service(self.board.sleep_ms))
+        self._waiting.append("st")
+        self.spawn(c.st_service, self.board.sleep_ms, self.booted)
 
     async def _battery_task(self):
         if self.cfg.has_battery and self.i2c is not None:

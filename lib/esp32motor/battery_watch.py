@@ -64,6 +64,7 @@ async def poll(app):
         if mv != st.battery_mv or pct != st.battery_pct:
             st.battery_mv, st.battery_pct = mv, pct
             st.notify("battery")
+        app.booted("battery")
         await app.board.sleep_ms(_PERIOD_MS)
 
 

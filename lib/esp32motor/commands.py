@@ -200,15 +200,17 @@ class Commands:
         self.log("st: scan %d-%d found %s in %d ms" % (lo, hi, found or "none", drv.scan_ms))
         return list(found)
 
-    async def st_service(self, sleep_ms):
-        # Boot scan, then telemetry every st_telemetry_ms (0 = off, read
-        # live): a SYNC_READ of every discovered servo.
+    async def st_service(self, sleep_ms, scanned=None):
+        # Boot scan (then scanned()), then telemetry every st_telemetry_ms
+        # (0 = off, read live): a SYNC_READ of every discovered servo.
         if self.st is None:
             return
         try:
             await self.st_scan()
         except CommandError as e:
             self.log("st: boot scan failed (%s)" % e)
+        if scanned:
+            scanned("st")
         st = self.state
         while True:
             period = self.settings.get("st_telemetry_ms")

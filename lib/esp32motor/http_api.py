@@ -307,6 +307,7 @@ async def serve(app):
             await asyncio.sleep(0.01)
         shown = app.state.ip if host == "0.0.0.0" and app.state.ip else host
         app.log("HTTP on http://%s:%d/" % (shown, port))
+        app.booted("radio")  # WiFi mode is up once HTTP listens
         await task
     except OSError as e:
         app.log("http: cannot listen on %s:%d (%s)" % (host, port, e))

@@ -235,6 +235,11 @@ class Console:
         # Runs one finished line from the editor and prints its answer.
         self.busy = True
         try:
+            up = self.app.up
+            if up is not None and not up.is_set():
+                # typed (or piped) during boot: run once the app is up, so
+                # the answer sees what the board has come up with
+                await up.wait()
             if result == TOO_LONG:
                 lines = ["error: line longer than %d bytes, discarded" % MAX_LINE]
             else:

@@ -17,3 +17,4 @@ def start(app, mode, ssid, timed_out):
         report(app.state, "ble-fallback", "failed")
         log("radio: BLE advertising for this boot (boot mode stays wifi)")
     app.start_ble()
+    app.booted("radio")

@@ -11,7 +11,7 @@ async def feed_watchdog(board, wdt, seconds):
 
 
 def arm(app, seconds):
-    app.spawn(feed_watchdog(app.board, app.board.watchdog(seconds), seconds))
+    app.spawn(feed_watchdog, app.board, app.board.watchdog(seconds), seconds)
     app.watchdog_s = seconds
     app.log("watchdog: armed, %d s (cannot be disarmed until the next reset)" % seconds)
 

@@ -156,7 +156,7 @@ async def whole_app():
                 served.append(w.n)
 
         a.api = api
-        a.spawn(two_requests())
+        a.spawn(two_requests)
 
     a.start_http = start_http
     task = asyncio.create_task(a.run())
