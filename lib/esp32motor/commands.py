@@ -5,7 +5,7 @@
 from . import battery
 from .compat import const, mem_free, ticks_diff, ticks_ms
 from .errors import CommandError
-from .parse import parse_int
+from .parse import id_list, parse_int
 
 _ST_SCAN_FROM = const(1)
 _ST_SCAN_TO = const(20)
@@ -170,12 +170,23 @@ class Commands:
             "radio": {"mode": st.radio_mode, "active": st.radio_active,
                       "wifi": st.wifi_status, "ip": st.ip},
             "st": {"ids": list(st.st_ids), "bus": st.st_impl, "codec": st.st_codec, "telemetry": tele,
-                   "errors": dict(st.st_errors)},
+                   "errors": dict(st.st_errors), "poll": self.st_poll()},
             "last_stop": st.last_stop,
             "low_battery": st.low_battery,
             "uptime_ms": ticks_diff(ticks_ms(), self.boot_ms),
             "free_heap": mem_free(),
         }
+
+    def st_poll(self):
+        # Telemetry: {"ms": period (0 = off), "ids": the servos it reads,
+        # "hz": achieved cycles per second, "max_hz": what the wire allows}.
+        ms = self.settings.get("st_telemetry_ms")
+        ids = self._polled() if self.st is not None else []
+        n = len(ids)
+        # a request of 7 + n bytes per 16 servos, n replies of 6 + 15 bytes; 10 bits a byte
+        wire = 7 * ((n + 15) // 16) + 22 * n
+        return {"ms": ms, "ids": list(ids), "hz": self.state.st_hz if ms else 0,
+                "max_hz": self.cfg.st_baud // (10 * wire) if n else 0}
 
     # --- ST3215 bus servos: discovery and telemetry -------------------
     # self.st is the driver (st3215.driver.Driver), set by the app; None
@@ -201,8 +212,12 @@ class Commands:
         return list(found)
 
     async def st_service(self, sleep_ms, scanned=None):
-        # Boot scan (then scanned()), then telemetry every st_telemetry_ms
-        # (0 = off, read live): a SYNC_READ of every discovered servo.
+        # Boot scan (then scanned()), then telemetry: a SYNC_READ of the
+        # polled servos every st_telemetry_ms (0 = off; both settings read
+        # live, a change applies at the next cycle). Each chunk of 16 servos
+        # is one transaction and the bus lock is released between them, so a
+        # command waits at most one; asked faster than the wire allows, cycles
+        # run back to back, yielding to every other task after each.
         if self.st is None:
             return
         try:
@@ -212,15 +227,44 @@ class Commands:
         if scanned:
             scanned("st")
         st = self.state
+        ticks = self.ticks
+        cycles = 0
+        t_rate = ticks()
         while True:
             period = self.settings.get("st_telemetry_ms")
-            if period and st.st_ids:
+            ids = self._polled()
+            t0 = ticks()
+            if period and ids:
                 try:
-                    got = await self.st.sync_state(list(st.st_ids))
+                    got = await self.st.sync_state(ids)
                     if got != st.st_telemetry:
                         st.st_telemetry = got
                         st.notify("st_telemetry")
                     got = None  # an unchanged read is not kept over the sleep
+                    cycles += 1
                 except CommandError as e:
                     self.log("st: telemetry (%s)" % e)
-            await sleep_ms(period or 1000)
+            dt = ticks_diff(t0, t_rate)
+            if dt >= 1000 or not period:  # the achieved rate, over about a second
+                st.st_hz = cycles * 1000 // dt if dt > 0 and period else 0
+                cycles = 0
+                t_rate = t0
+            await sleep_ms(max(0, period - ticks_diff(ticks(), t0)) if period else 1000)
+
+    def _polled(self):
+        # The ids telemetry reads: those of st_telemetry_ids that were
+        # discovered, or every discovered id; worked out again only when the
+        # setting or the discovered list changes.
+        want = self.settings.get("st_telemetry_ids")
+        found = self.state.st_ids
+        if found is not self._poll_found or want != self._poll_want:
+            self._poll_found = found
+            self._poll_want = want
+            ids = found
+            if want:
+                ids = [i for i in (id_list(want) or ()) if i in found]
+            self._poll_ids = ids
+        return self._poll_ids
+
+    _poll_found = _poll_want = None
+    _poll_ids = ()

@@ -21,6 +21,7 @@ st list|rescan ids 1-20, print the ids
 st scan [<from> <to>]|rescan an id range (default 1-20)
 st all <id>=<pos> ... [speed <s>] [acc <a>]|move discovered servos together
 st torque <0|1>|torque off/on for all discovered
+st telemetry [<hz>|off] [ids <id>,...|all]|state of servos at a rate (SYNC_READ)
 st <id> pos <v> [speed <s>] [acc <a>]|move one servo (0-4095)
 st <id> torque <0|1>|torque off/on for one servo
 st <id> setid <new>|change a servo's id, then rescan

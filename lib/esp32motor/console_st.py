@@ -9,18 +9,20 @@ _LIST = const(0)
 _SCAN = const(1)
 _ALL = const(2)
 _TORQUE_ALL = const(3)
-_POS = const(4)
-_TORQUE = const(5)
-_SETID = const(6)
-_PING = const(7)
-_STATE = const(8)
+_TELEMETRY = const(4)
+_POS = const(5)
+_TORQUE = const(6)
+_SETID = const(7)
+_PING = const(8)
+_STATE = const(9)
 
-# st <word> ... (_LIST.._TORQUE_ALL), then st <id> <verb> ... (_POS.._STATE),
+# st <word> ... (_LIST.._TELEMETRY), then st <id> <verb> ... (_POS.._STATE),
 # one line each; console_help lists the same usages.
 USAGE = """st list
 st scan [<from> <to>]
 st all <id>=<pos> ... [speed <s>] [acc <a>]
 st torque <0|1>
+st telemetry [<hz>|off] [ids <id>,...|all]
 st <id> pos <v> [speed <s>] [acc <a>]
 st <id> torque <0|1>
 st <id> setid <new>
@@ -93,6 +95,20 @@ async def run(app, v, args):
     if v == _LIST:
         _n(args, 0)
         return "st: ids " + _ids(await c.st_list())
+    if v == _TELEMETRY:
+        hz = ids = None
+        if args and args[0] != "ids":
+            hz = "0" if args[0] == "off" else args[0]
+            args = args[1:]
+        if args:
+            if args[0] != "ids" or len(args) != 2:
+                raise CommandError("usage: " + USAGE.split("\n")[_TELEMETRY])
+            ids = args[1]
+        r = c.st_telemetry(hz, ids)
+        if not r["ms"]:
+            return "st: telemetry off"
+        return "st: telemetry every %d ms (%d Hz now, the wire allows %d) for ids %s" % (
+            r["ms"], r["hz"], r["max_hz"], _ids(r["ids"]))
     if v == _TORQUE_ALL:
         _n(args, 1)
         r = await c.st_torque(None, args[0])

@@ -178,7 +178,7 @@ class _Head:
 # st* are in http_st, the others in http_admin.
 _ROUTES = (
     "/ /ui /health /config /state /battery /servo /motors /settings /heartbeat /st /ws",
-    "/radio/ble /servo/<angle> /motor/<mid> /st/scan /st/all /st/<sid>",
+    "/radio/ble /servo/<angle> /motor/<mid> /st/scan /st/all /st/telemetry /st/<sid>",
     "/motor/<mid>/<power> /st/torque/<on> /st/<sid>/ping",
     "/st/<sid>/pos/<pos> /st/<sid>/torque/<on> /st/<sid>/setid/<new>",
 )

@@ -40,3 +40,8 @@ async def st_setid(req, sid, new):
 
 def st_ping(req, sid):
     return req.app.cmd.st_ping(sid)
+
+
+def st_telemetry(req):
+    # /st/telemetry?hz=&ms=&ids=: telemetry's rate and servos; none: as it runs.
+    return req.app.cmd.st_telemetry(arg(req, "hz"), arg(req, "ids"), arg(req, "ms"))

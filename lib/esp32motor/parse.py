@@ -32,3 +32,18 @@ def parse_int(text, kind="i32"):
     if v < lo or v > hi:
         return None
     return v
+
+
+def id_list(text):
+    # "1,2,5" -> [1, 2, 5]: ST3215 ids 1-253, each once, in the given order;
+    # "" -> []; anything else None.
+    if not isinstance(text, str):
+        return None
+    out = []
+    if text:
+        for part in text.split(","):
+            v = parse_int(part.strip(), "u8")
+            if v is None or v < 1 or v > 253 or v in out:
+                return None
+            out.append(v)
+    return out

@@ -5,6 +5,8 @@
 import json
 import os
 
+from .parse import id_list
+
 # name: (default, rule). The rule is what a value must be: a type (bool,
 # or dict or None), a tuple of choices, or a maximum: of a number when the
 # default is one, else of a text's UTF-8 length in bytes ("hostname" also
@@ -22,6 +24,7 @@ SCHEMA = {
     "api_token": ("", 64),
     "watchdog_s": (0, 3600),
     "st_telemetry_ms": (250, 60000),  # ST3215 sync-read period, 0 = off
+    "st_telemetry_ids": ("", 192),    # "1,2,5": the servos it reads; "" every discovered one
 }
 
 
@@ -48,6 +51,8 @@ def valid(name, value):
         return isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= rule
     if not isinstance(value, str):
         return False
+    if name == "st_telemetry_ids":
+        return len(value) <= rule and id_list(value) is not None
     if name == "hostname":  # 1-32 characters of a-z, 0-9 and '-', not at either end
         return (0 < len(value) <= rule and value[0] != "-" and value[-1] != "-"
                 and not value.strip("abcdefghijklmnopqrstuvwxyz0123456789-"))

@@ -26,6 +26,8 @@ def describe(name):
         return "%s must be between 0 and %d" % (name, rule)
     if name == "hostname":
         return "%s must be 1-%d characters of a-z, 0-9 and '-'" % (name, rule)
+    if name == "st_telemetry_ids":
+        return "%s must be ST3215 ids 1-253 separated by commas, each once (empty: every discovered servo)" % name
     return "%s must be at most %d bytes" % (name, rule)
 
 

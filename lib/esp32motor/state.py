@@ -17,6 +17,7 @@ class DeviceState:
         # raw register values; error 0xFF when the servo did not answer
         self.st_state = (0, 0, 0, 0, 0, 0)
         self.st_telemetry = {}         # id -> dict of last sync-read values
+        self.st_hz = 0                 # telemetry cycles per second, as achieved
         self.st_impl = None            # "c" or "python": which bus is active
         self.st_codec = None           # "c" or "python": which packet codec
         self.st_errors = {}            # ST3215 bus counters: timeouts, bad_replies, retries

@@ -109,8 +109,10 @@ class Client:
                 r = r(msg.get("timeout_ms")) if r else {"ok": True}
             elif name == "state":
                 r = cmd.snapshot()
+            elif name == "st_telemetry":  # as /st/telemetry; the states come in the pushes
+                r = cmd.st_telemetry(msg.get("hz"), msg.get("ids"), msg.get("ms"))
             else:
-                raise CommandError("Unknown cmd (motors, servo, heartbeat, state)")
+                raise CommandError("Unknown cmd (motors, servo, heartbeat, state, st_telemetry)")
             out["result"] = r
             out["type"] = "reply"
         except CommandError as e:

@@ -142,10 +142,11 @@ class FourMotorTest(Base):
                       "mc <power>", "md <power>", "st list", "st scan [<from> <to>]",
                       "st all <id>=<pos> ... [speed <s>] [acc <a>]", "st <id> pos <v> [speed <s>] [acc <a>]",
                       "st torque <0|1>", "st <id> torque <0|1>", "st <id> setid <new>", "st <id> ping",
-                      "st <id> state", "help", "status", "servo <angle>", "battery", "config", "reboot"):
+                      "st <id> state", "st telemetry [<hz>|off] [ids <id>,...|all]", "help", "status", "servo <angle>",
+                      "battery", "config", "reboot"):
             self.assertTrue("  " + usage in text, usage)
         self.assertEqual(await self.say("help m"), ["m <power>  set all motors (-100..100)"])
-        self.assertEqual(len(await self.say("help st")), 9)
+        self.assertEqual(len(await self.say("help st")), 10)
         await self.rejected("help nope", "error: unknown command 'nope' (usage: help [<command>])")
         await self.rejected("help m m", "error: too many arguments (usage: help [<command>])")
 
