@@ -9,17 +9,11 @@ import os
 from esp32motor import http_api
 from http_sim import free_port
 from support import make_app
+from api_server import listening, stop
 
 
 async def _listening():
-    # The app's REST server on a free loopback port -> app, api, port, its task.
-    app = make_app(manual=False)
-    api = http_api.create_app(app)
-    port = free_port()
-    task = asyncio.create_task(api.start_server(host="127.0.0.1", port=port))
-    while api.server is None:
-        await asyncio.sleep(0.01)
-    return app, api, port, task
+    return await listening()
 
 
 def test_stalled_head_is_dropped(monkeypatch):
@@ -173,8 +167,107 @@ def test_a_close_that_fails_does_not_end_the_sweeps(monkeypatch):
         for t in tasks:
             t.cancel()
         await asyncio.gather(*tasks, return_exceptions=True)
-        return [w.closed for w in first + [late]], api._heads
+        return [w.closed for w in first + [late]], api._conns
 
     closed, heads = asyncio.run(main())
     assert closed == [True, True, True]
     assert heads == {}
+
+
+def _clean(capfd, caplog):
+    out, err = capfd.readouterr()
+    text = out + err + caplog.text
+    assert "Traceback" not in text and "Exception in callback" not in text, text
+
+
+def test_issue20_body_that_never_arrives_is_closed_and_never_run(monkeypatch, capfd, caplog):
+    # A complete head with Content-Length: 5 and no body was held open
+    # forever, and ran when the body came 90 s later.
+    monkeypatch.setattr(http_api, "_HEAD_TIMEOUT_S", 0.3)
+
+    async def main():
+        app, api, port, task = await listening()
+        socks = []
+        for _ in range(3):
+            r, w = await asyncio.open_connection("127.0.0.1", port)
+            w.write(b"GET /motors?a=1 HTTP/1.1\r\nContent-Length: 5\r\n\r\n")
+            await w.drain()
+            socks.append((r, w))
+        answers = [await asyncio.wait_for(r.read(), 5) for r, w in socks]
+        for r, w in socks:  # the body, late: nothing runs
+            try:
+                w.write(b"12345")
+                await w.drain()
+            except OSError:
+                pass
+        await asyncio.sleep(0.2)
+        for r, w in socks:
+            w.close()
+        left = len(api._conns)
+        await stop(api, task)
+        return app, answers, left
+
+    app, answers, left = asyncio.run(main())
+    assert answers == [b"", b"", b""]
+    assert left == 0
+    assert app.state.motors == [0, 0, 0, 0]
+    _clean(capfd, caplog)
+
+
+def test_issue20_truncated_body_half_close_and_reset_log_nothing(capfd, caplog):
+    # Content-Length larger than the body, then a half-close: one
+    # IncompleteReadError traceback per client before.
+    import socket
+    import struct
+
+    async def main():
+        app, api, port, task = await listening()
+        for i in range(20):
+            r, w = await asyncio.open_connection("127.0.0.1", port)
+            w.write(b"GET /motors?a=1 HTTP/1.1\r\nContent-Length: 50\r\n\r\nabc")
+            await w.drain()
+            if i % 2:
+                w.write_eof()  # half-close
+                await asyncio.wait_for(r.read(), 5)
+            else:  # reset
+                w.get_extra_info("socket").setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+            w.close()
+        await asyncio.sleep(0.3)
+        left = len(api._conns)
+        await stop(api, task)
+        return app, left
+
+    app, left = asyncio.run(main())
+    assert left == 0
+    assert app.state.motors == [0, 0, 0, 0]
+    assert app.logs == []  # not even a short line
+    _clean(capfd, caplog)
+
+
+def test_socket_cap_drops_the_longest_idle_first(monkeypatch):
+    monkeypatch.setattr(http_api, "_MAX_SOCKETS", 3)
+
+    async def main():
+        app, api, port, task = await listening()
+        idle = []
+        for _ in range(3):  # three stalled heads fill the cap
+            r, w = await asyncio.open_connection("127.0.0.1", port)
+            w.write(b"GET /health HTTP/1.1\r\n")
+            await w.drain()
+            idle.append((r, w))
+            await asyncio.sleep(0.05)
+        r, w = await asyncio.open_connection("127.0.0.1", port)
+        w.write(b"GET /health HTTP/1.1\r\n\r\n")
+        answer = await asyncio.wait_for(r.read(), 5)
+        first = await asyncio.wait_for(idle[0][0].read(), 5)  # the oldest was dropped
+        still = len(api._conns)
+        for _, iw in idle:
+            iw.close()
+        w.close()
+        await stop(api, task)
+        return answer, first, still
+
+    answer, first, still = asyncio.run(main())
+    assert answer.startswith(b"HTTP/1.0 200") or answer.startswith(b"HTTP/1.1 200"), answer
+    assert first == b""
+    assert still == 2

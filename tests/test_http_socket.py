@@ -3,6 +3,7 @@
 import json
 
 import pytest
+from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
 from http_sim import Sim
@@ -112,19 +113,24 @@ def test_websocket(sim):
         ws.send(json.dumps({"cmd": "motors", "a": 500}))
         err = json.loads(ws.recv(timeout=5))
         assert err == {"type": "error", "cmd": "motors", "status": 400, "error": "Power must be between -100 and 100"}
-        ws.send(b"\xff\xfe")  # binary junk: an error, the socket stays up
-        assert json.loads(ws.recv(timeout=5))["type"] == "error"
         ws.send(json.dumps({"cmd": "heartbeat"}))
         assert json.loads(ws.recv(timeout=5))["type"] == "reply"
-        ws.send(json.dumps({"cmd": "motors", "a": 0, "c": 0}))
+        ws.send(b"\xff\xfe")  # a binary frame: RFC 6455 fails the connection (1003)
+        with pytest.raises(ConnectionClosed) as e:
+            for _ in range(5):
+                ws.recv(timeout=5)
+        assert e.value.rcvd.code == 1003
+    # the motors that socket held stop with it
     assert sim.json("/state")["motors"] == {"a": 0, "b": 0, "c": 0, "d": 0}
+    assert sim.json("/state")["last_stop"] == "websocket disconnect"
 
 
 def test_websocket_oversize_message_closes_only_that_socket(sim):
     with connect("ws://127.0.0.1:%d/ws" % sim.port, open_timeout=10) as ws:
         ws.recv(timeout=5)
         ws.send("x" * 5000)
-        with pytest.raises(Exception):
+        with pytest.raises(ConnectionClosed) as e:
             for _ in range(5):
                 ws.recv(timeout=5)
+        assert e.value.rcvd.code == 1009
     assert sim.json("/health") == {"healthy": True}

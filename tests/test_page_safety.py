@@ -33,7 +33,8 @@ def test_page_asks_for_the_token_once_and_keeps_the_motors_alive(tmp_path, page)
         assert until(lambda: sim.json(state)["motors"]["a"] > 50)
         time.sleep(3)  # heartbeats every second keep the page's 2 s timeout from firing
         assert sim.json(state)["motors"]["a"] > 50
-        assert sim.json("/heartbeat?token=pg-t0ken")["timeout_ms"] == 2000
+        # the page holds control: another client's heartbeat cannot touch its 2 s lease
+        assert sim.json("/heartbeat?token=pg-t0ken&timeout_ms=0", 409)["error"].startswith("Another client holds")
         page.reload()  # remembered: no second question
         page.wait_for_function("document.getElementById('conntext').textContent === 'live'", timeout=15000)
         assert len(asked) == 1

@@ -106,3 +106,37 @@ def test_console_settings_on_the_simulator(tmp_path):
         assert "t0ken" not in sim.log().replace("set api_token t0ken", "")
     finally:
         sim.stop()
+
+
+def test_issue20_sigterm_under_load_logs_no_traceback(tmp_path):
+    # SIGTERM while 8 clients send requests and a WebSocket drives: five
+    # tracebacks (SystemExit inside asyncio callbacks) before.
+    import threading
+    import urllib.request
+
+    from websockets.sync.client import connect
+
+    for attempt in range(3):
+        sim = Sim(tmp_path)
+        stop = threading.Event()
+
+        def hammer():
+            while not stop.is_set():
+                try:
+                    urllib.request.urlopen("http://127.0.0.1:%d/motors?a=20&b=-20" % sim.port, timeout=2).read()
+                except Exception:
+                    pass
+
+        with connect("ws://127.0.0.1:%d/ws" % sim.port) as ws:
+            ws.send(json.dumps({"cmd": "motors", "c": 30}))
+            threads = [threading.Thread(target=hammer) for _ in range(8)]
+            for t in threads:
+                t.start()
+            time.sleep(0.5 + attempt * 0.3)
+            log = sim.stop(signal.SIGTERM)
+            stop.set()
+            for t in threads:
+                t.join()
+        assert "Traceback" not in log and "Exception in callback" not in log, log
+        assert "motors stopped: terminated" in log, log
+        assert log.rstrip().endswith("simulator stopped, motors off"), log

@@ -2,6 +2,7 @@
 # Host simulator: the firmware's own application (esp32motor.app) on the
 # simulated board. Nothing here re-implements device behaviour.
 import argparse
+import asyncio
 import os
 import shlex
 import signal
@@ -109,7 +110,31 @@ def make_board(args, argv=()):
 
 
 def _terminate(signum, frame):
-    raise SystemExit(0)
+    # A running app stops the way a requested stop does (its tasks end, the
+    # listener closes, the motors stop), from a callback of its own loop, so
+    # no exception lands inside a socket write or a task step.
+    app = _BOARD[0] and getattr(_BOARD[0], "app", None)
+    loop = None
+    try:
+        loop = asyncio.get_running_loop()
+    except RuntimeError:  # before or after the loop
+        pass
+    if app is None or loop is None:
+        raise SystemExit(0)
+    loop.set_exception_handler(_quiet)
+    loop.call_soon_threadsafe(app.stop, "terminated")
+
+
+def _quiet(loop, context):
+    # CPython 3.11's stream server asks a connection task cancelled before
+    # its first step for its exception (3.12 checks first): asyncio.run's
+    # final cancel of connections just accepted would log that traceback.
+    if isinstance(context.get("exception"), asyncio.CancelledError):
+        return
+    loop.default_exception_handler(context)
+
+
+_BOARD = [None]
 
 
 def say(line):
@@ -127,7 +152,7 @@ def main(argv=None):
                                                          add=("--http-port", str(args.http_port + 1)))))
         return 2
     signal.signal(signal.SIGTERM, _terminate)
-    board = make_board(args, argv)
+    board = _BOARD[0] = make_board(args, argv)
     if args.radio != "ble" and boot_mode(args) == "ble":
         say("the state dir %s holds BLE as the boot mode (stored by `ble` or \"Switch to BLE\"; --radio only "
             "applies when it holds none), so there is no HTTP: type `wi` here to switch back to WiFi, or start "
@@ -139,8 +164,11 @@ def main(argv=None):
     out = sys.stdout if con is None or con.interactive else sys.stderr
     rc = 0
     try:
-        if app.run(board, log=lambda *a: print(*a, file=out, flush=True)) == "safe-mode":
+        why = app.run(board, log=lambda *a: print(*a, file=out, flush=True))
+        if why == "safe-mode":
             rc = 3  # nothing runs: a script sees it
+        elif why == "terminated":
+            print("simulator stopped, motors off", file=out, flush=True)
     except (KeyboardInterrupt, SystemExit):
         print("simulator stopped, motors off", file=out, flush=True)
     finally:

@@ -201,9 +201,9 @@ class App:
         if limit and ticks_diff(now, cmd.last_control_ms) >= limit:
             # A client's request ends with its stop, or when it went quiet
             # while the motors were idle, so it never outlives the client.
-            cmd.lease_ms = 0
             if any(self.state.motors):
                 cmd.stop_motors("timeout")
+            cmd.stop_lease()
         if self._cutoff:
             self._cutoff(self, now)
 
@@ -283,7 +283,7 @@ def run(board, log=print):
         t0 = board.ticks_ms()
         app = None
         try:
-            app = App(board, log)
+            app = board.app = App(board, log)  # the board knows what runs on it (the simulator's SIGTERM)
             app.boot = boot
             if _MICROPYTHON:
                 asyncio.new_event_loop()  # drop tasks a previous run left queued

@@ -135,7 +135,7 @@ class Gatt:
                     p = []
                     for b in data[:n]:
                         p.append(b - 256 if b > 127 else b)
-                    self.commands.set_motor_list(p)
+                    self.commands.set_motor_list(p, True, "ble")
                 elif key == WIFI or key == ST_CMD:
                     await ble_admin.apply(self, key, data)
                 else:
@@ -156,6 +156,8 @@ class Gatt:
         self.log("ble: disconnected %s" % who)
         if self.app.settings.get("ble_disconnect_stop"):
             self.commands.stop_motors("ble disconnect")
+        elif self.commands.holder == "ble":
+            self.commands.stop_lease()  # the motors keep running, as set; no timeout request
 
 
 async def serve(app):

@@ -26,6 +26,10 @@ def number(value, kind, lo, hi, what):
     return value
 
 
+LOCAL = "local"  # who, for callers that name none (tests, tools)
+HELD = "Another client holds motor control: only it can send heartbeats or change its timeout (any client can drive or stop)"
+
+
 def st_id(value):
     return number(value, "u8", 1, 253, "ST3215 id")
 
@@ -42,8 +46,13 @@ class Commands:
         self.boot_ms = ticks_ms()  # uptime in snapshot()
         self.guard = None        # optional check(new_powers) that may refuse
         self.ticks = ticks_ms    # the app sets the board's clock
-        self.last_control_ms = self.ticks()  # last motor command or heartbeat
-        self.lease_ms = 0        # timeout a client asked for (heartbeat), not stored
+        # Control (README "Who holds control"): the client that last set a
+        # motor holds it; its motor commands and heartbeats refresh the
+        # lease, reads never do; only it changes or ends its timeout request;
+        # a stop from anyone ends that request; the stored setting is the floor.
+        self.holder = None       # who: "console", "ble", "http <ip>[ <client>]", a ws.Client
+        self.last_control_ms = self.ticks()  # the holder's last motor command or heartbeat
+        self.lease_ms = 0        # timeout the holder asked for (heartbeat), not stored
 
     def __getattr__(self, name):
         # Called only for a name not found: a rarely used command, whose
@@ -77,12 +86,15 @@ class Commands:
                 )
         raise CommandError("Invalid motor id (motors: %s)" % ", ".join(ids))
 
-    def set_motors(self, values, check=True):
+    def set_motors(self, values, check=True, who=LOCAL):
         # values: {motor_id: power}, only these change, or every motor's
         # power in order (BLE frames, console `m`); all at once. check=False:
-        # stop_motors, never refused.
+        # stop_motors, never refused. `who` takes control; an empty dict is
+        # a read (GET /motors with no motor): it changes and refreshes nothing.
         st = self.state
         new = list(st.motors)
+        if not values and isinstance(values, dict):
+            return new
         if isinstance(values, dict):
             for mid, power in values.items():
                 new[self.motor_index(mid)] = number(power, "i8", -100, 100, "Power")
@@ -94,7 +106,10 @@ class Commands:
             self.guard(new)
         self.motors.apply(new)
         if check:
+            self.holder = who
             self.last_control_ms = self.ticks()
+            if not any(new):
+                self.lease_ms = 0  # a stop (from anyone) ends a timeout request
         changed = new != st.motors
         st.motors = new
         if changed:
@@ -103,15 +118,17 @@ class Commands:
 
     set_motor_list = set_motors
 
-    def set_motor(self, mid, power):
+    def set_motor(self, mid, power, who=LOCAL):
         i = self.motor_index(mid)  # the id is checked before the power
-        return self.set_motors({mid: power})[i]
+        return self.set_motors({mid: power}, True, who)[i]
 
-    def set_all_motors(self, power):
-        return self.set_motors([power] * len(self.state.motors))[0]
+    def set_all_motors(self, power, who=LOCAL):
+        return self.set_motors([power] * len(self.state.motors), True, who)[0]
 
     def stop_motors(self, reason):
-        # Forced stop (loss of control, shutdown): never refused.
+        # Forced stop (loss of control, shutdown): never refused; control is
+        # free afterwards.
+        self.stop_lease()
         self.state.last_stop = reason
         was_moving = any(self.state.motors)
         self.set_motors([0] * len(self.state.motors), False)
@@ -119,13 +136,30 @@ class Commands:
             self.log("motors stopped: " + reason)
         self.state.notify("stop")
 
-    def heartbeat(self, timeout_ms=None):
-        # A client says it is still in control; it may ask for a motor
+    def heartbeat(self, timeout_ms=None, who=LOCAL):
+        # The holder says it is still in control; it may ask for a motor
         # timeout for its session (0 ends the request). Not stored in flash.
-        if timeout_ms is not None:
-            self.lease_ms = number(timeout_ms, "u32", 0, 600000, "timeout_ms")
+        # With nobody in control (motors idle) a heartbeat takes it.
+        if self.holder is not None and self.holder != who:
+            raise CommandError(HELD, 409)
+        lease = self.lease_ms if timeout_ms is None else number(timeout_ms, "u32", 0, 600000, "timeout_ms")
+        self.holder = who
+        self.lease_ms = lease
         self.last_control_ms = self.ticks()
         return {"ok": True, "timeout_ms": self.motor_timeout_ms()}
+
+    def let_go(self, who, reason):
+        # A client's connection ended (a WebSocket closed): if it held
+        # control, its motors stop and its timeout request ends.
+        if who is not None and who == self.holder:
+            if any(self.state.motors):
+                self.stop_motors(reason)
+            self.stop_lease()
+
+    def stop_lease(self):
+        # Nobody in control, no timeout request.
+        self.holder = None
+        self.lease_ms = 0
 
     def motor_timeout_ms(self):
         # The shorter of the stored setting and a client's request; 0 = off.

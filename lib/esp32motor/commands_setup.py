@@ -33,11 +33,14 @@ def set_settings(self, texts):
         values[name] = settings_mod.from_text(name, text)
     if not values:
         raise CommandError("No setting given")
+    token = self.settings.get("api_token")
     self.settings.update(values)
     for name in values:
         shown = "(hidden)" if name in settings_mod.SECRETS else repr(values[name])
         self.log("settings: %s = %s" % (name, shown))
     self.state.notify("settings")
+    if self.settings.get("api_token") != token:
+        self.state.notify("api_token")  # open WebSockets close (ws.Hub)
     return get_settings(self)
 
 

@@ -82,8 +82,8 @@ def _run(app, name, args):
             c.motor_index(mid)  # in two_motor, mc/md say why first
         _n(args, 1)
         if mid:
-            return "motor %s: %d" % (mid, c.set_motor(mid, args[0]))
-        c.set_all_motors(args[0])
+            return "motor %s: %d" % (mid, c.set_motor(mid, args[0], "console"))
+        c.set_all_motors(args[0], "console")
         st = app.state
         s = "motors:"
         for i, m in enumerate(st.motor_ids):

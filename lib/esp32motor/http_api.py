@@ -5,6 +5,7 @@
 # the answers to refused requests in http_errors.
 import asyncio
 import json
+import sys
 
 from microdot import Microdot, Request, Response
 
@@ -18,11 +19,13 @@ _HEAD_TIMEOUT_S = const(10)       # a client that never finishes its head
 Request.max_readline = _HEAD_MAX
 Request.max_content_length = 256  # larger bodies: 413
 Request.max_body_length = 256
+_MAX_SOCKETS = const(8)           # client sockets at once: an ESP32 has 10 in all, one listens
+_MICROPYTHON = sys.implementation.name == "micropython"
 _EDROP = const(104)  # a socket errno microdot mutes: it answers 400, no traceback
 _JSON = "application/json"
 # A "|code text|" table: one string costs far less heap than a dict of strings.
 _REASONS = ("|400 Bad Request|401 Unauthorized|404 Not Found|405 Method Not Allowed|409 Conflict"
-            "|413 Payload Too Large|500 Internal Server Error|502 Bad Gateway|504 Gateway Timeout|")
+            "|413 Payload Too Large|500 Internal Server Error|502 Bad Gateway|503 Service Unavailable|504 Gateway Timeout|")
 
 
 def _text(table, status):
@@ -49,6 +52,19 @@ def arg(req, name):
     return values[0]
 
 
+def who(req):
+    # Plain HTTP has no connection from one request to the next, so the
+    # client that holds motor control is its address, plus an optional
+    # ?client=<name> for several programs on one machine (README "Who holds control").
+    a = req.client_addr
+    name = arg(req, "client")
+    if name is not None and not 0 < len(name) <= 32:
+        raise CommandError("client must be 1 to 32 characters")
+    # a (host, port) tuple; a sockaddr's bytes on the unix port (the address at 4..8)
+    ip = a[0] if isinstance(a, tuple) else bytes(a[4:8]) if a else ""
+    return "http %s %s" % (ip, name) if name else "http %s" % (ip,)
+
+
 async def _run(req, **kw):
     # Every route runs through here (see Server.find_route): the routes every
     # front end uses are answered here, the others by their module's handler
@@ -70,18 +86,17 @@ async def _run(req, **kw):
             for m in s.ids:
                 if m in req.args:
                     values[m] = arg(req, m)
-            new = c.set_motors(values)
+            new = c.set_motors(values, True, who(req))
             r = {}
             for i, m in enumerate(s.ids):
                 r[m] = new[i] if m in values else None
         elif f == "motor":
             m = kw["mid"]
-            r = {"motor": m, "power": c.set_motor(m, kw.get("power") or arg(req, "power"))}
+            r = {"motor": m, "power": c.set_motor(m, kw.get("power") or arg(req, "power"), who(req))}
         elif f == "heartbeat":
-            r = c.heartbeat(arg(req, "timeout_ms"))
+            r = c.heartbeat(arg(req, "timeout_ms"), who(req))
         else:
-            # loaded on first use: the WebSocket (ws.py and microdot.websocket
-            # ~8 KiB of heap) and the rarely used routes (http_st ~1 KiB,
+            # loaded on first use: the WebSocket (ws.py, ws_frames.py) and the rarely used routes (http_st ~1 KiB,
             # http_admin ~2.5 KiB)
             if f == "ws":
                 from . import ws as m
@@ -97,11 +112,25 @@ async def _run(req, **kw):
     return reply(r) if isinstance(r, (dict, list)) else r
 
 
+async def _close(w):
+    # Closes a client socket, one that may already be reset; MicroPython's
+    # Stream closes only in wait_closed().
+    try:
+        w.close()
+        if _MICROPYTHON:
+            await w.wait_closed()
+    except Exception:
+        pass
+
+
 class _Head:
-    # Wraps the client stream: reads the request head in bounded chunks
-    # (Server._sweep times it out) and checks it parses before microdot sees it,
-    # so no client can make the board buffer unbounded lines or log a
-    # traceback. After the head, reads pass through (WebSocket frames).
+    # Wraps the client stream: reads the request head (and the body its
+    # Content-Length announces) in bounded chunks (Server._sweep times both
+    # out) and checks it parses before microdot sees it, so no client can
+    # make the board buffer unbounded lines, run a request late or log a
+    # traceback. After that, reads pass through (WebSocket frames).
+    client = None  # the ws.Client once upgraded (Server._make_room)
+
     def __init__(self, stream):
         self.s = stream
         self.lines = None
@@ -113,44 +142,28 @@ class _Head:
         # microdot reads no line; none at all: an empty connection.
         if self.lines is None:
             data = b""
+            need = -1  # the head's length plus its body's, once the head is in
             while True:
-                # the end of the head: just past its first blank line, or -1
-                a, b = data.find(b"\r\n\r\n"), data.find(b"\n\n")
-                a, b = a + 4 if a >= 0 else -1, b + 2 if b >= 0 else -1
-                end = min(a, b) if a >= 0 and b >= 0 else max(a, b)
-                if end >= 0 or len(data) > _HEAD_MAX:
+                if need < 0:
+                    # the end of the head: just past its first blank line, or -1
+                    a, b = data.find(b"\r\n\r\n"), data.find(b"\n\n")
+                    a, b = a + 4 if a >= 0 else -1, b + 2 if b >= 0 else -1
+                    end = min(a, b) if a >= 0 and b >= 0 else max(a, b)
+                    if end > _HEAD_MAX or end < 0 and len(data) > _HEAD_MAX:
+                        _refuse("Request head too large (max %d bytes)" % _HEAD_MAX)
+                    if end >= 0:
+                        need = end + _check(data[:end])
+                if len(data) >= need >= 0:
                     break
                 chunk = await self.s.read(512)
                 if not chunk:
                     if data:  # refused: microdot answers 400 with Server.bad_request
-                        Server.bad_request = why = "Incomplete request"
-                        raise OSError(_EDROP, why)
+                        _refuse("Incomplete request")
                     self.lines = []
                     return b""
                 data += chunk
-            if end < 0 or end > _HEAD_MAX:
-                Server.bad_request = why = "Request head too large (max %d bytes)" % _HEAD_MAX
-                raise OSError(_EDROP, why)
             head, self.rest = data[:end], data[end:]
-            lines = self.lines = [ln + b"\n" for ln in head.split(b"\n")[:-1]]
-            # The steps of microdot's Request that can raise, so none can
-            # there; each as cheap as it can be (this runs on every request).
-            try:
-                head.decode()  # microdot decodes every line ("\n" ends no UTF-8 sequence)
-                method, url, version = lines[0].strip().decode().split()
-                version.split("/", 1)[1]
-                for ln in lines[1:]:
-                    i = ln.find(b":")
-                    if i < 0:
-                        if ln.strip():
-                            raise ValueError
-                    elif i >= 14 and ln[:i].decode().strip().lower() == "content-length" and int(ln[i + 1:]) < 0:
-                        raise ValueError
-                if "?" in url and "%" in url:  # microdot's decoding fails only on a %-escape
-                    Request._parse_urlencoded(None, url.split("?", 1)[-1])
-            except Exception:
-                Server.bad_request = why = "Malformed request"
-                raise OSError(_EDROP, why)
+            self.lines = [ln + b"\n" for ln in head.split(b"\n")[:-1]]
         return self.lines.pop(0) if self.lines else b""
 
     async def read(self, n=-1):
@@ -168,6 +181,52 @@ class _Head:
         if len(b) < n:
             b += await self.s.readexactly(n - len(b))
         return b
+
+
+def _refuse(why):
+    # microdot answers a request it cannot read with 400 and mutes this errno.
+    Server.bad_request = why
+    raise OSError(_EDROP, why)
+
+
+def _check(head):
+    # The steps of microdot's Request that can raise, so none can there, and
+    # the strict rules (README "Limits"); each as cheap as it can be (this
+    # runs on every request) -> the length of the body to wait for (0 when
+    # microdot answers 413 without reading one).
+    body = 0
+    try:
+        head.decode()  # microdot decodes every line ("\n" ends no UTF-8 sequence)
+        lines = head.split(b"\n")
+        line = lines[0].rstrip(b"\r").replace(b"\t", b" ")
+        # ASCII only: microdot splits on any whitespace (U+2028, NBSP too)
+        if not line or min(line) < 32 or max(line) > 126:
+            raise ValueError
+        method, url, version = line.split()
+        if version != b"HTTP/1.1" and version != b"HTTP/1.0":
+            _refuse("HTTP version must be HTTP/1.0 or HTTP/1.1")
+        for ln in lines[1:]:
+            i = ln.find(b":")
+            if i < 0:
+                if ln.strip():
+                    raise ValueError
+            elif i >= 14:
+                name = ln[:i].decode().strip().lower()
+                if name == "content-length":
+                    v = ln[i + 1:].strip()
+                    if not v.isdigit():  # int() would take "+5", " 1_0"
+                        raise ValueError
+                    body = int(v)
+                elif name == "transfer-encoding":
+                    _refuse("Transfer-Encoding is not supported (the API takes no body)")
+        url = url.decode()
+        if "?" in url and "%" in url:  # microdot's decoding fails only on a %-escape
+            Request._parse_urlencoded(None, url.split("?", 1)[-1])
+    except OSError:
+        raise
+    except Exception:
+        _refuse("Malformed request")
+    return body if body <= Request.max_body_length else 0
 
 
 # The patterns, one text per number of segments (a path can only fit those
@@ -191,8 +250,7 @@ class Server(Microdot):
     # pattern texts of _ROUTES: microdot's table would hold a compiled regex
     # and segment dicts per route (~9 KiB for this API).
     bad_request = None  # why the last unparseable request was refused
-    ws = None  # the /ws handler, once a client asked for it
-    hub = None  # its ws.Hub: every open /ws socket
+    hub = None  # the ws.Hub, once a client asked for /ws: every open /ws socket
 
     def __init__(self, app):
         Microdot.__init__(self)
@@ -200,39 +258,63 @@ class Server(Microdot):
         self.cmd = app.commands
         self.ids = list(app.state.motor_ids)
         self.options_handler = None  # OPTIONS is a method other than GET: 405
-        self._heads = {}  # connection still in its head -> its writer (_sweep)
+        self._conns = {}  # every open client connection (its _Head) -> its writer
         self._sweeper = None
 
     async def handle_request(self, reader, writer):
         head = _Head(reader)
-        heads = self._heads
-        heads[head] = writer
+        conns = self._conns
+        if len(conns) >= _MAX_SOCKETS and not self._make_room():
+            await _close(writer)  # every socket is answering a request: this one waits for none
+            return
+        conns[head] = writer
         if self._sweeper is None:
             self._sweeper = asyncio.create_task(self._sweep())
         try:
             await Microdot.handle_request(self, head, writer)
+        except Exception:  # a client that reset or vanished mid-answer: nothing to log
+            await _close(writer)
+        except asyncio.CancelledError:
+            # the server stopping: the task ends here, not cancelled, so
+            # CPython's stream callback logs no traceback for it
+            await _close(writer)
         finally:
-            heads.pop(head, None)
+            conns.pop(head, None)
+
+    def _make_room(self):
+        # The socket cap is reached: the connection idle the longest goes
+        # (one still in its head, or a WebSocket by its last frame); False
+        # when every one is busy answering a request.
+        now = ticks_ms()
+        victim, age = None, -1
+        for head in self._conns:
+            c = head.client
+            since = head.t0 if head.lines is None else c.rx_ms if c is not None else None
+            if since is not None and ticks_diff(now, since) > age:
+                victim, age = head, ticks_diff(now, since)
+        if victim is None:
+            return False
+        if victim.client is not None:
+            victim.client.kick(1001, "Too many connections: the longest idle one is closed")
+        else:
+            asyncio.create_task(_close(self._conns.pop(victim)))
+        return True
 
     async def _sweep(self):
-        # An idle connection (a browser's spare preconnect, a stalled client)
-        # would hold one of the board's few sockets forever: one task closes
-        # every connection still in its head after _HEAD_TIMEOUT_S (a task
-        # per request would cost each request its creation and cancel).
-        heads = self._heads
+        # An idle connection (a browser's spare preconnect, a stalled client,
+        # a body that never comes) would hold one of the board's few sockets
+        # forever: one task closes every connection whose head and body are
+        # not in after _HEAD_TIMEOUT_S (a task per request would cost each
+        # request its creation and cancel).
+        conns = self._conns
         limit = int(_HEAD_TIMEOUT_S * 1000)
         try:
-            while heads:
+            while conns:
                 await asyncio.sleep(min(1000, limit) / 1000)
                 now = ticks_ms()
-                for head in list(heads):
-                    if head.lines is not None:  # past its head: a request running, a WebSocket
-                        del heads[head]
-                    elif ticks_diff(now, head.t0) >= limit:
-                        try:
-                            heads.pop(head).close()
-                        except OSError:  # a socket the client already reset
-                            pass
+                for head in list(conns):
+                    if head.lines is None and ticks_diff(now, head.t0) >= limit:
+                        await _close(conns.pop(head))
         finally:
             self._sweeper = None  # the next request starts another
 

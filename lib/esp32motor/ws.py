@@ -1,64 +1,101 @@
 # WebSocket /ws (loaded by the first client): JSON commands in, through the same command layer as HTTP;
 # the state snapshot out whenever it changes, at most 20 times a second.
+# The framing is RFC 6455 and our own (ws_frames.py): exact reads however the
+# frames are split, and a protocol error fails the connection with its code.
 import asyncio
 import json
 
-from .compat import const
+from . import ws_frames as wf
+from .compat import const, ticks_diff
 from .errors import CommandError
 
 PUSH_MS = const(50)                  # at most 20 state messages a second
+MAX_CLIENTS = const(4)               # open WebSockets at once; the next gets 503
+IDLE_MS = const(30000)               # no frame for this long: closed (pinged at half)
+_WATCH_MS = const(1000)
 
 
 class Hub:
-    # Every open /ws socket. `drivers` are the clients that set a motor: when
-    # the last one leaves, on_last_driver_gone(client) runs (the seam for
-    # stopping the motors on loss of control).
+    # Every open /ws socket; one task pings and closes the idle ones. A
+    # client that holds motor control and leaves stops the motors.
     def __init__(self, app):
         self.app = app
         self.clients = []
-        self.drivers = []
+        self.watcher = None
+        app.state.subscribe(self.changed)
 
-    def on_last_driver_gone(self, c):
-        self.app.commands.stop_motors("websocket disconnect")
+    def changed(self, topic):
+        # A new (or removed) API token: no socket stays open under the old one.
+        if topic == "api_token":
+            for c in list(self.clients):
+                c.kick(wf.POLICY, "API token changed")
+
+    def join(self, c):
+        self.clients.append(c)
+        if self.watcher is None and c.conn is not None:
+            self.watcher = asyncio.create_task(self._watch())
 
     def leave(self, c):
         if c in self.clients:
             self.clients.remove(c)
-        if c in self.drivers:
-            self.drivers.remove(c)
-            if not self.drivers and self.on_last_driver_gone:
-                self.on_last_driver_gone(c)
-        if not self.clients:
-            self.app.commands.lease_ms = 0  # a page's timeout request ends with it
+        self.app.commands.let_go(c, "websocket disconnect")
 
     def close_all(self):
         for c in list(self.clients):
             c.close()
 
+    async def _watch(self):
+        board = self.app.board
+        try:
+            while self.clients:
+                await board.sleep_ms(_WATCH_MS)
+                now = board.ticks_ms()
+                for c in list(self.clients):
+                    idle = ticks_diff(now, c.rx_ms)
+                    if idle >= IDLE_MS:
+                        c.kick(wf.GOING_AWAY, "Idle for %d s" % (IDLE_MS // 1000))
+                    elif idle >= IDLE_MS // 2 and not c.pinged:
+                        c.pinged = True
+                        try:
+                            await c.conn.send(wf.PING, b"idle?")
+                        except Exception:
+                            c.kick(wf.GOING_AWAY, "")
+        finally:
+            self.watcher = None
+
 
 class Client:
-    def __init__(self, hub, send, closer=None):
+    # One connection: its commands, its pushes, its place in control.
+    def __init__(self, hub, send, conn=None):
         self.hub = hub
         self.app = hub.app
         self.cmd = hub.app.commands
         self.send = send          # async send(obj)
-        self.closer = closer      # closes the connection (shutdown)
+        self.conn = conn          # ws_frames.Conn, None in unit tests
         self.dirty = asyncio.Event()
         self.closed = False
+        self.task = None          # the task reading this socket (kick cancels it)
+        self.kicked = None        # (code, reason) when closed from outside
+        self.rx_ms = hub.app.board.ticks_ms()
+        self.pinged = False
         self.last_heartbeat_ms = None
-        hub.clients.append(self)  # joins its hub
+        hub.join(self)
 
     def changed(self, topic):
         self.dirty.set()
 
     def close(self):
-        self.closed = True
-        self.dirty.set()
-        if self.closer:
-            try:
-                self.closer()
-            except Exception:
-                pass
+        self.kick(wf.GOING_AWAY, "Server shutting down")
+
+    def kick(self, code, reason):
+        # Closed from outside (token change, idle, shutdown, the socket cap):
+        # the reader stops and sends the close frame.
+        if self.kicked is None:
+            self.kicked = (code, reason)
+            self.closed = True
+            self.dirty.set()
+            if self.task is not None:
+                self.task.cancel()
 
     async def pusher(self):
         # Changes that arrive while waiting out PUSH_MS go out as one message.
@@ -94,19 +131,15 @@ class Client:
                 for m in ids:
                     if m in msg:
                         values[m] = msg[m]
-                new = cmd.set_motors(values)
-                d = self.hub.drivers
-                if self not in d:
-                    d.append(self)
+                new = cmd.set_motors(values, True, self)
                 r = {}
                 for i, m in enumerate(ids):
                     r[m] = new[i] if m in values else None
             elif name == "servo":
                 r = {"angle": cmd.set_servo(msg.get("angle"))}
             elif name == "heartbeat":
+                r = cmd.heartbeat(msg.get("timeout_ms"), self)
                 self.last_heartbeat_ms = self.app.board.ticks_ms()
-                r = getattr(cmd, "heartbeat", None)
-                r = r(msg.get("timeout_ms")) if r else {"ok": True}
             elif name == "state":
                 r = cmd.snapshot()
             elif name == "st_telemetry":  # as /st/telemetry; the states come in the pushes
@@ -122,42 +155,68 @@ class Client:
         return out
 
 
-async def run_client(hub, ws):
-    # Serves one connection until it closes.
-    lock = asyncio.Lock()
-
+async def run_client(hub, conn):
+    # Serves one connection until it closes; every way it ends sends a close
+    # frame when the socket is still there, and lets go of control.
     async def send(obj):
-        async with lock:  # replies and pushes never interleave on the wire
-            await ws.send(json.dumps(obj))
+        await conn.send(wf.TEXT, json.dumps(obj).encode())
 
-    c = Client(hub, send, getattr(ws.request.sock[1], "close", None))
+    c = Client(hub, send, conn)
+    conn.r.client = c  # the server's _Head: the socket cap sees it as a WebSocket
+    c.task = asyncio.current_task()
     state = hub.app.state
     state.subscribe(c.changed)
     c.dirty.set()  # the state right away
     pusher = asyncio.create_task(c.pusher())
+    code, reason, gone = wf.NORMAL, "", False
     try:
         while not c.closed:
+            text = await conn.receive()
+            c.rx_ms = hub.app.board.ticks_ms()
+            c.pinged = False
+            if text is None:  # a ping, a pong
+                continue
             try:
-                text = await ws.receive()
+                text = text.decode()
             except UnicodeError:
                 await send({"type": "error", "status": 400, "error": "Message must be UTF-8 JSON"})
                 continue
             await send(await c.handle(text))
+    except wf.Closed as e:  # the client's close, or a protocol error
+        code, reason = e.code, e.reason
+    except asyncio.CancelledError:
+        if c.kicked is None:
+            raise  # the server stopping: microdot's task ends
+        code, reason = c.kicked
+    except Exception:  # the socket went away (reset, mid-frame EOF): nothing to tell
+        gone = True
     finally:
         c.closed = True
         c.dirty.set()
         pusher.cancel()
         state.unsubscribe(c.changed)
         hub.leave(c)
+    if not gone:
+        await conn.close(code, reason)
+    from microdot import Response
+
+    return Response.already_handled
 
 
 def ws(req):
-    # The /ws route: http_api loads this module with the first client.
+    # The /ws route: http_api loads this module with the first client. The
+    # upgrade is checked (a plain GET gets 400) and the cap applies (503).
     s = req.app  # the http_api Server: its hub is closed on shutdown
-    if s.ws is None:
-        from microdot.websocket import WebSocket, with_websocket
+    if s.hub is None:
+        s.hub = Hub(s.app)
+    hub = s.hub
+    key = wf.upgrade_key(req.headers)
+    if len(hub.clients) >= MAX_CLIENTS:
+        raise CommandError("Too many WebSocket clients (at most %d at once): close one first" % MAX_CLIENTS, 503)
+    return _serve(hub, req, key)
 
-        WebSocket.max_message_length = 512  # a command is a few dozen bytes
-        hub = s.hub = Hub(s.app)
-        s.ws = with_websocket(lambda req, ws: run_client(hub, ws))
-    return s.ws(req)
+
+async def _serve(hub, req, key):
+    reader, writer = req.sock
+    await writer.awrite(wf.handshake(key))
+    return await run_client(hub, wf.Conn(reader, writer))

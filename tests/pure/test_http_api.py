@@ -316,7 +316,19 @@ class RawRequestTest(Base):
             (b"GET /motor/a/5 HTTP/1.1\r\nContent-Length: x\r\n\r\n", "Malformed request"),
             (b"GET /motor/a/5 HTTP/1.1\r\nContent-Length: -5\r\n\r\n", "Malformed request"),
             (b"GET /motor/a/5\r\n\r\n", "Malformed request"),
-            (b"GET /motor/a/5 HTTP\r\n\r\n", "Malformed request"),
+            (b"GET /motor/a/5 HTTP\r\n\r\n", "HTTP version must be HTTP/1.0 or HTTP/1.1"),
+            # issue 20: strict request lines and lengths
+            (b"GET /motor/a/5 HTTP/9.9\r\n\r\n", "HTTP version must be HTTP/1.0 or HTTP/1.1"),
+            ("GET\u2028/motor/a/5\u2028HTTP/1.1\r\n\r\n".encode(), "Malformed request"),
+            ("GET\u00a0/motor/a/5 HTTP/1.1\r\n\r\n".encode(), "Malformed request"),
+            (b"GET\x0b/motor/a/5 HTTP/1.1\r\n\r\n", "Malformed request"),
+            (b"GET /motor/a/5 HTTP/1.1 x\r\n\r\n", "Malformed request"),
+            (b"GET /motor/a/5 HTTP/1.1\r\nContent-Length: 1_0\r\n\r\n0123456789", "Malformed request"),
+            (b"GET /motor/a/5 HTTP/1.1\r\nContent-Length: +5\r\n\r\n01234", "Malformed request"),
+            (b"GET /motor/a/5 HTTP/1.1\r\nContent-Length: 0x5\r\n\r\n01234", "Malformed request"),
+            (b"GET /motor/a/5 HTTP/1.1\r\nTransfer-Encoding: chunked\r\n\r\n5\r\nhello\r\n0\r\n\r\n",
+             "Transfer-Encoding is not supported (the API takes no body)"),
+            (b"GET /motor/a/5 HTTP/1.1\r\nContent-Length: 5\r\n\r\nab", "Incomplete request"),
             (b"\xff\xfe /motor/a/5 HTTP/1.1\r\n\r\n", "Malformed request"),
             (b"GET /motor/a/5 HTTP/1.1\r\n", "Incomplete request"),
             (b"GET /" + b"9" * 3000 + b" HTTP/1.1\r\n\r\n", "Request head too large (max 2048 bytes)"),
@@ -338,4 +350,8 @@ class RawRequestTest(Base):
         self.assertEqual(status, 413)
         status, _, body = await self.raw(b"POST /motor/a/1 HTTP/1.1\r\nContent-Length: 3\r\n\r\nabc")
         self.assertEqual(status, 405)
-        self.assertEqual(self.st.motors, [5, -7, 9, 0])
+        status, _, body = await self.raw(b"GET /motor/d/2 HTTP/1.1\r\nContent-Length: 3\r\nX: y\t\r\n\r\nabc")
+        self.assertEqual(status, 200)  # a body that arrived whole is read and ignored
+        status, _, body = await self.raw(b"GET\t/motor/d/0\tHTTP/1.1\r\n\r\n")  # HTAB separates too
+        self.assertEqual(status, 200)
+        self.assertEqual(self.st.motors, [5, -7, 9, 0])  # d: 2, then 0

@@ -81,19 +81,18 @@ class WsTest(AsyncTestCase):
             self.assertEqual(self.st.servo_angle, 30, text)
         self.assertEqual(self.app.board.bank.applied, applied)
 
-    async def test_drivers_seam(self):
-        gone = []
-        self.hub.on_last_driver_gone = gone.append
+    async def test_only_the_holder_leaving_stops(self):
         watcher = self.new_client()
         await self.client.handle('{"cmd": "motors", "a": 10}')
         other = self.new_client()
-        await other.handle('{"cmd": "motors", "b": 10}')
-        self.assertEqual(self.hub.drivers, [self.client, other])
+        await other.handle('{"cmd": "motors", "b": 10}')  # takes control
+        self.assertIs(self.app.commands.holder, other)
         self.hub.leave(watcher)   # never drove: nothing
-        self.hub.leave(self.client)
-        self.assertEqual(gone, [])
-        self.hub.leave(other)     # the last driver
-        self.assertEqual(gone, [other])
+        self.hub.leave(self.client)  # drove, but no longer holds control
+        self.assertEqual(self.st.motors, [10, 10])
+        self.hub.leave(other)     # the holder
+        self.assertEqual(self.st.motors, [0, 0])
+        self.assertEqual(self.st.last_stop, "websocket disconnect")
         self.assertEqual(self.hub.clients, [])
 
     async def test_pushes_at_most_20_per_second(self):

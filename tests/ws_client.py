@@ -1,0 +1,68 @@
+# A raw WebSocket client over asyncio streams for the socket tests: frames
+# exactly as the test builds them (split, unmasked, reserved), frames from
+# the server as (opcode, payload).
+import asyncio
+import json
+import os
+
+UPGRADE = (b"GET /ws%s HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+           b"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n")
+
+
+def frame(op, payload, fin=True, masked=True, rsv=0):
+    n = len(payload)
+    b0 = (0x80 if fin else 0) | rsv | op
+    m = 0x80 if masked else 0
+    if n < 126:
+        head = bytes((b0, m | n))
+    elif n < 65536:
+        head = bytes((b0, m | 126)) + n.to_bytes(2, "big")
+    else:
+        head = bytes((b0, m | 127)) + n.to_bytes(8, "big")
+    if not masked:
+        return head + payload
+    mask = os.urandom(4)
+    return head + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(payload))
+
+
+def text(obj):
+    return frame(1, json.dumps(obj).encode())
+
+
+async def open_ws(port, query=b""):
+    # -> (reader, writer, status line of the answer, the whole answer head)
+    r, w = await asyncio.open_connection("127.0.0.1", port)
+    w.write(UPGRADE % query)
+    await w.drain()
+    head = await asyncio.wait_for(r.readuntil(b"\r\n\r\n"), 5)
+    return r, w, head.split(b"\r\n", 1)[0], head
+
+
+async def read_frame(r, timeout=5):
+    b0, b1 = await asyncio.wait_for(r.readexactly(2), timeout)
+    n = b1 & 0x7F
+    if n == 126:
+        n = int.from_bytes(await r.readexactly(2), "big")
+    elif n == 127:
+        n = int.from_bytes(await r.readexactly(8), "big")
+    return b0 & 0x0F, await asyncio.wait_for(r.readexactly(n), timeout)
+
+
+async def until(r, want, timeout=5):
+    # frames until one that want(op, payload) accepts -> that frame
+    while True:
+        op, p = await read_frame(r, timeout)
+        if want(op, p):
+            return op, p
+
+
+def reply(op, p):
+    return op == 1 and json.loads(p).get("type") in ("reply", "error")
+
+
+def closing(op, p):
+    return op == 8
+
+
+def close_code(p):
+    return int.from_bytes(p[:2], "big"), p[2:].decode()
