@@ -5,24 +5,14 @@ import asyncio
 import json
 import os
 
+from support import ws_frame
+
 UPGRADE = (b"GET /ws%s HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
            b"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n")
 
 
-def frame(op, payload, fin=True, masked=True, rsv=0):
-    n = len(payload)
-    b0 = (0x80 if fin else 0) | rsv | op
-    m = 0x80 if masked else 0
-    if n < 126:
-        head = bytes((b0, m | n))
-    elif n < 65536:
-        head = bytes((b0, m | 126)) + n.to_bytes(2, "big")
-    else:
-        head = bytes((b0, m | 127)) + n.to_bytes(8, "big")
-    if not masked:
-        return head + payload
-    mask = os.urandom(4)
-    return head + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(payload))
+def frame(op, payload, **kw):
+    return ws_frame(op, payload, mask=os.urandom(4), **kw)
 
 
 def text(obj):

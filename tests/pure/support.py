@@ -45,3 +45,20 @@ def make_app(motor_mode="four_motor", manual=True, **kw):
     app = App(board, log=lambda *a: logs.append(" ".join(str(x) for x in a)))
     app.logs = logs
     return app
+
+
+def ws_frame(op, payload, fin=True, masked=True, rsv=0, length=None, mask=b"\x01\x02\x03\x04"):
+    # A client WebSocket frame as a browser sends it (masked), or broken on
+    # purpose (unmasked, RSV bits, a length that lies).
+    n = len(payload) if length is None else length
+    b0 = (0x80 if fin else 0) | rsv | op
+    m = 0x80 if masked else 0
+    if n < 126:
+        head = bytes((b0, m | n))
+    elif n < 65536:
+        head = bytes((b0, m | 126)) + n.to_bytes(2, "big")
+    else:
+        head = bytes((b0, m | 127)) + n.to_bytes(8, "big")
+    if not masked:
+        return head + payload
+    return head + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(payload))

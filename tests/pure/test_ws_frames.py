@@ -3,25 +3,12 @@
 import unittest
 
 from esp32motor import ws_frames as wf
-from support import AsyncTestCase
-
-MASK = b"\x01\x02\x03\x04"
+from support import AsyncTestCase, ws_frame
 
 
-def client_frame(op, payload, fin=True, masked=True, rsv=0, length=None):
-    # A client frame as a browser sends it (masked), or broken on purpose.
-    n = len(payload) if length is None else length
-    b0 = (0x80 if fin else 0) | rsv | op
-    m = 0x80 if masked else 0
-    if n < 126:
-        head = bytes((b0, m | n))
-    elif n < 65536:
-        head = bytes((b0, m | 126)) + n.to_bytes(2, "big")
-    else:
-        head = bytes((b0, m | 127)) + n.to_bytes(8, "big")
-    if not masked:
-        return head + payload
-    return head + MASK + bytes(b ^ MASK[i % 4] for i, b in enumerate(payload))
+
+def client_frame(op, payload, **kw):
+    return ws_frame(op, payload, **kw)
 
 
 class Stream:
