@@ -17,7 +17,8 @@ class Sim:
         self.port = free_port()
         self.lines = []
         self.p = subprocess.Popen(
-            [sys.executable, "-u", os.path.join(ROOT, "tools", "sim.py"), "--http-port", str(self.port),
+            [sys.executable, "-u", "-W", "error::RuntimeWarning", os.path.join(ROOT, "tools", "sim.py"),
+             "--http-port", str(self.port),
              "--state-dir", str(state_dir), "--no-console", *args],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True,
         )

@@ -159,3 +159,25 @@ def test_page_with_an_api_token(tmp_path, page):
         assert page.errors == []
     finally:
         s.stop()
+
+
+def test_page_shows_version_real_servo_positions_and_the_servo_angle(tmp_path, page):
+    s = Sim(tmp_path / "sim4")
+    try:
+        page.goto(s.url + "ui")
+        page.wait_for_function("document.getElementById('conntext').textContent === 'live'")
+        page.wait_for_function("document.getElementById('ver').textContent === 'v%s'" % s.json("/state")["version"])
+        assert page.locator("#servo-out").text_content() == "off"  # released at boot: no pulse
+        s.json("/servo/45")  # another client moves it: the page follows
+        page.wait_for_function("document.getElementById('servo-out').textContent === '45'")
+        assert page.locator("#servo").input_value() == "45"
+        # Bus servos: the positions the telemetry reads, not a fixed 2048.
+        s.json("/st/2/pos/1000?speed=4000&acc=0")
+        assert until(lambda: s.json("/state")["st"]["telemetry"]["2"]["position"] == 1000, 15)
+        page.wait_for_function("document.getElementById('st-now-2').textContent === 'at 1000'", timeout=15000)
+        assert page.locator("#st-pos-2").input_value() == "1000"
+        tele = s.json("/state")["st"]["telemetry"]
+        assert page.locator("#st-now-1").text_content() == "at %d" % tele["1"]["position"]
+        assert page.errors == []
+    finally:
+        s.stop()
