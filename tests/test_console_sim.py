@@ -271,3 +271,20 @@ def test_lines_typed_during_boot_wait_for_the_fallback(tmp_path):
                "--wifi-fail"],
         input=b"status\n", capture_output=True, timeout=60, cwd=ROOT)
     assert "  radio: boot mode wifi, active ble-fallback, wifi failed" in r.stdout.decode().splitlines()
+
+
+def test_screen_draws_the_simulated_oled(tmp_path):
+    # What the SSD1306 shows, 16 x 8 characters, as the display task drew it.
+    r = subprocess.run(
+        SIM + ["--state-dir", str(tmp_path / "state"), "--http-port", str(free_port()), "--exit-at-eof",
+               "--motors", "two", "--battery-mv", "9400"],
+        input=b"ma 30\nservo 45\nscreen\nscreen now\n", capture_output=True, timeout=60, cwd=ROOT)
+    out = r.stdout.decode().splitlines()
+    i = out.index("screen:")
+    frame = out[i + 1:i + 11]
+    assert frame[0] == frame[-1] == "+" + "-" * 16 + "+"
+    rows = [line[1:-1] for line in frame[1:-1]]
+    assert all(len(line) == 18 and line[0] == line[-1] == "|" for line in frame[1:-1])
+    assert rows[:5] == ["ESP32 Motor     ", "WiFi 127.0.0.1  ", "Bat 9.40V 1%    ", "A  30 B   0     ",
+                        "Servo 45        "]
+    assert out[i + 11] == "error: too many arguments (usage: screen)"

@@ -13,7 +13,8 @@ _HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(os.path.dirname(_HERE), "lib"))
 sys.path.insert(0, _HERE)
 
-from esp32motor import app  # noqa: E402
+from esp32motor import app, console_cmds  # noqa: E402
+from esp32motor.errors import CommandError  # noqa: E402
 from simboard import SimBoard  # noqa: E402
 from simconsole import StdioConsole  # noqa: E402
 
@@ -109,6 +110,21 @@ def make_board(args, argv=()):
     return board
 
 
+def show_screen(app, args):
+    # The console's `screen` (simulator only): the OLED as it is now.
+    if args:
+        raise CommandError("too many arguments")
+    oled = app.board.oled
+    if oled is None or app.display is None:
+        return "screen: no display"
+    return _drawn(app, oled)
+
+
+async def _drawn(app, oled):
+    await app.board.sleep_ms(300)  # the display task redraws a change within 250 ms
+    return ["screen:"] + oled.render()
+
+
 def _terminate(signum, frame):
     # A running app stops the way a requested stop does (its tasks end, the
     # listener closes, the motors stop), from a callback of its own loop, so
@@ -152,6 +168,7 @@ def main(argv=None):
                                                          add=("--http-port", str(args.http_port + 1)))))
         return 2
     signal.signal(signal.SIGTERM, _terminate)
+    console_cmds.add("screen", show_screen, "screen", "the simulated OLED's screen (simulator only)")
     board = _BOARD[0] = make_board(args, argv)
     if args.radio != "ble" and boot_mode(args) == "ble":
         say("the state dir %s holds BLE as the boot mode (stored by `ble` or \"Switch to BLE\"; --radio only "

@@ -143,10 +143,28 @@ class SimOLED:
     def show(self):
         self._rows.sort()
         self.screen = [s for y, x, s in self._rows]
+        self.shown = list(self._rows)
         self.shows += 1
 
     def poweroff(self):
         self.screen = []
+        self.shown = []
+
+    shown = ()  # (y, x, text) of the last show()
+
+    def render(self):
+        # The last show() as the panel shows it: 8x8-pixel characters, so
+        # 16 columns by 8 rows, in a frame.
+        cols, rows = self.width // 8, self.height // 8
+        grid = [[" "] * cols for _ in range(rows)]
+        for y, x, text in self.shown:
+            r = y // 8
+            for i, ch in enumerate(text):
+                c = x // 8 + i
+                if 0 <= r < rows and 0 <= c < cols:
+                    grid[r][c] = ch
+        edge = "+" + "-" * cols + "+"
+        return [edge] + ["|" + "".join(g) + "|" for g in grid] + [edge]
 
 
 class SimI2C:

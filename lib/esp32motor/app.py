@@ -60,6 +60,7 @@ class App:
         # Returns "reboot" when a reboot was requested; raises on failure.
         self._done = asyncio.Event()
         self.up = asyncio.Event()
+        self.log(self.commands.version())  # the boot log's first line
         spawn = self.spawn
         spawn(console.run, self)
         self._init_i2c()

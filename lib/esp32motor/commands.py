@@ -2,7 +2,7 @@
 # these, and validation lives only here. A rejected command changes nothing.
 # What the running app uses all the time is here; the rarely used commands
 # are in commands_st and commands_setup, loaded on first use (__getattr__).
-from . import battery
+from . import VERSION, battery
 from .compat import const, mem_free, ticks_diff, ticks_ms
 from .errors import CommandError
 from .parse import id_list, parse_int
@@ -190,6 +190,15 @@ class Commands:
             "motors": list(self.state.motor_ids),
         }
 
+    def version(self):
+        # The firmware and what it runs on: "esp32motor 0.1.0 (MicroPython 1.28.0, four_motor)".
+        import sys
+
+        impl = sys.implementation
+        name = {"micropython": "MicroPython", "cpython": "CPython"}.get(impl.name, impl.name)
+        return "esp32motor %s (%s %s, %s)" % (VERSION, name,
+                                             ".".join(str(n) for n in impl.version[:3]), self.cfg.motor_mode)
+
     def snapshot(self):
         # Everything at once: GET /state, WebSocket pushes, console, BLE.
         st = self.state
@@ -209,6 +218,7 @@ class Commands:
             "low_battery": st.low_battery,
             "uptime_ms": ticks_diff(ticks_ms(), self.boot_ms),
             "free_heap": mem_free(),
+            "version": VERSION,
         }
 
     def st_poll(self):

@@ -63,6 +63,23 @@ def set_wifi(self, ssid, password=""):
     return ssid
 
 
+def forget_wifi(self):
+    # The stored credentials erased; the connection of this boot stays.
+    self.settings.update({"wifi_ssid": "", "wifi_password": ""})
+    self.state.notify("settings")
+
+
+def factory_reset(self, boot=None):
+    # Every setting back to its default, then a reboot (factory.py).
+    from .factory import reset  # loaded on first use
+
+    kept = reset(self.settings, boot)
+    self.log("settings: factory reset%s" % ((" (kept " + ", ".join(kept) + ")") if kept else ""))
+    self.state.notify("settings")
+    self.reboot("factory reset")
+    return kept
+
+
 def set_radio_mode(self, mode, reboot=True):
     if mode not in ("ble", "wifi"):
         raise CommandError("Radio mode must be ble or wifi")

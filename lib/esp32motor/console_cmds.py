@@ -22,6 +22,7 @@ _BUILTIN = """
 help 3 [<command>]
 status 0
 wifi 2 <ssid> [<password>]
+wifi-forget 2
 wi 2
 ble 2
 m 0 <power>
@@ -36,6 +37,8 @@ st 1 list | st scan [<from> <to>] | st all <id>=<pos> ... | st torque <0|1> | st
 get 2 [<name>]
 set 2 <name> [<value>]
 reboot 2
+factory-reset 2 [yes]
+version 0
 """
 TABLE = {}  # add()ed: name -> (handler, usage, help); these win over the built-ins
 ORDER = []  # the add()ed names, listed by help after the built-ins
@@ -90,6 +93,8 @@ def _run(app, name, args):
             s += " %s=%d" % (m, st.motors[i])
         return s
     _n(args, 0)
+    if name == "version":
+        return "version: " + c.version()
     if name == "config":
         d = c.config()
         return "config: %s, %d motors (%s)" % (d["motor_mode"], d["motor_count"], ", ".join(d["motors"]))
@@ -111,6 +116,7 @@ def _run(app, name, args):
     bus = {"c": "C module", "python": "Python"}.get(st["bus"], "unavailable")
     return [
         "status:",
+        "  firmware: esp32motor %s" % s["version"],
         "  build: %s" % s["config"]["motor_mode"],
         "  radio: boot mode %s, active %s, %s" % (r["mode"], r["active"] or "none", net),
         m,

@@ -7,6 +7,7 @@ from .errors import CommandError
 _TEXT = """help|list the commands
 status|radio, IP, motors, servo, battery, ST
 wifi|save WiFi; no password: open network
+wifi-forget|erase the stored WiFi credentials
 wi|store WiFi boot mode and reboot
 ble|store BLE boot mode and reboot
 m|set all motors (-100..100)
@@ -29,7 +30,9 @@ st <id> ping|ping one servo
 st <id> state|position, load, voltage, temperature
 get|show the settings (secrets masked)
 set|change a setting (no value: empty)
-reboot|restart the firmware"""
+reboot|restart the firmware
+factory-reset|every setting to its default (asks first)
+version|the firmware version"""
 
 
 def run(app, name, args):

@@ -1,5 +1,5 @@
-# The console's setup verbs (wifi, wi, ble, get, set, reboot), loaded with
-# the first of them typed.
+# The console's setup verbs (wifi, wifi-forget, wi, ble, get, set, reboot,
+# factory-reset), loaded with the first of them typed.
 from .commands import AT_BOOT
 from .console_cmds import _n
 from .errors import CommandError
@@ -36,7 +36,24 @@ def run(app, name, args):
         k = args[0]
         pub = c.set_setting(k, args[1] if len(args) > 1 else "")
         return "settings: %s = %s%s" % (k, _shown(pub[k]), " (takes effect after reboot)" if k in AT_BOOT else "")
+    if name == "factory-reset":
+        _n(args, 0, 1)
+        if not args:
+            return ("factory-reset: erases every setting (WiFi credentials, API token, radio mode, timeouts, ...); "
+                    "the firmware and motor_mode/board stay. To do it: factory-reset yes")
+        if args[0] != "yes":
+            raise CommandError("confirm with: factory-reset yes")
+        kept = c.factory_reset(app.boot)
+        return "factory-reset: every setting is back to its default%s, rebooting" % (
+            (" (kept " + ", ".join(kept) + ")") if kept else "")
     _n(args, 0)
+    if name == "wifi-forget":
+        had = app.settings.get("wifi_ssid")
+        c.forget_wifi()
+        if not had:
+            return "wifi: no credentials were stored"
+        return "wifi: credentials for '%s' erased%s" % (
+            had, "; the next boot has none (BLE fallback)" if app.settings.get("radio_mode") == "wifi" else "")
     if name == "reboot":
         c.reboot("console")
         return "rebooting"
