@@ -2,6 +2,7 @@
 # for errors, no change to motors, servo, pins or settings.
 import unittest
 
+from esp32motor import VERSION
 from esp32motor import console_cmds
 from esp32motor.console_cmds import execute
 from support import AsyncTestCase, make_app
@@ -174,6 +175,7 @@ class FourMotorTest(Base):
             "  battery: 0.00 V (0 mV), 0%",
             "  st3215: ids none, bus unavailable",
             "  last stop: none",
+            "  firmware: esp32motor " + VERSION,
         ])
         st = self.app.state
         st.radio_mode, st.radio_active, st.wifi_status, st.ip = "wifi", "wifi", "connected", "192.168.1.100"
