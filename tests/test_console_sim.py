@@ -119,7 +119,7 @@ def test_piped_script_answers_and_state_over_http(sim):
         "error: line longer than 256 bytes, discarded", "motor b: 7"]
     s.send("help\n")
     help_lines = [s.answer()]
-    while not help_lines[-1].startswith("  reboot"):
+    while not help_lines[-1].startswith("  screen"):  # the simulator's own command, listed last
         help_lines.append(s.answer())
     assert help_lines[0] == "commands:" and "  st <id> state" in "\n".join(help_lines)
 
@@ -131,7 +131,7 @@ def test_piped_script_answers_and_state_over_http(sim):
         saved = json.load(f)
     assert (saved["wifi_ssid"], saved["wifi_password"]) == ("MyNet", "secret123")
 
-    status = s.ask("status", 8)
+    status = s.ask("status", 9)
     assert status[0] == "status:"
     assert "  radio: boot mode wifi, active wifi, wifi connected, IP 127.0.0.1" in status
     assert "  motors: a=75 b=7 c=0 d=0" in status

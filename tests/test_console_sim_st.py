@@ -17,6 +17,6 @@ def test_piped_st_commands(sim):  # noqa: F811
     ):
         assert s.ask(line) == [want], line
     assert get(s.port, "/st") == {"ids": [1, 2, 5]}
-    status = s.ask("status", 8)
+    status = s.ask("status", 9)
     assert "  st3215: ids 1 2 5, bus Python" in status
     assert s.stop() == 0
