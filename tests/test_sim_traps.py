@@ -112,3 +112,35 @@ def test_stored_ble_mode_is_announced_with_the_ways_out(tmp_path):
         assert "holds BLE" not in sim.log()
     finally:
         sim.stop()
+
+
+ECHO_HINT = "st3215: the replies are our own requests echoed back (one-wire bus): set the board option st_echo"
+
+
+def test_an_echoing_bus_without_st_echo_is_named_and_st_echo_fixes_it(tmp_path, stbus):
+    sim = Sim(tmp_path / "a", "--stbus", stbus("--ids", "1,2,3", "--echo"))
+    try:
+        sim.wait_for(ECHO_HINT)
+        assert sim.log().count(ECHO_HINT) == 1  # said once
+    finally:
+        sim.stop()
+    sim = Sim(tmp_path / "b", "--stbus", stbus("--ids", "1,2,3", "--echo"), "--st-echo")
+    try:
+        assert sim.say("st list") == "st: ids 1 2 3"
+        assert ECHO_HINT not in sim.log()
+        assert "sim: board options stored in " in sim.log()
+        assert json.loads((tmp_path / "b" / "settings.json").read_text())["board"] == {"st_echo": True}
+    finally:
+        sim.stop()
+
+
+def test_board_options_as_a_deploy_stores_them(tmp_path):
+    (tmp_path / "board.json").write_text(json.dumps({"oled_addr": 61}))
+    sim = Sim(tmp_path, "--board", str(tmp_path / "board.json"), "--st-echo")
+    try:
+        assert json.loads(sim.say("get board").split(" = ", 1)[1]) == {"oled_addr": 61, "st_echo": True}
+        assert json.loads((tmp_path / "settings.json").read_text())["board"] == {"oled_addr": 61, "st_echo": True}
+    finally:
+        sim.stop()
+    r = run_sim(["--state-dir", str(tmp_path), "--board", '{"no_such_pin": 1}'])
+    assert r.returncode != 0 and r.stderr.decode().strip() == "sim: --board: unknown board option no_such_pin"

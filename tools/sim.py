@@ -41,6 +41,11 @@ def parse_args(argv=None):
     p.add_argument("--exit-at-eof", action="store_true", help="stop when stdin ends (scripts)")
     p.add_argument("--hold-boot", action="store_true", help="the BOOT button is held at reset: safe mode")
     p.add_argument("--leave-safe-mode", action="store_true", help="clear the crash count before booting")
+    p.add_argument("--board", metavar="FILE|JSON",
+                   help="pin/address overrides (board.py names), a JSON file or text, stored as the setting 'board' "
+                        "as tools/deploy.py --board does")
+    p.add_argument("--st-echo", action=argparse.BooleanOptionalAction, default=None,
+                   help="store the board option st_echo: the ST3215 bus hears its own bytes (one-wire wiring)")
     p.add_argument("--factory-reset", action="store_true",
                    help="start from factory state: erase the state dir's settings and boot record first")
     return p.parse_args(argv)
@@ -69,6 +74,35 @@ def port_in_use(host, port):
     finally:
         s.close()
     return None
+
+
+def store_board(args):
+    # --board / --st-echo: what a deploy stores, checked by the firmware's
+    # own BoardConfig, merged into the state dir's "board" setting.
+    import json
+
+    from esp32motor.board import BoardConfig
+    from esp32motor.settings import Settings
+
+    s = Settings(args.state_dir, log=lambda *a: None)
+    new = dict(s.get("board") or {})
+    try:
+        if args.board is not None:
+            text = args.board
+            if not text.lstrip().startswith("{"):
+                with open(text) as f:
+                    text = f.read()
+            got = json.loads(text)
+            if not isinstance(got, dict):
+                raise ValueError("it must hold a JSON object")
+            new.update(got)
+        if args.st_echo is not None:
+            new["st_echo"] = args.st_echo
+        BoardConfig(s.get("motor_mode") or args.motors + "_motor", **new)
+    except (OSError, ValueError, TypeError) as e:
+        raise SystemExit("sim: --board: %s" % e)
+    s.update({"board": new})
+    say("board options stored in %s: %s" % (os.path.join(args.state_dir, "settings.json"), json.dumps(new)))
 
 
 def boot_mode(args):
@@ -100,6 +134,8 @@ def make_board(args, argv=()):
         from esp32motor.settings import Settings
 
         reset(Settings(args.state_dir), Boot(args.state_dir))
+    if args.board is not None or args.st_echo is not None:
+        store_board(args)
     if args.leave_safe_mode:
         from esp32motor.safemode import Boot
 

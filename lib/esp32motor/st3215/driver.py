@@ -46,8 +46,10 @@ def decode_state(buf, o, error):
 
 
 class Driver:
-    def __init__(self, bus, log=print, codec=None):  # log: kept for callers, unused
+    def __init__(self, bus, log=print, codec=None):
         self.bus = bus
+        self.log = log  # the one warning below
+        self.echoed = False  # a reply was our own request: said once
         self.codec = p if codec is None else codec
         self.lock = asyncio.Lock()
         self._tx = memoryview(bytearray(_MAX_PACKET))  # builders fill it, the bus sends slices
@@ -114,6 +116,8 @@ class Driver:
             if r >= 0 and accept is not None and st[1] not in accept:
                 r = _E_ID
             if r >= 0:
+                if st[2] and not self.echoed:  # a status error: rare, unless it is an echo
+                    self._echo_check(ntx, n)
                 return st[3]
             if n:
                 stats["bad_replies"] += 1
@@ -126,6 +130,20 @@ class Driver:
         # r is E_NONE (bytes came, but no FF FF header among them) .. E_CHECKSUM
         why = "no status packet/bad length/truncated/wrong id/bad checksum".split("/")[_E_NONE - r]
         raise CommandError("ST3215 id %d: bad reply (%s)" % (sid, why), _BAD_REPLY)
+
+    def _echo_check(self, ntx, n):
+        # One-wire wiring without st_echo: the UART hears the request and it
+        # parses as a reply (a ping's instruction byte as its "error"), so
+        # every id seems to answer. Said once, with the fix.
+        if n < ntx:
+            return
+        tx, rx = self._tx, self._rx
+        for i in range(ntx):
+            if tx[i] != rx[i]:
+                return
+        self.echoed = True
+        self.log("st3215: the replies are our own requests echoed back (one-wire bus): set the board option "
+                 "st_echo (tools/deploy.py --board with {\"st_echo\": true}; simulator: --st-echo)")
 
     # --- the boot scan and the telemetry ------------------------------------
     async def scan(self, frm=1, to=20):
