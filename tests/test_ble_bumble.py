@@ -8,7 +8,7 @@ from bumble.att import ATT_READ_NOT_PERMITTED_ERROR, ATT_WRITE_NOT_PERMITTED_ERR
 from bumble.core import UUID
 from bumble.gatt import Characteristic
 
-from ble_central import Rig, run
+from ble_rig import Rig, run
 from esp32motor import ble_gatt
 
 SEED = {

@@ -5,7 +5,7 @@ import json
 import urllib.error
 import urllib.request
 
-from ble_central import Rig, run
+from ble_rig import Rig, run
 from sim_proc import free_port
 
 

@@ -12,7 +12,7 @@ from bumble.device import Device
 from bumble.hci import Address
 from bumble.transport import open_transport
 
-from ble_central import Central
+from ble_central import Central  # tools/ble_central.py
 from sim_proc import ROOT, end_process, free_port, wait_port
 BIN = os.path.dirname(sys.executable)
 
@@ -70,6 +70,16 @@ def test_simulator_on_virtual_controllers(tmp_path):
         asyncio.run(asyncio.wait_for(drive(), 60))
         sim.wait_for("ble: write Motors handle 0x")
         sim.wait_for("motors stopped: ble disconnect")
+        # The README's central, tools/ble_central.py, as a user runs it.
+        tool = [sys.executable, os.path.join(ROOT, "tools", "ble_central.py"), "tcp-client:127.0.0.1:%d" % client_port]
+        scan = subprocess.run(tool + ["scan"], cwd=ROOT, capture_output=True, text=True, timeout=60)
+        assert scan.returncode == 0 and scan.stdout.startswith("found 'ESP32 Motor' at "), scan.stdout + scan.stderr
+        r = subprocess.run(tool + ["motors", "10", "-10", "--hold", "0.5"], cwd=ROOT, capture_output=True, text=True,
+                           timeout=60)
+        assert r.stdout.splitlines()[:2] == ["wrote Motors: 0a f6 00 00", "motors: a=10 b=-10 c=0 d=0"], r.stderr
+        sim.wait_for("ble: write Motors handle 0x0010 len 4: 0a f6 00 00")
+        r = subprocess.run(tool + ["read", "st_list"], cwd=ROOT, capture_output=True, text=True, timeout=60)
+        assert r.stdout.splitlines()[0] == "st list: 1 2 3", r.stdout + r.stderr
         # advertising restarted: the Bumble tool a user runs to dump the GATT table
         dump = subprocess.run([os.path.join(BIN, "bumble-gatt-dump"), "tcp-client:127.0.0.1:%d" % client_port,
                                "ESP32 Motor"], cwd=ROOT, capture_output=True, text=True, timeout=90)
@@ -96,3 +106,14 @@ def test_unreachable_transport_leaves_the_rest_running(tmp_path):
         assert sim.p.poll() is None  # still running: console and motors keep working
     finally:
         sim.stop()
+
+
+def test_ble_central_tool_has_help_and_says_what_is_wrong():
+    tool = [sys.executable, os.path.join(ROOT, "tools", "ble_central.py")]
+    h = subprocess.run(tool + ["--help"], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert h.returncode == 0 and "motors A B [C D]" in h.stdout and "tcp-client:127.0.0.1:9001" in h.stdout
+    port = free_port()  # nothing listens there
+    r = subprocess.run(tool + ["tcp-client:127.0.0.1:%d" % port, "scan"], cwd=ROOT, capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode != 0 and r.stderr.strip().startswith("ble_central: cannot open tcp-client:127.0.0.1:%d" % port)
+    assert "Traceback" not in r.stderr
