@@ -93,6 +93,8 @@ def test_simulator_on_virtual_controllers(tmp_path):
             sim.stop()
         ctl.stop()
     assert "simulator stopped, motors off" in sim.text()
+    # stopped with gatt-dump's connection still open: no Bumble traceback
+    assert "Traceback" not in sim.text() and "InvalidStateError" not in sim.text()
 
 
 def test_unreachable_transport_leaves_the_rest_running(tmp_path):

@@ -50,6 +50,17 @@ def _refuse(code):
     return refuse
 
 
+def _settle(fut):
+    # An event's handler that fills `fut` unless it is done: a stop cancels
+    # the future awaited, and closing the transport then still reports the
+    # connection's end (Bumble's flush), which must not raise.
+    def on(value=None, *rest):
+        if not fut.done():
+            fut.set_result(value)
+
+    return on
+
+
 def _reader(gatt, key):
     return lambda connection: gatt.read(key)
 
@@ -95,7 +106,7 @@ class Binding:
             await device.power_on()
             while True:  # advertising restarts after every disconnect
                 connected = asyncio.get_running_loop().create_future()
-                device.once(device.EVENT_CONNECTION, connected.set_result)
+                device.once(device.EVENT_CONNECTION, _settle(connected))
                 await device.start_advertising(
                     advertising_type=AdvertisingType.UNDIRECTED_CONNECTABLE_SCANNABLE,
                     advertising_data=ble_gatt.adv_payload(),
@@ -105,7 +116,7 @@ class Binding:
                 )
                 conn = self.connection = await connected
                 gone = asyncio.get_running_loop().create_future()
-                conn.once(conn.EVENT_DISCONNECTION, gone.set_result)
+                conn.once(conn.EVENT_DISCONNECTION, _settle(gone))
                 gatt.connected(str(conn.peer_address))
                 await gone
                 self.connection = None
