@@ -1,4 +1,6 @@
-# Starts the firmware; Ctrl-C stops the motors and returns to the REPL.
-from esp32motor import main
+# Starts the firmware: the deployed app, or an update installed over WiFi
+# (esp32motor/appslot.py picks which). Ctrl-C stops the motors and returns
+# to the REPL.
+from esp32motor import appslot
 
-main.start()
+appslot.start()

@@ -104,6 +104,7 @@ class Binding:
         gatt.update = self._update
         try:
             await device.power_on()
+            gatt.serving()
             while True:  # advertising restarts after every disconnect
                 connected = asyncio.get_running_loop().create_future()
                 device.once(device.EVENT_CONNECTION, _settle(connected))

@@ -194,11 +194,11 @@ def _compile(src, dst, name):
     subprocess.run([_mpy_cross(), "-s", name, "-o", dst, src], check=True)
 
 
-def package_files():
-    # -> {path under /lib: (source, compile?)}: every module of the package and
-    # its data files (the controller page), and the pinned microdot modules.
+def package_sources(lib=None):
+    # -> {path under /lib: (source, compile?)}: every module of the package
+    # and its data files (the controller page). tools/ota.py bundles these.
     files = {}
-    lib = os.path.join(ROOT, "lib")
+    lib = lib or os.path.join(ROOT, "lib")
     for folder, dirs, names in os.walk(os.path.join(lib, PACKAGE)):
         dirs[:] = sorted(d for d in dirs if d != "__pycache__")
         for n in sorted(names):
@@ -208,6 +208,13 @@ def package_files():
                 files[rel[:-3] + ".mpy"] = (src, True)
             elif not n.endswith((".pyc", ".pyi")):
                 files[rel] = (src, False)  # data, served as it is
+    return files
+
+
+def package_files():
+    # -> {path under /lib: (source, compile?)}: the package, and the pinned
+    # microdot modules.
+    files = package_sources()
     md = os.path.join(frozen.fetch_microdot(log=lambda line: print(line, file=sys.stderr)), "microdot")
     for n in MICRODOT_FILES:
         files["microdot/" + n[:-3] + ".mpy"] = (os.path.join(md, n), True)

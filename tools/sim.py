@@ -13,8 +13,6 @@ _HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(os.path.dirname(_HERE), "lib"))
 sys.path.insert(0, _HERE)
 
-from esp32motor import app, console_cmds  # noqa: E402
-from esp32motor.errors import CommandError  # noqa: E402
 from simboard import SimBoard  # noqa: E402
 from simconsole import StdioConsole  # noqa: E402
 
@@ -143,11 +141,14 @@ def make_board(args, argv=()):
     # Factory defaults of the simulated board: boot mode from --radio and a
     # station that has credentials, so `make sim` serves HTTP right away.
     board.factory_settings = {"radio_mode": args.radio, "wifi_ssid": "simulated"}
+    board.partition()  # the simulated bootloader picks the app partition at power-on
     return board
 
 
 def show_screen(app, args):
     # The console's `screen` (simulator only): the OLED as it is now.
+    from esp32motor.errors import CommandError
+
     if args:
         raise CommandError("too many arguments")
     oled = app.board.oled
@@ -159,6 +160,28 @@ def show_screen(app, args):
 async def _drawn(app, oled):
     await app.board.sleep_ms(300)  # the display task redraws a change within 250 ms
     return ["screen:"] + oled.render()
+
+
+def _restart_on_new_code(board, loaded, con):
+    # A board's reset runs whatever an update installed; this process has
+    # the old modules loaded, so a reset that changes the code restarts the
+    # process, as a reset would restart the board (without --leave-safe-mode,
+    # which is for the first start only).
+    from esp32motor import appslot
+
+    def on_reset():
+        app_now, trial = appslot.plan(board.storage)
+        if app_now == loaded[0] and not trial:
+            return  # the same code, no update to settle: restart in-process
+        print("simulator: reset into new code, restarting the process", file=sys.stderr, flush=True)
+        if con is not None:
+            con.close()
+        argv = [a for a in sys.argv if a not in ("--leave-safe-mode", "--factory-reset")]
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os.execv(sys.executable, [sys.executable] + argv)
+
+    board.on_reset = on_reset
 
 
 def _terminate(signum, frame):
@@ -204,6 +227,21 @@ def main(argv=None):
                                                          add=("--http-port", str(args.http_port + 1)))))
         return 2
     signal.signal(signal.SIGTERM, _terminate)
+    os.makedirs(args.state_dir, exist_ok=True)
+    con = None if args.no_console else StdioConsole(exit_at_eof=args.exit_at_eof)
+    # Commands piped in: stdout carries only their answers, the log goes to stderr.
+    out = sys.stdout if con is None or con.interactive else sys.stderr
+
+    def log(*a):
+        print(*a, file=out, flush=True)
+
+    # As main.py on a board: the update's app, if one was installed, before
+    # any of the package is imported for good.
+    from esp32motor import appslot
+
+    trial = appslot.select(args.state_dir, log)
+    from esp32motor import app, console_cmds
+
     console_cmds.add("screen", show_screen, "screen", "the simulated OLED's screen (simulator only)")
     board = _BOARD[0] = make_board(args, argv)
     if args.radio != "ble" and boot_mode(args) == "ble":
@@ -212,12 +250,11 @@ def main(argv=None):
             "from factory state with %s"
             % (args.state_dir, "make sim-reset" if os.environ.get("SIM_VIA") == "make"
                else started_as(argv, add=("--factory-reset",))))
-    con = board.console_io = None if args.no_console else StdioConsole(exit_at_eof=args.exit_at_eof)
-    # Commands piped in: stdout carries only their answers, the log goes to stderr.
-    out = sys.stdout if con is None or con.interactive else sys.stderr
+    board.console_io = con
+    _restart_on_new_code(board, appslot.plan(args.state_dir), con)
     rc = 0
     try:
-        why = app.run(board, log=lambda *a: print(*a, file=out, flush=True))
+        why = appslot.guard(lambda: app.run(board, log=log), board.reset, trial, log)
         if why == "safe-mode":
             rc = 3  # nothing runs: a script sees it
         elif why == "terminated":

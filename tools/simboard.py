@@ -388,6 +388,20 @@ class SimBoard:
     def reset(self):
         self.resets += 1
         self.cause = "soft"  # machine.reset() reads back as a soft reset
+        if self.on_reset is not None:  # sim.py: new code needs a new process
+            self.on_reset()
+
+    on_reset = None
+    flash = None  # simflash.SimFlash, made on first use
+
+    def partition(self):
+        # Two simulated OTA partitions with esp32.Partition's API (simflash.py).
+        if self.flash is None:
+            from simflash import SimFlash
+
+            self.flash = SimFlash(self.storage)
+            self.flash.boot()
+        return self.flash.Partition
 
     cause = "power"  # what reset_cause() reports for the next boot
     leave_hint = "tools/sim.py --leave-safe-mode ..."

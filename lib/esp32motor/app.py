@@ -19,6 +19,9 @@ _SAFETY_MS = const(100)  # resolution of the motor timeout
 class App:
     boot = None  # safemode.Boot when run() started this app
     up = None    # asyncio.Event made by run(): every boot step done (booted())
+    ota_last = None  # the last update's outcome this boot (ota.py)
+    ota_peak = 0     # the largest piece of the last upload held at once (ota.py)
+    _served = False
     i2c = display = st_bus = _done = exit_reason = failure = None
     watchdog_s = 0
     low_since = None  # when the battery went below the cutoff
@@ -70,8 +73,18 @@ class App:
                 self._waiting.append("battery")
             spawn(self._battery_task)
         spawn(self._safety)
-        if self.boot is not None:
+        boot = self.boot
+        if boot is not None:
             spawn(self._boot_ok)
+            if "trial" in boot.rec or "fw_rollback" in boot.rec:
+                # loaded on first use: an update on probation, or one that failed
+                from . import ota
+
+                if ota.firmware_rollback(self):
+                    self.stop("reboot")
+                elif "trial" in boot.rec:
+                    self.state.probation = True
+                    spawn(ota.probation, self)
         s = self.settings.get("watchdog_s")
         if s:
             # loaded on first use: the watchdog is off unless set
@@ -215,6 +228,17 @@ class App:
             await board.sleep_ms(_SAFETY_MS)
 
     # --- front ends started by the radio manager ----------------------
+    def serving(self):
+        # HTTP listens or BLE advertises: an update on probation proved itself.
+        if self._served:
+            return
+        self._served = True
+        boot = self.boot
+        if boot is not None and "trial" in boot.rec:
+            from .ota import confirm  # loaded on first use: only after an update
+
+            confirm(self)
+
     def start_http(self):
         from . import http_api
 

@@ -41,6 +41,7 @@ class Binding:
         gatt.update = update
         tasks = [asyncio.create_task(_writes(gatt, r[0], chars[r[0]])) for r in ble_gatt.CHARACTERISTICS if "W" in r[3]]
         adv, resp = ble_gatt.adv_payload(), ble_gatt.scan_response()
+        gatt.serving()
         try:
             while True:  # advertising restarts after every disconnect
                 conn = await aioble.advertise(_ADV_INTERVAL_US, adv_data=adv, resp_data=resp, connectable=True)

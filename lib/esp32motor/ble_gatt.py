@@ -149,6 +149,10 @@ class Gatt:
                 self.log("ble: %s write failed: %r" % (label, e))
             return False
 
+    def serving(self):
+        # The binding is about to advertise: the app is serving (ota.py's probation).
+        self.app.serving()
+
     def connected(self, who=""):
         self.log("ble: connected %s" % who)
 

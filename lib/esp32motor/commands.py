@@ -206,6 +206,8 @@ class Commands:
         for sid, v in st.st_telemetry.items():
             tele[str(sid)] = v  # JSON object keys are text
         return {
+            "version": VERSION,
+            "probation": st.probation,
             "config": self.config(),
             "motors": st.motor_dict(),
             "servo": {"angle": st.servo_angle},

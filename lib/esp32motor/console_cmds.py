@@ -1,7 +1,7 @@
 # The console's command table: each name's usage and who runs it. The
-# common verbs run here; `st`, the setup verbs and `help` live in console_st,
-# console_setup and console_help, loaded on first use. A handler turns words
-# into command-layer calls and the result into one line (or a short block);
+# common verbs run here; `st`, the setup verbs, `ota` and `help` live in
+# console_st, console_setup, console_ota and console_help, loaded on first
+# use. A handler turns words into command-layer calls and the result into one line (or a short block);
 # values are validated only by the command layer. Extend with add().
 from .compat import const
 from .errors import CommandError
@@ -14,6 +14,7 @@ _CORE = const(0)   # _run below
 _ST = const(1)     # console_st
 _SETUP = const(2)  # console_setup
 _HELP = const(3)   # console_help
+_OTA = const(4)    # console_ota
 
 # The built-in commands, one a line: name, who runs it (the digit of _CORE..
 # _HELP above), the usage's words after the name. One text, not a dict of
@@ -39,6 +40,7 @@ set 2 <name> [<value>]
 reboot 2
 factory-reset 2 [yes]
 version 0
+ota 4 status|rollback
 """
 TABLE = {}  # add()ed: name -> (handler, usage, help); these win over the built-ins
 ORDER = []  # the add()ed names, listed by help after the built-ins
@@ -116,6 +118,7 @@ def _run(app, name, args):
     bus = {"c": "C module", "python": "Python"}.get(st["bus"], "unavailable")
     return [
         "status:",
+        "  version: %s%s" % (s["version"], " (on probation after an update)" if s["probation"] else ""),
         "  build: %s" % s["config"]["motor_mode"],
         "  radio: boot mode %s, active %s, %s" % (r["mode"], r["active"] or "none", net),
         m,
@@ -153,6 +156,8 @@ async def execute(app, line):
                 name, usage, args = m.resolve(args)  # the sub-command picks the usage
             elif h == _SETUP:
                 from . import console_setup as m  # loaded on first use: settings, WiFi, radio, ~2 KiB
+            elif h == _OTA:
+                from . import console_ota as m  # loaded on first use: over-the-air updates
             else:
                 from . import console_help as m  # loaded on first use: the help texts, ~2 KiB
             r = m.run(app, name, args)

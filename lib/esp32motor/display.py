@@ -1,5 +1,6 @@
 # SSD1306 status screen: radio mode, IP or "BLE", battery, motor powers,
 # and short flash messages ("WiFi Saved!") that later issues trigger.
+from . import VERSION
 from .battery import format_volts
 from .compat import const, ticks_diff
 
@@ -18,7 +19,7 @@ def status_lines(state, has_battery):
         radio = "BLE (no WiFi)"
     else:
         radio = "WiFi connecting" if state.wifi_status == "connecting" else "starting"
-    lines = ["ESP32 Motor", radio[:16]]
+    lines = ["ESP32 Motor", radio[:16], ("v%s%s" % (VERSION, " probation" if state.probation else ""))[:16]]
     mv = format_volts(state.battery_mv)
     if not has_battery:
         lines.append("Bat n/a")

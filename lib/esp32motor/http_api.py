@@ -21,11 +21,16 @@ Request.max_content_length = 256  # larger bodies: 413
 Request.max_body_length = 256
 _MAX_SOCKETS = const(8)           # client sockets at once: an ESP32 has 10 in all, one listens
 _MICROPYTHON = sys.implementation.name == "micropython"
+# The two update uploads (POST /ota/bundle, /ota/firmware) are the only
+# bodies: streamed in pieces by ota.py, up to an app partition and its head.
+_UPLOADS = ("/ota/bundle", "/ota/firmware")
+_UPLOAD_MAX = const(0x200000)
 _EDROP = const(104)  # a socket errno microdot mutes: it answers 400, no traceback
 _JSON = "application/json"
 # A "|code text|" table: one string costs far less heap than a dict of strings.
-_REASONS = ("|400 Bad Request|401 Unauthorized|404 Not Found|405 Method Not Allowed|409 Conflict"
-            "|413 Payload Too Large|500 Internal Server Error|502 Bad Gateway|503 Service Unavailable|504 Gateway Timeout|")
+_REASONS = ("|400 Bad Request|401 Unauthorized|403 Forbidden|404 Not Found|405 Method Not Allowed"
+            "|408 Request Timeout|409 Conflict|411 Length Required|413 Payload Too Large"
+            "|500 Internal Server Error|502 Bad Gateway|503 Service Unavailable|504 Gateway Timeout|")
 
 
 def _text(table, status):
@@ -102,6 +107,8 @@ async def _run(req, **kw):
                 from . import ws as m
             elif f == "st" or f[:3] == "st_":
                 from . import http_st as m
+            elif f[:3] == "ota":
+                from . import http_ota as m  # updates, ~? KiB
             else:
                 from . import http_admin as m
             r = getattr(m, f)(req, **kw)
@@ -236,8 +243,8 @@ def _check(head):
 # index, /st/<sid>/pos/<pos> st_pos): _run answers the core routes itself;
 # st* are in http_st, the others in http_admin.
 _ROUTES = (
-    "/ /ui /health /config /state /battery /servo /motors /settings /heartbeat /st /ws",
-    "/radio/ble /servo/<angle> /motor/<mid> /st/scan /st/all /st/telemetry /st/<sid>",
+    "/ /ui /health /config /state /battery /servo /motors /settings /heartbeat /st /ws /ota",
+    "/radio/ble /servo/<angle> /motor/<mid> /st/scan /st/all /st/telemetry /ota/bundle /ota/firmware /ota/rollback /st/<sid>",
     "/motor/<mid>/<power> /st/torque/<on> /st/<sid>/ping",
     "/st/<sid>/pos/<pos> /st/<sid>/torque/<on> /st/<sid>/setid/<new>",
 )
@@ -361,10 +368,17 @@ class Server(Microdot):
                 return 401, "", None
         if f == 404:
             return f, "", None
-        if req.method != "GET":  # microdot would route HEAD to GET handlers
+        if req.method != ("POST" if path in _UPLOADS else "GET"):  # microdot would route HEAD to GET handlers
             return 405, "", None
         req.g.handler = f
         return _run, "", None
+
+    async def dispatch_request(self, req):
+        # An upload's body may be larger than any other request's: the limit
+        # rises for it alone (the body stays a stream, never read whole).
+        if req and req.method == "POST" and req.path in _UPLOADS:
+            req.max_content_length = _UPLOAD_MAX
+        return await Microdot.dispatch_request(self, req)
 
     async def error_response(self, req, status, reason=None):
         # loaded on first use: a refused request is rare (http_errors ~0.8 KiB of heap)
@@ -390,6 +404,7 @@ async def serve(app):
         shown = app.state.ip if host == "0.0.0.0" and app.state.ip else host
         app.log("HTTP on http://%s:%d/" % (shown, port))
         app.booted("radio")  # WiFi mode is up once HTTP listens
+        app.serving()
         await task
     except OSError as e:
         app.log("http: cannot listen on %s:%d (%s)" % (host, port, e))

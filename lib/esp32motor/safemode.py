@@ -1,14 +1,14 @@
 # Safe mode: when the app keeps dying early, stop starting it, so the REPL
 # and mpremote stay free to fix the cause. The boot record is a small file
-# next to the settings; it is written only when it changes. What safe mode
-# says and does is in safemode_enter, loaded on first use.
-import json
-
+# next to the settings (appslot.py reads and replaces it; it also holds the
+# over-the-air update's choice and probation), written only when it changes.
+# What safe mode says and does is in safemode_enter, loaded on first use.
+from . import appslot
 from .compat import const
 
 CRASH_WINDOW_MS = const(60000)  # a crash later than this is not a boot loop
 _CRASH_LIMIT = const(3)
-FILE = "boot.json"
+FILE = appslot.FILE
 
 # Reset causes as the hardware layer names them. A power cut, brownout or the
 # EN button ("power", "hard") never counts as a crash; a watchdog reset or a
@@ -19,14 +19,10 @@ _NOT_CRASHES = ("power", "hard", "deepsleep")
 class Boot:
     # The boot record: what the last boots did, and the decision from it.
     def __init__(self, folder, log=print):
+        self.folder = folder
         self.path = folder.rstrip("/") + "/" + FILE
         self.log = log
-        try:
-            with open(self.path) as f:
-                rec = json.loads(f.read())
-        except (OSError, ValueError):
-            rec = None
-        self.rec = rec if isinstance(rec, dict) else {}
+        self.rec = appslot.load(folder)
 
     def start(self, cause, button):
         # -> the reason to enter safe mode, or None (the app runs).
@@ -36,7 +32,7 @@ class Boot:
         if rec.get("running") and cause not in _NOT_CRASHES:
             crashes += 1
             last = "reset by " + cause
-        new = {"crashes": crashes, "running": False}
+        new = self._keep({"crashes": crashes, "running": False})
         if last:
             new["last"] = last
         why = None
@@ -52,7 +48,7 @@ class Boot:
     def exited(self, crashed, uptime_ms, error=None):
         # Ctrl-C (mpremote's interrupt) and a requested reboot are not crashes.
         rec = self.rec
-        new = {"crashes": rec.get("crashes", 0), "running": False}
+        new = self._keep({"crashes": rec.get("crashes", 0), "running": False})
         if rec.get("last"):
             new["last"] = rec["last"]
         if crashed and rec.get("running") and uptime_ms < CRASH_WINDOW_MS:
@@ -62,16 +58,32 @@ class Boot:
 
     def healthy(self):
         # The app ran 60 s: the count starts again.
-        self._save({"crashes": 0, "running": False})
+        self._save(self._keep({"crashes": 0, "running": False}))
 
     leave = healthy  # leaving safe mode clears the count the same way
+
+    def _keep(self, new):
+        # The update's keys (appslot.py) ride along unchanged.
+        for k in self.rec:
+            if k not in ("crashes", "running", "last"):
+                new[k] = self.rec[k]
+        return new
+
+    def update(self, **kw):
+        # The update's keys (ota.py): a value of None removes the key.
+        new = dict(self.rec)
+        for k, v in kw.items():
+            if v is None:
+                new.pop(k, None)
+            else:
+                new[k] = v
+        self._save(new)
 
     def _save(self, rec):
         if rec == self.rec:
             return
         self.rec = rec
         try:
-            with open(self.path, "w") as f:
-                f.write(json.dumps(rec))
+            appslot.save(self.folder, rec)
         except OSError as e:  # a full or read-only flash must not stop the boot
             self.log("safe mode: cannot write boot record (%s)" % e)

@@ -9,7 +9,7 @@ from .errors import CommandError
 from .parse import parse_int
 from .settings import SCHEMA, valid
 
-SECRETS = ("wifi_password", "api_token")
+SECRETS = ("wifi_password", "api_token", "ota_key")
 _MASK = "********"
 
 

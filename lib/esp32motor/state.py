@@ -3,7 +3,7 @@
 
 # Topics (notify's argument), as plain strings: "motors", "servo",
 # "battery", "st_ids", "st_state", "st_telemetry", "radio", "stop", "flash",
-# "settings".
+# "settings", "ota".
 
 class DeviceState:
     def __init__(self, motor_ids):
@@ -28,6 +28,7 @@ class DeviceState:
         self.last_stop = None          # reason of the last forced stop
         self.low_battery = False       # cutoff active: non-zero motor commands refused
         self.flash_message = None
+        self.probation = False         # an update boots on trial (ota.py)
         self._observers = []
         self.log = print  # the app puts its log here (the console redraws around it)
 

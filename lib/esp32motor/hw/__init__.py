@@ -17,6 +17,8 @@
 #   .boot_button()           -> True while the BOOT button is held
 #   .watchdog(seconds)       -> .feed()
 #   .console()               -> the serial console: .interactive, .getc(), .write(b); None if none
-#   .reset()                 reboot (the simulator restarts the app in-process)
+#   .reset()                 reboot (the simulator restarts the app in-process,
+#                            or its process when an update changed the code)
+#   .partition()             esp32.Partition-like class (ota.py), or None
 #   .reset_cause()           "power", "hard", "watchdog", "soft", "deepsleep" or "other"
 #   .ticks_ms()              the clock every timeout uses

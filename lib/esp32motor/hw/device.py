@@ -187,6 +187,15 @@ class Board:
     def reset(self):
         machine.reset()
 
+    def partition(self):
+        # The app partitions for firmware updates (ota.py calls esp32.Partition's
+        # API on it), or None off the esp32 port.
+        try:
+            from esp32 import Partition
+        except ImportError:
+            return None
+        return Partition
+
     def console(self):
         return _Uart0()
 

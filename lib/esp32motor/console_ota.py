@@ -1,0 +1,31 @@
+# The console's `ota` verbs (console_cmds loads this on first use): the
+# update status and a forced rollback, through the same calls as HTTP.
+from .errors import CommandError
+
+
+def run(app, name, args):
+    from . import ota
+    from .ota_format import Refused
+
+    if len(args) != 1 or args[0] not in ("status", "rollback"):
+        raise CommandError("say status or rollback")
+    if args[0] == "rollback":
+        try:
+            r = ota.rollback(app)
+        except Refused as e:
+            raise CommandError(e.message, e.status)
+        app.commands.reboot("ota rollback")
+        return "ota: rolled back (%s) to %s, rebooting" % (r["rollback"], r["to"])
+    s = ota.status(app)
+    lines = [
+        "ota:",
+        "  version: %s%s" % (s["version"], " (on probation after an update)" if s["probation"] else ""),
+        "  running: %s app%s" % (s["app"], "" if "partition" not in s else ", partition " + s["partition"]["running"]),
+        "  updates: %s" % ("on (ota_key set)" if s["enabled"] else "off (set ota_key to allow them)"),
+        "  last result: %s" % (s["last_result"] or "none"),
+        "  rollback: %s" % (s["rollback"] or "nothing to roll back to"),
+    ]
+    p = s.get("progress")
+    if p:
+        lines.append("  receiving %s: %d of %d bytes" % (p["kind"], p["received"], p["total"]))
+    return lines

@@ -1,0 +1,58 @@
+# The REST API's update routes (http_api loads this on first use). The two
+# POST routes are the only ones that take a body; http_api raises the body
+# limit for them alone and streams the body here (ota.receive reads it in
+# pieces). Refusals answer JSON and change nothing.
+from .http_admin import _AfterSend
+from .http_api import _JSON, arg, reply
+
+
+def _answer(req, r):
+    # The answer, then the reboot once it has gone out.
+    import json
+
+    from microdot import Response
+
+    cmd = req.app.cmd
+    body = json.dumps(r).encode()
+    res = Response(_AfterSend(body, lambda: cmd.reboot("ota " + r.get("kind", "rollback"))), 200,
+                   {"Content-Type": _JSON})
+    res.headers["Content-Length"] = str(len(body))
+    return res
+
+
+async def _upload(req, kind):
+    from . import ota
+    from .ota_format import Refused
+
+    force = arg(req, "force") in ("1", "true")
+    app = req.app.app
+    try:
+        r = await ota.receive(app, req.stream, req.content_length, kind, force)
+    except Refused as e:
+        return reply({"error": e.message}, e.status)
+    return _answer(req, r)
+
+
+def ota_bundle(req):
+    return _upload(req, "bundle")
+
+
+def ota_firmware(req):
+    return _upload(req, "firmware")
+
+
+def ota(req):
+    from . import ota as m
+
+    return m.status(req.app.app)
+
+
+def ota_rollback(req):
+    from . import ota as m
+    from .ota_format import Refused
+
+    try:
+        r = m.rollback(req.app.app)
+    except Refused as e:
+        return reply({"error": e.message}, e.status)
+    return _answer(req, r)
