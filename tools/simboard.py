@@ -397,9 +397,10 @@ class SimBoard:
     def partition(self):
         # Two simulated OTA partitions with esp32.Partition's API (simflash.py).
         if self.flash is None:
+            from esp32motor import VERSION
             from simflash import SimFlash
 
-            self.flash = SimFlash(self.storage)
+            self.flash = SimFlash(self.storage, VERSION)  # ota_0 holds this app's image
             self.flash.boot()
         return self.flash.Partition
 

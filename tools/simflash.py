@@ -7,6 +7,8 @@
 # bootloader's choice follows ESP-IDF with CONFIG_BOOTLOADER_APP_ROLLBACK_ENABLE:
 # a new image boots once as "pending verify"; if the app has not marked it
 # valid by the next boot, that boot marks it aborted and runs the other one.
+# Images are checked as ESP-IDF checks them (valid_image), so a partition a
+# failed upload overwrote is never booted.
 # MicroPython-compatible, like simboard.py.
 import json
 import os
@@ -22,15 +24,27 @@ APP_DESC_MAGIC = 0xABCD5432  # esp_app_desc_t.magic_word, 32 bytes into the imag
 
 
 def make_image(version, size=64 * 1024, fill=b"\x00"):
-    # A stand-in app image: the ESP32 image magic (0xE9), then at offset 32
-    # an esp_app_desc_t's magic word and its 32-byte version string.
-    head = bytearray(b"\xe9" + bytes(31))
+    # A stand-in ESP32 app image in the real layout (esp_image_format.h): the
+    # 24-byte header (magic 0xE9, one segment, hash appended), the segment
+    # header, its data starting with an esp_app_desc_t (magic word, version
+    # at byte 48), then the checksum byte at a 16-byte boundary and the
+    # SHA-256 of everything before it.
+    import hashlib
+
     desc = bytearray(APP_DESC_MAGIC.to_bytes(4, "little") + bytes(12))
     v = version.encode()[:31]
-    desc += v + bytes(32 - len(v))
-    body = bytes(head + desc)
-    n = max(0, size - len(body))
-    return body + (fill * (n // len(fill) + 1))[:n]
+    desc += v + bytes(256 - len(desc) - len(v))
+    n = max(0, size - 24 - 8 - len(desc) - 48)
+    data = bytes(desc) + (fill * (n // len(fill) + 1))[:n]
+    data += bytes((-len(data)) % 4)
+    head = bytearray(24)
+    head[0], head[1], head[23] = 0xE9, 1, 1
+    out = bytes(head) + (0x3F400020).to_bytes(4, "little") + len(data).to_bytes(4, "little") + data
+    c = 0xEF
+    for b in data:
+        c ^= b
+    out += bytes(15 - len(out) % 16) + bytes((c,))
+    return out + hashlib.sha256(out).digest()
 
 
 def image_version(data):
@@ -38,6 +52,38 @@ def image_version(data):
     if len(data) < 80 or data[0] != 0xE9 or int.from_bytes(data[32:36], "little") != APP_DESC_MAGIC:
         return None
     return bytes(data[48:80]).split(b"\x00")[0].decode()
+
+
+def valid_image(read):
+    # What esp_ota_set_boot_partition checks (esp_image_verify): the header,
+    # every segment, the checksum and the appended SHA-256. read(offset, n).
+    import hashlib
+
+    head = read(0, 24)
+    if head[0] != 0xE9 or not 0 < head[1] <= 16:
+        return False
+    h = hashlib.sha256(head)
+    at, c = 24, 0xEF
+    for _ in range(head[1]):
+        seg = read(at, 8)
+        n = int.from_bytes(seg[4:8], "little")
+        if n > SIZE:
+            return False
+        h.update(seg)
+        at += 8
+        while n:
+            b = read(at, min(n, BLOCK))
+            h.update(b)
+            for x in b:
+                c ^= x
+            at += len(b)
+            n -= len(b)
+    pad = read(at, 16 - at % 16)
+    h.update(pad)
+    at += len(pad)
+    if pad[-1] != c:
+        return False
+    return head[23] != 1 or read(at, 32) == h.digest()
 
 
 class SimFlash:
@@ -131,14 +177,14 @@ class SimFlash:
         elif st.get(sel) == "pending":
             st[sel] = "aborted"  # never marked valid: roll back
             other = LABELS[1 - LABELS.index(sel)]
-            if st.get(other) != "aborted" and image_version(self.read(other, 0, 80)) is not None:
+            if st.get(other) != "aborted" and valid_image(lambda at, n: self.read(other, at, n)):
                 sel = d["boot"] = other
         self._save(d)
         self.running = sel
         return sel
 
     def set_boot(self, label):
-        if image_version(self.read(label, 0, 80)) is None:
+        if not valid_image(lambda at, n: self.read(label, at, n)):
             raise OSError(_EVALIDATE)  # esp_ota_set_boot_partition validates the image
         d = self.otadata()
         d["boot"] = label

@@ -97,6 +97,8 @@ async def read_manifest(body, key, kind, sink=None):
             raise Refused("Bad manifest line (not UTF-8)")
         if word == "end":
             break
+        if word == "kind" and v != kind:
+            raise Refused("This is a %s, not a %s (POST it to /ota/%s)" % (v, kind, v))
         if word == "file" or word == "image":
             if (word == "file") != (kind == "bundle"):
                 raise Refused("A %s update cannot hold %s lines" % (kind, word))
@@ -185,11 +187,20 @@ def _note(app, what, text):
     app.log("ota: " + text)
 
 
-def _sizes(meta, body):
-    # The Content-Length must be exactly the head read so far plus the payload.
+def _sizes(meta, body, manifest=None):
+    # The Content-Length must be exactly the head read so far plus the
+    # payload; a shorter one names the file it ends in (from the manifest).
     want = body.got + meta["size"]
     if body.length < want:
-        raise Refused("Upload is shorter than its manifest says (%d of %d bytes): truncated" % (body.length, want))
+        at = body.got
+        for raw in manifest or ():
+            size, _, path = parse_line(raw.decode().rstrip("\n"))[1]
+            if at == body.length:
+                raise Refused("%s is listed in the manifest but missing from the upload" % path)
+            if at + size > body.length:
+                raise Refused("Upload truncated in %s (%d of %d bytes)" % (path, body.length - at, size))
+            at += size
+        raise Refused("Upload truncated (%d of %d bytes)" % (body.length, want))
     if body.length > want:
         raise Refused("Upload is longer than its manifest says (%d bytes, manifest %d)" % (body.length, want))
 
@@ -250,7 +261,8 @@ async def _bundle(app, body, key, force):
         with open(stage + "/" + _MANIFEST, "wb") as man:
             meta = await read_manifest(body, key, "bundle", man.write)
         check(app, meta, "bundle", force)
-        _sizes(meta, body)
+        with open(stage + "/" + _MANIFEST, "rb") as man:
+            _sizes(meta, body, man)
         free = _free(folder)
         if free is not None and free < meta["size"] + 16 * _BLOCK:
             raise Refused("Not enough flash for the bundle (%d bytes free, %d needed)" % (free, meta["size"]), 413)
