@@ -5,15 +5,11 @@ from .errors import CommandError
 
 def run(app, name, args):
     from . import ota
-    from .ota_format import Refused
 
     if len(args) != 1 or args[0] not in ("status", "rollback"):
         raise CommandError("say status or rollback")
     if args[0] == "rollback":
-        try:
-            r = ota.rollback(app)
-        except Refused as e:
-            raise CommandError(e.message, e.status)
+        r = ota.rollback(app)
         app.commands.reboot("ota rollback")
         return "ota: rolled back (%s) to %s, rebooting" % (r["rollback"], r["to"])
     s = ota.status(app)

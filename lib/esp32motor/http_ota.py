@@ -1,9 +1,9 @@
 # The REST API's update routes (http_api loads this on first use). The two
 # POST routes are the only ones that take a body; http_api raises the body
 # limit for them alone and streams the body here (ota.receive reads it in
-# pieces). Refusals answer JSON and change nothing.
+# pieces). Refusals are CommandErrors: JSON answers that changed nothing.
 from .http_admin import _AfterSend
-from .http_api import _JSON, arg, reply
+from .http_api import _JSON, arg
 
 
 def _answer(req, r):
@@ -22,14 +22,9 @@ def _answer(req, r):
 
 async def _upload(req, kind):
     from . import ota
-    from .ota_format import Refused
 
     force = arg(req, "force") in ("1", "true")
-    app = req.app.app
-    try:
-        r = await ota.receive(app, req.stream, req.content_length, kind, force)
-    except Refused as e:
-        return reply({"error": e.message}, e.status)
+    r = await ota.receive(req.app.app, req.stream, req.content_length, kind, force)
     return _answer(req, r)
 
 
@@ -49,10 +44,5 @@ def ota(req):
 
 def ota_rollback(req):
     from . import ota as m
-    from .ota_format import Refused
 
-    try:
-        r = m.rollback(req.app.app)
-    except Refused as e:
-        return reply({"error": e.message}, e.status)
-    return _answer(req, r)
+    return _answer(req, m.rollback(req.app.app))

@@ -9,7 +9,7 @@
 #             Partition class, esp32.Partition's API), hashed, read back,
 #             then set_boot()
 # The update then boots on probation (appslot.py): confirm() once the app
-# serves; anything else rolls back. Refusals raise Refused and leave the
+# serves; anything else rolls back. Refusals raise CommandError and leave the
 # running app, the boot record and the boot partition as they were.
 import asyncio
 import hashlib
@@ -18,7 +18,8 @@ import sys
 
 from . import VERSION, appslot
 from .compat import const
-from .ota_format import MAGIC, LINE_MAX, LINES_MAX, Hmac, Refused, hexlify, parse_line, same, version_tuple
+from .errors import CommandError
+from .ota_format import MAGIC, LINE_MAX, LINES_MAX, Hmac, hexlify, parse_line, same, version_tuple
 
 CHUNK = const(1024)        # bytes read from the socket at a time
 _BLOCK = const(4096)       # a flash erase block (Partition.ioctl(5))
@@ -33,7 +34,7 @@ busy = None  # the upload in progress: {"kind", "received", "total"}
 
 class Body:
     # The request body, read in bounded pieces: at most CHUNK bytes at a
-    # time, never past Content-Length; ending early or stalling is Refused.
+    # time, never past Content-Length; ending early or stalling is CommandError.
     def __init__(self, stream, length):
         self.s = stream
         self.length = length
@@ -48,7 +49,7 @@ class Body:
         try:
             b = await asyncio.wait_for(self.s.read(min(n, left)), _STALL_S)
         except asyncio.TimeoutError:
-            raise Refused("Upload stalled: no data for %d s" % _STALL_S, 408)
+            raise CommandError("Upload stalled: no data for %d s" % _STALL_S, 408)
         if not b:
             return False
         self.buf += b
@@ -64,7 +65,7 @@ class Body:
                 self.got += len(line)
                 return line
             if len(self.buf) > LINE_MAX or not await self._more(LINE_MAX):
-                raise Refused("Not an update: the manifest is cut or has a line over %d bytes" % LINE_MAX)
+                raise CommandError("Not an update: the manifest is cut or has a line over %d bytes" % LINE_MAX)
 
     async def read(self, n):
         # Up to n bytes; b"" when the client stopped sending.
@@ -82,10 +83,10 @@ async def read_manifest(body, key, kind, sink=None):
     # go to sink(line) (a bundle keeps them in flash). The signature is
     # checked before anything is written anywhere but the staging folder.
     if await body.readline() != MAGIC:
-        raise Refused("Not an update (build it with tools/ota.py)")
+        raise CommandError("Not an update (build it with tools/ota.py)")
     sig = (await body.readline()).decode().strip()
     if sig[:4] != "sig ":
-        raise Refused("Update has no signature line")
+        raise CommandError("Update has no signature line")
     mac = Hmac(key)
     meta = {"files": 0, "size": 0}
     for _ in range(LINES_MAX):
@@ -94,14 +95,14 @@ async def read_manifest(body, key, kind, sink=None):
         try:
             word, v = parse_line(raw.decode().rstrip("\n"))
         except UnicodeError:
-            raise Refused("Bad manifest line (not UTF-8)")
+            raise CommandError("Bad manifest line (not UTF-8)")
         if word == "end":
             break
         if word == "kind" and v != kind:
-            raise Refused("This is a %s, not a %s (POST it to /ota/%s)" % (v, kind, v))
+            raise CommandError("This is a %s, not a %s (POST it to /ota/%s)" % (v, kind, v))
         if word == "file" or word == "image":
             if (word == "file") != (kind == "bundle"):
-                raise Refused("A %s update cannot hold %s lines" % (kind, word))
+                raise CommandError("A %s update cannot hold %s lines" % (kind, word))
             meta["files"] += 1
             meta["size"] += v[0]
             if word == "image":
@@ -111,53 +112,53 @@ async def read_manifest(body, key, kind, sink=None):
         else:
             meta[word] = v
     else:
-        raise Refused("Manifest has more than %d lines" % LINES_MAX)
+        raise CommandError("Manifest has more than %d lines" % LINES_MAX)
     if not same(sig[4:], mac.hexdigest()):
-        raise Refused("Bad signature: the update was not signed with this board's ota_key", 403)
+        raise CommandError("Bad signature: the update was not signed with this board's ota_key", 403)
     return meta
 
 
 def check(app, meta, kind, force):
     # The signed values against this board.
     if meta.get("kind") != kind:
-        raise Refused("This is a %s, not a %s (POST it to /ota/%s)" % (
+        raise CommandError("This is a %s, not a %s (POST it to /ota/%s)" % (
             meta.get("kind"), kind, meta.get("kind")))
     mode = app.cfg.motor_mode
     if meta.get("motor_mode") != mode:
-        raise Refused("Built for %s, this board runs %s" % (meta.get("motor_mode"), mode), 409)
+        raise CommandError("Built for %s, this board runs %s" % (meta.get("motor_mode"), mode), 409)
     if kind == "bundle":
         want = "none" if MPY is None else str(MPY)
         if meta.get("mpy") != want:
-            raise Refused("Bundle is compiled for .mpy %s, this board needs %s" % (meta.get("mpy"), want), 409)
+            raise CommandError("Bundle is compiled for .mpy %s, this board needs %s" % (meta.get("mpy"), want), 409)
         if not meta["files"]:
-            raise Refused("Bundle lists no files")
+            raise CommandError("Bundle lists no files")
     elif "image" not in meta:
-        raise Refused("Firmware update has no image line")
+        raise CommandError("Firmware update has no image line")
     v = meta.get("version")
     if version_tuple(v) < version_tuple(VERSION) and not force:
-        raise Refused("Version %s is older than the running %s (add force=1 to install it anyway)" % (v, VERSION), 409)
+        raise CommandError("Version %s is older than the running %s (add force=1 to install it anyway)" % (v, VERSION), 409)
 
 
 def _key(app):
     key = app.settings.get("ota_key")
     if not key:
-        raise Refused("Updates are off: set ota_key first (console: set ota_key <key>)", 403)
+        raise CommandError("Updates are off: set ota_key first (console: set ota_key <key>)", 403)
     return key.encode()
 
 
 def _begin(kind, length):
     global busy
     if busy is not None:
-        raise Refused("An update is already being received", 409)
+        raise CommandError("An update is already being received", 409)
     busy = {"kind": kind, "received": 0, "total": length}
 
 
 async def receive(app, stream, length, kind, force=False):
-    # The HTTP route's body: -> the answer's dict. Refused on any refusal,
+    # The HTTP route's body: -> the answer's dict. CommandError on any refusal,
     # with nothing changed.
     global busy
     if not length:
-        raise Refused("Content-Length required (the upload's exact size)", 411)
+        raise CommandError("Content-Length required (the upload's exact size)", 411)
     key = _key(app)
     _begin(kind, length)
     body = Body(stream, length)
@@ -168,13 +169,13 @@ async def receive(app, stream, length, kind, force=False):
             r = await _firmware(app, body, key, force)
         _note(app, "ok", "installed %s %s, rebooting into it on probation" % (kind, r["version"]))
         return r
-    except Refused as e:
+    except CommandError as e:
         _note(app, "refused", e.message)
         if e.status != 408:  # read the rest, so the client gets the answer, not a reset
             try:
                 while await body.read(CHUNK):
                     pass
-            except Refused:
+            except CommandError:
                 pass
         raise
     finally:
@@ -196,13 +197,13 @@ def _sizes(meta, body, manifest=None):
         for raw in manifest or ():
             size, _, path = parse_line(raw.decode().rstrip("\n"))[1]
             if at == body.length:
-                raise Refused("%s is listed in the manifest but missing from the upload" % path)
+                raise CommandError("%s is listed in the manifest but missing from the upload" % path)
             if at + size > body.length:
-                raise Refused("Upload truncated in %s (%d of %d bytes)" % (path, body.length - at, size))
+                raise CommandError("Upload truncated in %s (%d of %d bytes)" % (path, body.length - at, size))
             at += size
-        raise Refused("Upload truncated (%d of %d bytes)" % (body.length, want))
+        raise CommandError("Upload truncated (%d of %d bytes)" % (body.length, want))
     if body.length > want:
-        raise Refused("Upload is longer than its manifest says (%d bytes, manifest %d)" % (body.length, want))
+        raise CommandError("Upload is longer than its manifest says (%d bytes, manifest %d)" % (body.length, want))
 
 
 # --- app bundles ---------------------------------------------------------
@@ -265,7 +266,7 @@ async def _bundle(app, body, key, force):
             _sizes(meta, body, man)
         free = _free(folder)
         if free is not None and free < meta["size"] + 16 * _BLOCK:
-            raise Refused("Not enough flash for the bundle (%d bytes free, %d needed)" % (free, meta["size"]), 413)
+            raise CommandError("Not enough flash for the bundle (%d bytes free, %d needed)" % (free, meta["size"]), 413)
         names = []
         with open(stage + "/" + _MANIFEST, "rb") as man:
             for raw in man:
@@ -275,7 +276,7 @@ async def _bundle(app, body, key, force):
                     names.append(path)
         for need in ("esp32motor/__init__", "esp32motor/main", "esp32motor/app"):
             if need + ".py" not in names and need + ".mpy" not in names:
-                raise Refused("Bundle has no %s module: it could not boot" % need)
+                raise CommandError("Bundle has no %s module: it could not boot" % need)
         # The switch: a rename, then the record (each one atomic step; a
         # power cut between them leaves an unused folder _clean removes).
         slot = _slot_name(keep)
@@ -308,13 +309,13 @@ async def _file(body, stage, path, size, sha):
             b = await body.read(min(CHUNK, left))
             if not b:
                 if left == size:
-                    raise Refused("%s is listed in the manifest but missing from the upload" % path)
-                raise Refused("Upload truncated in %s (%d of %d bytes)" % (path, size - left, size))
+                    raise CommandError("%s is listed in the manifest but missing from the upload" % path)
+                raise CommandError("Upload truncated in %s (%d of %d bytes)" % (path, size - left, size))
             h.update(b)
             f.write(b)
             left -= len(b)
     if hexlify(h.digest()) != sha:
-        raise Refused("%s does not match its SHA-256 in the manifest" % path)
+        raise CommandError("%s does not match its SHA-256 in the manifest" % path)
     h = hashlib.sha256()
     buf = bytearray(CHUNK)
     with open(dst, "rb") as f:
@@ -324,7 +325,7 @@ async def _file(body, stage, path, size, sha):
                 break
             h.update(memoryview(buf)[:n])
     if hexlify(h.digest()) != sha:
-        raise Refused("%s reads back wrong from flash" % path, 500)
+        raise CommandError("%s reads back wrong from flash" % path, 500)
 
 
 def _switch(a, **kw):
@@ -339,16 +340,16 @@ def _switch(a, **kw):
 
 # --- firmware images -----------------------------------------------------
 def partitions(app):
-    # -> (running, next) Partition objects; Refused on a board without the
+    # -> (running, next) Partition objects; CommandError on a board without the
     # OTA partition layout (stock images have one app partition).
     P = app.board.partition()
     if P is None:
-        raise Refused("This board has no OTA partitions (flash an OTA image by cable once)", 409)
+        raise CommandError("This board has no OTA partitions (flash an OTA image by cable once)", 409)
     cur = P(P.RUNNING)
     try:
         return P, cur, cur.get_next_update()
     except OSError:
-        raise Refused("This firmware has no second app partition (flash an OTA image by cable once)", 409)
+        raise CommandError("This firmware has no second app partition (flash an OTA image by cable once)", 409)
 
 
 async def _firmware(app, body, key, force):
@@ -359,7 +360,7 @@ async def _firmware(app, body, key, force):
     size, sha = meta["image"][0], meta["image"][1]
     room = nxt.ioctl(4, 0) * nxt.ioctl(5, 0)
     if size > room:
-        raise Refused("Image is %d bytes, partition %s holds %d" % (size, nxt.info()[4], room), 413)
+        raise CommandError("Image is %d bytes, partition %s holds %d" % (size, nxt.info()[4], room), 413)
     buf = bytearray(_BLOCK)
     mv = memoryview(buf)
     h = hashlib.sha256()
@@ -368,7 +369,7 @@ async def _firmware(app, body, key, force):
     while left:
         b = await body.read(min(CHUNK, left, _BLOCK - fill))
         if not b:
-            raise Refused("Upload truncated (%d of %d image bytes)" % (size - left, size))
+            raise CommandError("Upload truncated (%d of %d image bytes)" % (size - left, size))
         n = len(b)
         mv[fill:fill + n] = b
         h.update(b)
@@ -382,17 +383,17 @@ async def _firmware(app, body, key, force):
             fill = 0
             await asyncio.sleep(0)
     if hexlify(h.digest()) != sha:
-        raise Refused("Image does not match its SHA-256 in the manifest")
+        raise CommandError("Image does not match its SHA-256 in the manifest")
     h = hashlib.sha256()
     for i in range(block):
         nxt.readblocks(i, buf)
         h.update(mv[:min(_BLOCK, size - i * _BLOCK)])
     if hexlify(h.digest()) != sha:
-        raise Refused("Image reads back wrong from partition %s" % nxt.info()[4], 500)
+        raise CommandError("Image reads back wrong from partition %s" % nxt.info()[4], 500)
     try:
         nxt.set_boot()  # ESP-IDF checks the image here; the boot choice changes only if it is valid
     except OSError as e:
-        raise Refused("The image is not a bootable ESP32 app (set_boot: %s)" % e)
+        raise CommandError("The image is not a bootable ESP32 app (set_boot: %s)" % e)
     rec = app.boot.rec if app.boot else {}
     trial = {"kind": "firmware", "version": meta["version"], "from": VERSION, "booted": False,
              "part": nxt.info()[4], "was": cur.info()[4]}
@@ -437,15 +438,15 @@ def rollback(app):
     rec = app.boot.rec if app.boot else appslot.load(app.board.storage)
     what = _rollback_target(app, rec)
     if what is None:
-        raise Refused("Nothing to roll back to: no update was installed over the air", 409)
+        raise CommandError("Nothing to roll back to: no update was installed over the air", 409)
     if busy is not None:
-        raise Refused("An update is being received", 409)
+        raise CommandError("An update is being received", 409)
     if what == "firmware":
         P, cur, nxt = partitions(app)
         try:
             nxt.set_boot()
         except OSError as e:
-            raise Refused("Partition %s holds no bootable firmware (%s)" % (nxt.info()[4], e), 409)
+            raise CommandError("Partition %s holds no bootable firmware (%s)" % (nxt.info()[4], e), 409)
         to = nxt.info()[4]
         # set_boot makes it a new image again: it boots on probation
         _switch(app, updated=None, trial={

@@ -19,20 +19,13 @@
 import hashlib
 
 from .compat import const
+from .errors import CommandError
 
 MAGIC = b"ESP32MOTOR-OTA 1\n"
 LINE_MAX = const(256)     # one manifest line, bytes
 LINES_MAX = const(300)    # manifest lines (a bundle has ~60 files)
 HEADER_KEYS = ("kind", "version", "motor_mode", "mpy")
 _BLOCK = const(64)        # SHA-256's block size, for HMAC
-
-
-class Refused(Exception):
-    # An update that is not taken: status and message, nothing changed.
-    def __init__(self, message, status=400):
-        Exception.__init__(self, message)
-        self.message = message
-        self.status = status
 
 
 class Hmac:
@@ -73,7 +66,7 @@ def check_path(path):
     # A bundle writes only inside the package, by plain relative names.
     ok = path[:11] == "esp32motor/" and not path.strip("abcdefghijklmnopqrstuvwxyz0123456789_./-")
     if not ok or ".." in path or "//" in path or path[-1] == "/":
-        raise Refused("Bad file name in manifest: %r" % path)
+        raise CommandError("Bad file name in manifest: %r" % path)
     return path
 
 
@@ -85,13 +78,13 @@ def parse_line(line):
     if w in ("file", "image") and len(parts) == (4 if w == "file" else 3):
         size, sha = parts[1], parts[2]
         if not size.isdigit() or not _hex64(sha):
-            raise Refused("Bad %s line in manifest" % w)
+            raise CommandError("Bad %s line in manifest" % w)
         return w, (int(size), sha, check_path(parts[3]) if w == "file" else None)
     if w in HEADER_KEYS and len(parts) == 2:
         return w, parts[1]
     if w == "end" and len(parts) == 1:
         return w, None
-    raise Refused("Bad manifest line: %r" % line[:40])
+    raise CommandError("Bad manifest line: %r" % line[:40])
 
 
 def version_tuple(v):
@@ -99,9 +92,9 @@ def version_tuple(v):
     try:
         t = tuple(int(x) for x in v.split("."))
     except (ValueError, AttributeError):
-        raise Refused("Bad version %r (want numbers like 0.2.0)" % v)
+        raise CommandError("Bad version %r (want numbers like 0.2.0)" % v)
     if not t:
-        raise Refused("Bad version %r (want numbers like 0.2.0)" % v)
+        raise CommandError("Bad version %r (want numbers like 0.2.0)" % v)
     return t
 
 

@@ -2,12 +2,14 @@
 # through the server's own connection handler (the path real sockets take):
 # the signature, every refusal changing nothing, the switch, the probation
 # rules, the firmware path on the simulated partitions, bounded memory.
+import asyncio
 import hashlib
 import json
 import os
 
 from esp32motor import VERSION, appslot, http_api, ota
-from esp32motor.ota_format import Hmac, Refused, build, check_path, hexlify, parse_line, version_tuple
+from esp32motor.errors import CommandError
+from esp32motor.ota_format import Hmac, build, check_path, hexlify, parse_line, version_tuple
 from simflash import SimFlash, image_version, make_image
 from support import AsyncTestCase, make_app
 
@@ -132,7 +134,9 @@ class Base(AsyncTestCase):
 
     async def send(self, stream):
         w = _Writer()
-        await self.api.handle_request(stream, w)
+        # in a task of its own, as the server runs each connection (the VM's
+        # top-level coroutine cannot be woken by asyncio.wait_for)
+        await asyncio.create_task(self.api.handle_request(stream, w))
         head, _, body = bytes(w.data).partition(b"\r\n\r\n")
         status = int(head.split(b" ", 2)[1])
         if body[:1] == b"{":
@@ -169,7 +173,7 @@ class FormatTest(AsyncTestCase):
         for bad in ("file 12 %s ../boot.py" % s, "file 12 %s /lib/x.py" % s, "file 12 %s main.py" % s,
                     "file 12 %s esp32motor/../../x" % s, "file x %s esp32motor/a.py" % s,
                     "file 1 %s esp32motor/a.py" % s[:-1], "run rm -rf", "version", "file 1 2"):
-            with self.assertRaises(Refused):
+            with self.assertRaises(CommandError):
                 parse_line(bad)
         self.assertEqual(check_path("esp32motor/st3215/bus.mpy"), "esp32motor/st3215/bus.mpy")
         self.assertTrue(version_tuple("0.10.0") > version_tuple("0.9.1"))

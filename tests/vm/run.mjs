@@ -37,7 +37,7 @@ const py = (n) => n.endsWith(".py");
 if (mpyDir) copyTree(mpyDir, "/proj/lib", (n) => n.endsWith(".mpy"));
 else copyTree(path.join(root, "lib"), "/proj/lib", (n) => py(n) || n.endsWith(".html"));  // ui.html ships with the package
 mkdirp("/proj/tools");
-for (const t of ["simboard.py", "stbus_model.py"])  // the simulated board and its virtual servos
+for (const t of ["simboard.py", "simflash.py", "stbus_model.py"])  // the simulated board, its partitions and virtual servos
   mp.FS.writeFile("/proj/tools/" + t, fs.readFileSync(path.join(root, "tools", t)));
 copyTree(path.join(root, "tests/pure"), "/proj/tests/pure", py);
 copyTree(path.join(root, "tests/data"), "/proj/tests/data", () => true);
