@@ -206,8 +206,6 @@ class Commands:
         for sid, v in st.st_telemetry.items():
             tele[str(sid)] = v  # JSON object keys are text
         return {
-            "version": VERSION,
-            "probation": st.probation,
             "config": self.config(),
             "motors": st.motor_dict(),
             "servo": {"angle": st.servo_angle},
@@ -221,6 +219,7 @@ class Commands:
             "uptime_ms": ticks_diff(ticks_ms(), self.boot_ms),
             "free_heap": mem_free(),
             "version": VERSION,
+            "probation": st.probation,  # an update's first boot (README "Updates over WiFi")
         }
 
     def st_poll(self):

@@ -118,7 +118,6 @@ def _run(app, name, args):
     bus = {"c": "C module", "python": "Python"}.get(st["bus"], "unavailable")
     return [
         "status:",
-        "  version: %s%s" % (s["version"], " (on probation after an update)" if s["probation"] else ""),
         "  build: %s" % s["config"]["motor_mode"],
         "  radio: boot mode %s, active %s, %s" % (r["mode"], r["active"] or "none", net),
         m,
@@ -126,7 +125,7 @@ def _run(app, name, args):
         "  battery: " + b + (", LOW: motors refused" if s["low_battery"] else ""),
         "  st3215: ids %s, bus %s" % (ids, bus),
         "  last stop: %s" % (s["last_stop"] or "none"),
-        "  firmware: esp32motor %s" % s["version"],
+        "  firmware: esp32motor %s%s" % (s["version"], " (on probation after an update)" if s["probation"] else ""),
     ]
 
 

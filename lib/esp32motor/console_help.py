@@ -32,7 +32,8 @@ get|show the settings (secrets masked)
 set|change a setting (no value: empty)
 reboot|restart the firmware
 factory-reset|every setting to its default (asks first)
-version|the firmware version"""
+version|the firmware version
+ota|update status; rollback: back to before the last update"""
 
 
 def run(app, name, args):

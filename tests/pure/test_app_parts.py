@@ -1,7 +1,7 @@
 # App wiring on the simulated board: battery task, display, board config.
 import asyncio
 
-from esp32motor import display
+from esp32motor import VERSION, display
 from esp32motor.display import status_lines
 from support import AsyncTestCase, make_app, spin
 
@@ -51,7 +51,8 @@ class DisplayTest(AsyncTestCase):
         app.commands.set_motors({"a": 75, "b": -50})
         t = asyncio.create_task(display.run(app))
         await spin(5)
-        self.assertEqual(oled.screen[:4], ["ESP32 Motor", "WiFi 192.168.1.100"[:16], "Bat 11.72V 57%", "A  75 B -50"])
+        self.assertEqual(oled.screen[:5], ["ESP32 Motor", "WiFi 192.168.1.100"[:16], "v" + VERSION, "Bat 11.72V 57%",
+                                           "A  75 B -50"])
         app.commands.flash("WiFi Saved!")
         await spin(5)
         self.assertEqual(oled.screen, ["WiFi Saved!"])
@@ -67,7 +68,10 @@ class DisplayTest(AsyncTestCase):
         app.state.radio_active = "ble-fallback"
         app.commands.set_servo(90)
         lines = status_lines(app.state, False)
-        self.assertEqual(lines, ["ESP32 Motor", "BLE (no WiFi)", "Bat n/a", "A   0 B   0", "C   0 D   0", "Servo 90"])
+        self.assertEqual(lines, ["ESP32 Motor", "BLE (no WiFi)", "v" + VERSION, "Bat n/a", "A   0 B   0", "C   0 D   0",
+                                 "Servo 90"])
+        app.state.probation = True  # the first boot of an update
+        self.assertEqual(status_lines(app.state, False)[2], ("v%s probation" % VERSION)[:16])
 
     def test_no_display_logs_one_line(self):
         app = make_app("four_motor", oled=False)

@@ -2,8 +2,7 @@
 # for errors, no change to motors, servo, pins or settings.
 import unittest
 
-from esp32motor import VERSION
-from esp32motor import console_cmds
+from esp32motor import VERSION, console_cmds
 from esp32motor.console_cmds import execute
 from support import AsyncTestCase, make_app
 
