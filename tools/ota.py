@@ -8,6 +8,7 @@ import hashlib
 import http.client
 import json
 import os
+import re
 import sys
 import time
 
@@ -118,9 +119,9 @@ def sha256_file(path):
 def tree_version(lib):
     # VERSION in the package's __init__.py, read without importing it.
     with open(os.path.join(lib, "esp32motor", "__init__.py")) as f:
-        for line in f:
-            if line.startswith("VERSION"):
-                return line.split("=", 1)[1].strip().strip("\"'")
+        m = re.search(r"^VERSION\s*=\s*[\"']([^\"']+)", f.read(), re.M)
+    if m:
+        return m.group(1)
     raise SystemExit("ota: no VERSION in %s/esp32motor/__init__.py" % lib)
 
 

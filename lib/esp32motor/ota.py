@@ -283,6 +283,8 @@ async def _bundle(app, body, key, force):
         os.rename(stage, base + "/" + slot)
     except BaseException:
         rmtree(stage)
+        if not os.listdir(base):  # a refusal leaves no trace, not even the folder
+            os.rmdir(base)
         raise
     trial = {"kind": "bundle", "version": meta["version"], "from": VERSION, "booted": False}
     _switch(app, app=slot, prev=rec.get("app") or "", trial=trial, updated="bundle")

@@ -1,0 +1,133 @@
+# Updates end to end on the simulator, through its real HTTP server and
+# tools/ota.py: a good bundle installs and the board reboots into it; a
+# bundle that crashes, or never serves, rolls back by itself; a firmware
+# image goes into the simulated OTA partitions and boots on probation.
+import json
+import os
+
+from esp32motor import VERSION
+from ota_sim import KEY, boots, edit, ota_tool, start, state_dir, tree, wait_boots
+from simflash import SimFlash, make_image
+
+
+def status(sim):
+    code, s = sim.get("/ota")
+    assert code == 200, s
+    return s
+
+
+def test_good_bundle_installs_and_reboots_into_it(tmp_path):
+    sim = start(state_dir(tmp_path))
+    try:
+        code, out, err = ota_tool(sim.port, "--key", KEY, "--lib", tree(tmp_path, "0.2.0"))
+        assert code == 0, out + err
+        assert "sending bundle 0.2.0 for four_motor" in out
+        assert "# done: the board runs 0.2.0 (healthy)" in out
+        assert "100%" in err  # the progress bar
+        s = status(sim)
+        assert (s["version"], s["probation"], s["app"], s["rollback"]) == ("0.2.0", False, "app1", "bundle")
+        assert s["last_result"] == "ok: bundle 0.2.0 is healthy (was %s)" % VERSION
+        log = sim.log()
+        assert "simulator: reset into new code" in log and "ota: version 0.2.0 passed probation" in log
+        assert sim.get("/state")[1]["version"] == "0.2.0"
+        assert sim.say("status").startswith("status:")
+        # An older one is refused without --force, and nothing changes.
+        code, out, err = ota_tool(sim.port, "--key", KEY)
+        assert code == 1 and "older than the running 0.2.0" in err, out + err
+        assert status(sim)["version"] == "0.2.0"
+        # A forced rollback returns to the deployed app.
+        assert sim.get("/ota/rollback")[0] == 200
+        wait_boots(sim, 3)
+        assert (status(sim)["version"], status(sim)["app"]) == (VERSION, "deployed")
+    finally:
+        sim.stop()
+
+
+def test_a_bundle_that_crashes_on_start_rolls_back(tmp_path):
+    def crash(pkg):
+        edit(os.path.join(pkg, "app.py"), "    async def run(self):\n",
+             "    async def run(self):\n        raise RuntimeError('broken update')\n")
+
+    sim = start(state_dir(tmp_path))
+    try:
+        code, out, err = ota_tool(sim.port, "--key", KEY, "--lib", tree(tmp_path, "0.3.0", crash))
+        assert code == 1, out + err
+        assert "rolled back from 0.3.0 to %s" % VERSION in err
+        log = sim.log()
+        assert "ota: the update failed on probation (RuntimeError('broken update'))" in log
+        s = status(sim)
+        assert (s["version"], s["probation"], s["app"]) == (VERSION, False, "deployed")
+        assert s["last_result"].startswith("rolled back from 0.3.0")
+        assert sim.get("/motor/a/10")[0] == 200  # the old app drives again
+    finally:
+        sim.stop()
+
+
+def test_a_bundle_that_never_serves_rolls_back(tmp_path):
+    def mute(pkg):
+        # HTTP comes up but the app never says it serves, and gives up soon
+        edit(os.path.join(pkg, "http_api.py"), "        app.serving()\n", "")
+        edit(os.path.join(pkg, "ota.py"), "PROBATION_MS = const(60000)", "PROBATION_MS = const(2000)")
+
+    sim = start(state_dir(tmp_path))
+    try:
+        code, out, err = ota_tool(sim.port, "--key", KEY, "--lib", tree(tmp_path, "0.4.0", mute), "--wait", "40")
+        assert code == 1, out + err
+        assert "ota: version 0.4.0 did not reach serving within 2 s, rolling back" in sim.log()
+        s = status(sim)
+        assert (s["version"], s["app"]) == (VERSION, "deployed")
+        assert "did not reach serving" in s["last_result"]
+    finally:
+        sim.stop()
+
+
+def test_refused_uploads_and_dry_run(tmp_path):
+    state = state_dir(tmp_path, api_token="tok")
+    sim = start(state)
+    before = sorted(os.listdir(state))
+    try:
+        code, out, err = ota_tool(sim.port, "--key", KEY)
+        assert code != 0 and "API token" in out + err
+        code, out, err = ota_tool(sim.port, "--key", "wrong", "--token", "tok", "--lib", tree(tmp_path, "0.2.0"))
+        assert code == 1 and "refused (403): Bad signature" in err, out + err
+        code, out, err = ota_tool(sim.port, "--key", KEY, "--token", "tok", "--motors", "two")
+        assert code == 1 and "Built for two_motor, this board runs four_motor" in err
+        code, out, err = ota_tool(sim.port, "--key", KEY, "--token", "tok", "--dry-run")
+        assert code == 0 and "# dry run: nothing was sent" in out
+        assert "file " in out and "sig <hmac-sha256>" in out and KEY not in out
+        assert sorted(os.listdir(state)) == before and "ota" not in before
+        assert boots(sim) == 1
+        code, s = sim.get("/ota", headers={"Authorization": "Bearer tok"})
+        assert (code, s["version"], s["app"]) == (200, VERSION, "deployed")
+        assert KEY not in sim.log()  # the key is never logged or served
+        code, st = sim.get("/settings", headers={"Authorization": "Bearer tok"})
+        assert st["ota_key"] == "********"
+    finally:
+        sim.stop()
+
+
+def test_firmware_image_on_the_simulated_partitions(tmp_path):
+    state = state_dir(tmp_path)
+    image = os.path.join(str(tmp_path), "firmware-four.bin")
+    with open(image, "wb") as f:
+        f.write(make_image("v1.28.0", size=200 * 1024))
+    sim = start(state)
+    try:
+        assert status(sim)["partition"] == {"running": "ota_0", "boot": "ota_0"}
+        code, out, err = ota_tool(sim.port, "--key", KEY, "--firmware", image)
+        assert code == 0, out + err
+        assert "sending firmware %s for four_motor" % VERSION in out
+        s = status(sim)
+        assert s["partition"] == {"running": "ota_1", "boot": "ota_1"} and not s["probation"]
+        assert s["last_result"].startswith("ok: firmware")
+        with open(os.path.join(state, "flash", "otadata.json")) as f:
+            assert json.load(f)["state"]["ota_1"] == "valid"  # marked once it served
+        with open(image, "rb") as f:
+            assert SimFlash(state).read("ota_1", 0, 200 * 1024) == f.read()
+        # Roll back: the old partition boots on probation and is marked valid again.
+        assert sim.get("/ota/rollback")[1]["to"] == "ota_0"
+        wait_boots(sim, 3)
+        sim.wait_for("passed probation")
+        assert status(sim)["partition"] == {"running": "ota_0", "boot": "ota_0"}
+    finally:
+        sim.stop()
