@@ -67,7 +67,8 @@ MPY_DIR ?=
 MPY = $(abspath $(patsubst ~/%,$(HOME)/%,$(MPY_DIR)))
 BOARD ?= four
 FW_BOARD = $(if $(filter two,$(BOARD)),ESP32_TWO_MOTOR,$(if $(filter four,$(BOARD)),ESP32_FOUR_MOTOR,))
-FW_BUILD = $(abspath $(BUILD))/firmware-$(BOARD)
+VARIANT ?=
+FW_BUILD = $(abspath $(BUILD))/firmware-$(BOARD)$(if $(VARIANT),-$(VARIANT))
 
 # The pinned microdot release (requirements.txt), unpacked into build/deps/.
 frozen-deps: venv
@@ -88,9 +89,10 @@ firmware: venv
 	  BOARD_DIR=$(CURDIR)/firmware/boards/$(FW_BOARD) \
 	  USER_C_MODULES=$(CURDIR)/firmware/cmodules/micropython.cmake \
 	  FROZEN_MANIFEST=$(CURDIR)/firmware/boards/$(FW_BOARD)/manifest.py \
-	  BOARD=$(FW_BOARD) BUILD=$(FW_BUILD)
+	  BOARD=$(FW_BOARD) BUILD=$(FW_BUILD) $(if $(VARIANT),BOARD_VARIANT=$(VARIANT))
 	@echo "firmware: $(FW_BUILD)/firmware.bin"
 	@echo "flash it: $(BIN)/esptool --chip esp32 --port PORT --baud 460800 write-flash 0x1000 $(FW_BUILD)/firmware.bin"
+	@$(if $(VARIANT),echo "update over WiFi: $(BIN)/python tools/ota.py --host HOST --key KEY --firmware $(FW_BUILD)/micropython.bin")
 
 # The C user module's portable core, with gcc only (c-lib, c-test, c-bench).
 include tests/c/c.mk

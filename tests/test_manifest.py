@@ -253,7 +253,12 @@ def test_generated_page_module_holds_the_page_bytes(inputs):
 def test_board_definition_is_esp32_generic_with_ble_and_the_c_module(build):
     d = os.path.join(BOARDS, BUILDS[build])
     assert sorted(n for n in os.listdir(d) if not n.startswith(".")) == [
-        "manifest.py", "mpconfigboard.cmake", "mpconfigboard.h"]
+        "manifest.py", "mpconfigboard.cmake", "mpconfigboard.h", "mpconfigvariant_OTA.cmake"]
+    # VARIANT=OTA: the port's OTA layout plus the bootloader's rollback
+    ota = open(os.path.join(d, "mpconfigvariant_OTA.cmake")).read()
+    assert "boards/ESP32_GENERIC/sdkconfig.ota" in ota and "${MICROPY_BOARD_DIR}/../sdkconfig.rollback" in ota
+    with open(os.path.join(BOARDS, "sdkconfig.rollback")) as f:
+        assert "CONFIG_BOOTLOADER_APP_ROLLBACK_ENABLE=y" in f.read()
     cmake = open(os.path.join(d, "mpconfigboard.cmake")).read()
     defaults = re.search(r"set\(SDKCONFIG_DEFAULTS(.*?)\)", cmake, re.S).group(1).split()
     assert defaults == ["boards/sdkconfig.base", "boards/sdkconfig.ble"]  # as ESP32_GENERIC

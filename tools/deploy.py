@@ -94,6 +94,8 @@ if %(lib)r not in sys.path:
     sys.path.append(%(lib)r)  # the unix port's path lacks it
 from esp32motor.settings import Settings
 Settings(%(root)r).update(json.loads(%(values)r))
+from esp32motor import appslot
+appslot.forget(%(root)r)  # the app just copied runs, not one installed over the air
 import esp32motor
 print(%(mark)r, 'ok', esp32motor.VERSION)
 """
@@ -109,6 +111,7 @@ def parse_args(argv=None):
     p.add_argument("--motors", choices=sorted(MODES), default="four", help="the board's motor configuration")
     p.add_argument("--wifi", nargs=2, metavar=("SSID", "PASSWORD"), help="store WiFi credentials")
     p.add_argument("--radio", choices=("ble", "wifi"), help="store the boot radio mode (default: leave it)")
+    p.add_argument("--ota-key", metavar="KEY", help="store the key that signs updates over WiFi (tools/ota.py)")
     p.add_argument("--board", metavar="FILE",
                    help="JSON object of pin/address overrides for the settings key 'board' (see board.py)")
     p.add_argument("--dry-run", action="store_true",
@@ -141,6 +144,8 @@ def settings_values(args):
         values["board"] = overrides
     if args.radio:
         values["radio_mode"] = args.radio
+    if args.ota_key is not None:
+        values["ota_key"] = args.ota_key
     if args.wifi:
         got = {}
 
@@ -155,7 +160,7 @@ def settings_values(args):
 
         Commands.set_wifi(_Cmd(), args.wifi[0], args.wifi[1])
         values.update(got)
-    for name in ("motor_mode", "radio_mode"):
+    for name in ("motor_mode", "radio_mode", "ota_key"):
         if name in values:
             from_text(name, values[name])
     return values

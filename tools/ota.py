@@ -160,6 +160,14 @@ def make_bundle(key, lib, mpy, motor_mode):
 
 
 def make_firmware(key, image, lib, motor_mode):
+    # An app image (the build's micropython.bin): ESP32 image magic, then
+    # the app descriptor's magic word 32 bytes in. firmware.bin would be the
+    # bootloader and partition table too, which an app partition cannot take.
+    with open(image, "rb") as f:
+        head = f.read(36)
+    if len(head) < 36 or head[0] != 0xE9 or head[32:36] != (0xABCD5432).to_bytes(4, "little"):
+        raise SystemExit("ota: %s is not an ESP32 app image (give the build's micropython.bin, "
+                         "not firmware.bin)" % image)
     version = tree_version(lib)
     size = os.path.getsize(image)
     meta = {"kind": "firmware", "version": version, "motor_mode": motor_mode}

@@ -127,6 +127,17 @@ def plan(folder):
     return rec.get("app"), "trial" in rec
 
 
+def forget(folder):
+    # A deploy by cable: the app it copied to /lib runs from now on (the
+    # folders under ota/ go with the next update).
+    rec = load(folder)
+    new = dict(rec)
+    for k in ("app", "prev", "trial", "updated"):
+        new.pop(k, None)
+    if new != rec:
+        save(folder, new)
+
+
 def guard(start, reset, trial, log=print):
     # Runs the app; a crash of an update on probation resets the board at
     # once, so the next boot rolls back without anyone pressing a button.

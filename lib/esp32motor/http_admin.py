@@ -5,6 +5,7 @@ import json
 
 from microdot import Response
 
+from .errors import CommandError
 from .http_api import _JSON, arg, reply
 
 _ADDED = ("/motors?<id>=<power>&... /state /ws /ui /settings /settings?<name>=<value>"
@@ -44,6 +45,8 @@ def settings(req):
     # or none. `token` is the API token, never a setting.
     texts = {}
     for k in req.args:
+        if k == "ota_key":  # whoever sets it may sign updates: the cable or the deploy tool only
+            raise CommandError("ota_key is set over the serial console or with tools/deploy.py --ota-key", 403)
         if k != "token":
             texts[k] = arg(req, k)
     cmd = req.app.cmd

@@ -400,3 +400,33 @@ class FirmwareTest(Base):
         self.assertEqual((status, body["rollback"], body["to"]), (200, "firmware", "ota_0"), body)
         self.assertEqual(f.otadata()["boot"], "ota_0")
         self.assertEqual(f.boot(), "ota_0")
+
+
+class KeyAndConsoleTest(Base):
+    async def test_the_key_is_secret_and_not_settable_over_http(self):
+        from esp32motor.console_cmds import execute
+
+        status, body = await self.get("/settings?ota_key=new")
+        self.assertEqual(status, 403)
+        self.assertTrue("serial console" in body["error"])
+        self.assertEqual(self.app.settings.get("ota_key"), KEY)
+        status, body = await self.get("/settings")
+        self.assertEqual(body["ota_key"], "********")
+        self.assertEqual(await execute(self.app, b"set ota_key other"), ["settings: ota_key = ********"])
+        self.assertEqual(self.app.settings.get("ota_key"), "other")
+        self.assertFalse(any("other" in line for line in self.app.logs))
+
+    async def test_console_status_and_rollback(self):
+        from esp32motor.console_cmds import execute
+
+        lines = await execute(self.app, b"ota status")
+        self.assertEqual(lines[:2], ["ota:", "  version: " + VERSION])
+        self.assertTrue("  rollback: nothing to roll back to" in lines)
+        self.assertEqual(await execute(self.app, b"ota rollback"), [
+            "error: Nothing to roll back to: no update was installed over the air (usage: ota status|rollback)"])
+        await self.post("/ota/bundle", bundle())
+        self.app.boot.rec = self.record()
+        self.assertTrue("  rollback: bundle" in await execute(self.app, b"ota status"))
+        self.assertEqual(await execute(self.app, b"ota rollback"), ["ota: rolled back (bundle) to deployed, rebooting"])
+        self.assertEqual(self.reboots, ["ota bundle", "ota rollback"])
+        self.assertEqual(await execute(self.app, b"ota"), ["error: say status or rollback (usage: ota status|rollback)"])

@@ -46,7 +46,7 @@ for (const lib of libs) {
   else copyTree(lib, "/proj/lib");
 }
 mkdirp("/proj/tools");
-for (const t of ["simboard.py", "stbus_model.py"])
+for (const t of ["simboard.py", "simflash.py", "stbus_model.py"])
   mp.FS.writeFile("/proj/tools/" + t, fs.readFileSync(path.join(root, "tools", t)));
 mkdirp("/proj/bench");
 mp.FS.writeFile("/proj/bench/cases.py", fs.readFileSync(path.join(root, "tools", "bench", "cases.py")));

@@ -86,6 +86,9 @@ def run(quick=False):
                     "loaded into RAM", app["app"] / KIB))
     rows.append(Row(SECTION, "%s imported, bytecode in flash, KiB" % vm.PACKAGE,
                     sum(r["bytes"] for r in rom_mods) / KIB, "", "loaded into RAM", pkg / KIB))
+    for r in vm.run(SCRIPT, {"mode": "upload", "kib": 64 if quick else 256}, [lib]):
+        rows.append(Row(SECTION, "OTA %s upload, peak heap above the app, KiB" % r["kind"], r["peak"] / KIB, "",
+                        "upload size", r["kib"]))
     if skipped:
         notes.append("heap: not loadable in the VM (hardware or aioble): %s" % ", ".join(skipped))
     notes.append("heap: the app ran %d ms with its tasks and served %d requests; whole app = median of samples"

@@ -1,7 +1,7 @@
 # Runs inside the MicroPython VM (tests/vm/bench.mjs loads it, then awaits
 # main()): heap taken after gc.collect() and import times, one
 # "BENCH <json>" line per result.
-# CONFIG (JSON) = {"mode": "modules" | "app" | "bare" | "import_time",
+# CONFIG (JSON) = {"mode": "modules" | "app" | "bare" | "import_time" | "upload",
 #                  "modules": [names, dependencies first], "run_ms": n}
 import gc
 import json
@@ -183,9 +183,89 @@ async def whole_app():
     a.shutdown()
 
 
+class _Upload:
+    # A client sending an update in 1 KiB pieces; every 32 pieces the live
+    # heap is sampled (used(): after both collectors), so the peak is what
+    # the board holds while it receives, not garbage waiting for collection.
+    def __init__(self, head, chunks, n):
+        self.parts = [head]
+        self.chunks = chunks
+        self.n = n
+        self.count = 0
+        self.peak = 0
+
+    async def read(self, n=-1):
+        if not self.parts:
+            if not self.n:
+                return b""
+            self.n -= 1
+            self.parts.append(self.chunks)
+        b = self.parts.pop(0)
+        if n > 0 and len(b) > n:
+            self.parts.insert(0, b[n:])
+            b = b[:n]
+        self.count += 1
+        if self.count % 32 == 0:
+            self.peak = max(self.peak, await used())
+        return b
+
+
+async def upload():
+    # A 256 KiB app bundle file and a 256 KiB firmware image through the
+    # server's own handler on the simulated board: the heap the receiver
+    # holds above the running app's, at its peak.
+    import asyncio
+    import hashlib
+
+    import simboard
+    from esp32motor import app as app_mod
+    from esp32motor import http_api
+    from esp32motor.ota_format import build, hexlify
+
+    board = simboard.SimBoard("/proj/state", servos=())
+    a = app_mod.App(board, log=lambda *x: None)
+    a.settings.update({"ota_key": "bench"})
+    a.commands.reboot_hook = lambda why: None
+    api = http_api.create_app(a)
+    board.partition()
+    piece = bytes(range(256)) * 4
+    n = cfg.get("kib", 256)
+    h = hashlib.sha256()
+    for _ in range(n):
+        h.update(piece)
+    digest = hexlify(h.digest())
+    mpy = str(sys.implementation._mpy & 0xFF)
+    small = b'VERSION = "9.0.0"\n'
+    sd = hexlify(hashlib.sha256(small).digest())
+    for kind in ("bundle", "firmware"):
+        if kind == "bundle":
+            entries = [("file", len(small), sd, "esp32motor/%s.py" % m) for m in ("__init__", "main", "app")]
+            entries.append(("file", n * 1024, digest, "esp32motor/big.bin"))
+            meta = {"kind": kind, "version": "9.0.0", "motor_mode": "four_motor", "mpy": mpy}
+            first = small * 3
+        else:
+            # an app image's first bytes do not matter to the receiver's memory;
+            # set_boot refuses this one after the whole image was taken
+            entries = [("image", n * 1024, digest)]
+            meta = {"kind": kind, "version": "9.0.0", "motor_mode": "four_motor"}
+            first = b""
+        head = build(b"bench", meta, entries) + first
+        total = len(head) + n * 1024
+        req = b"POST /ota/" + kind.encode() + b" HTTP/1.1\r\nContent-Length: " + str(total).encode() + b"\r\n\r\n"
+        up = _Upload(req + head, piece, n)
+        import esp32motor.ota  # noqa: F401 (loaded first: its import is not the upload's)
+
+        base = await used()
+        w = _Writer()
+        await asyncio.create_task(api.handle_request(up, w))
+        emit(kind=kind, kib=n, peak=up.peak - base, answer=w.n, result=a.ota_last)
+
+
 async def main():
     # bench.mjs awaits this after loading the file.
     mode = cfg["mode"]
+    if mode == "upload":
+        await upload()
     if mode == "modules":
         await per_module()
     elif mode == "import_time":
