@@ -131,3 +131,30 @@ def test_firmware_image_on_the_simulated_partitions(tmp_path):
         assert status(sim)["partition"] == {"running": "ota_0", "boot": "ota_0"}
     finally:
         sim.stop()
+
+
+def test_a_bundle_for_a_micropython_board_holds_mpy_files(tmp_path):
+    # What a stock MicroPython board gets: the deploy tool's pinned mpy-cross
+    # output (.mpy v6) and the page, each signed with its size and hash.
+    import importlib.util
+    import hashlib
+
+    from sim_proc import ROOT
+
+    spec = importlib.util.spec_from_file_location("ota_tool", os.path.join(ROOT, "tools", "ota.py"))
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    head, parts, version = tool.make_bundle(KEY, tree(tmp_path, "0.5.0"), 6, "two_motor")
+    lines = head.decode().splitlines()
+    assert lines[0] == "ESP32MOTOR-OTA 1" and lines[1].startswith("sig ")
+    assert lines[2:6] == ["kind bundle", "version 0.5.0", "motor_mode two_motor", "mpy 6"]
+    files = [ln.split() for ln in lines if ln.startswith("file ")]
+    names = [f[3] for f in files]
+    assert "esp32motor/app.mpy" in names and "esp32motor/ui.html" in names
+    assert not [n for n in names if n.endswith(".py")]
+    for (_, size, sha, name), (local, n) in zip(files, parts):
+        with open(local, "rb") as f:
+            data = f.read()
+        assert (int(size), sha) == (n, hashlib.sha256(data).hexdigest()), name
+        if name.endswith(".mpy"):
+            assert data[:2] == b"M\x06"  # the .mpy header, version 6

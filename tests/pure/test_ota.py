@@ -430,3 +430,25 @@ class KeyAndConsoleTest(Base):
         self.assertEqual(await execute(self.app, b"ota rollback"), ["ota: rolled back (bundle) to deployed, rebooting"])
         self.assertEqual(self.reboots, ["ota bundle", "ota rollback"])
         self.assertEqual(await execute(self.app, b"ota"), ["error: say status or rollback (usage: ota status|rollback)"])
+
+
+class ProgressTest(Base):
+    async def test_get_ota_shows_progress_during_an_upload(self):
+        data = bundle()
+        seen = []
+        app = self.app
+
+        class Watch(Stream):
+            async def read(self, n=-1):
+                if self.sent > 600 and not seen:
+                    seen.append(ota.status(app))
+                return await Stream.read(self, n)
+
+        head = b"POST /ota/bundle HTTP/1.1\r\nContent-Length: " + str(len(data)).encode() + b"\r\n\r\n"
+        status, body = await self.send(Watch(head, data))
+        self.assertEqual(status, 200, body)
+        p = seen[0]["progress"]
+        self.assertEqual((p["kind"], p["total"]), ("bundle", len(data)))
+        self.assertTrue(0 < p["received"] < len(data), p)
+        status, s = await self.get("/ota")
+        self.assertFalse("progress" in s)  # none once it is done
