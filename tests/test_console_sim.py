@@ -285,6 +285,8 @@ def test_screen_draws_the_simulated_oled(tmp_path):
     assert frame[0] == frame[-1] == "+" + "-" * 16 + "+"
     rows = [line[1:-1] for line in frame[1:-1]]
     assert all(len(line) == 18 and line[0] == line[-1] == "|" for line in frame[1:-1])
-    assert rows[:5] == ["ESP32 Motor     ", "WiFi 127.0.0.1  ", "Bat 9.40V 1%    ", "A  30 B   0     ",
-                        "Servo 45        "]
+    from esp32motor import VERSION
+
+    assert rows[:6] == ["ESP32 Motor     ", "WiFi 127.0.0.1  ", ("v" + VERSION).ljust(16), "Bat 9.40V 1%    ",
+                        "A  30 B   0     ", "Servo 45        "]
     assert out[i + 11] == "error: too many arguments (usage: screen)"
