@@ -3,7 +3,7 @@
 # feetech-cli, LeRobot) and the firmware's own driver talk to it as to a USB
 # bus-servo adapter with servos attached. Runs until killed.
 #
-#   tools/stbus_sim.py --link ./stbus --ids 1,2,3 [--echo] [--fault-rate 0.1]
+#   tools/stbus_sim.py --link ./stbus --ids 1,2,3 [--echo] [--fault-rate 0.1] [--record bytes.bin]
 import argparse
 import os
 import select
@@ -39,10 +39,11 @@ def parse_args(argv=None):
     p.add_argument("--echo", action="store_true", help="echo every byte sent, as one-wire half-duplex wiring does")
     p.add_argument("--fault-rate", type=_rate, default=0.0, help="fraction of replies dropped or corrupted")
     p.add_argument("--seed", type=int, default=1, help="seed of the fault pattern")
+    p.add_argument("--record", default=None, help="append every byte the bus receives to this file (raw)")
     return p.parse_args(argv)
 
 
-def serve(master, bus, echo, stop):
+def serve(master, bus, echo, stop, record=None):
     while not stop():
         r, _, _ = select.select([master], [], [], 0.2)
         if not r:
@@ -52,6 +53,9 @@ def serve(master, bus, echo, stop):
         except OSError:  # no client has the pty open right now
             time.sleep(0.05)
             continue
+        if record is not None:
+            record.write(data)
+            record.flush()
         out = (data if echo else b"") + bus.feed(data)
         if out:
             os.write(master, out)
@@ -73,11 +77,14 @@ def main(argv=None):
     print("stbus_sim: servos %s on %s (%s)%s%s" % (
         ",".join(str(i) for i in args.ids), link, path, ", echo" if args.echo else "",
         ", fault rate %g" % args.fault_rate if args.fault_rate else ""), file=sys.stderr, flush=True)
+    record = open(args.record, "ab") if args.record else None
     try:
-        serve(master, bus, args.echo, lambda: bool(done))
+        serve(master, bus, args.echo, lambda: bool(done), record)
     except KeyboardInterrupt:
         pass
     finally:
+        if record is not None:
+            record.close()
         try:
             if os.readlink(link) == path:
                 os.unlink(link)

@@ -10,10 +10,13 @@
 #endif
 
 #include "stbus_port.h"
+#include "stbus_bridge.h"
 
 #include <errno.h>
 #include <fcntl.h>
 #include <poll.h>
+#include <pthread.h>
+#include <sys/socket.h>
 #include <termios.h>
 #include <time.h>
 #include <unistd.h>
@@ -108,6 +111,15 @@ static int wait_fd(int fd, short events, uint32_t timeout_us, short *revents) {
     return r < 0 ? errno : 0;
 }
 
+// send() on a socket (MSG_NOSIGNAL: a closed peer is EPIPE, not SIGPIPE), else write().
+static ssize_t send_or_write(int fd, const uint8_t *buf, size_t n) {
+    ssize_t r = send(fd, buf, n, MSG_NOSIGNAL | MSG_DONTWAIT);
+    if (r < 0 && errno == ENOTSOCK) {
+        r = write(fd, buf, n);
+    }
+    return r;
+}
+
 int stbus_uart_write(stbus_uart_t *u, const uint8_t *buf, size_t n) {
     size_t off = 0;
     uint64_t t0 = stbus_ticks_us();
@@ -167,6 +179,116 @@ int stbus_uart_read(stbus_uart_t *u, uint8_t *buf, size_t n, uint32_t timeout_us
         }
     }
     return 0;
+}
+
+// ---- bridge endpoints and pumps (stbus_bridge.h) ----
+// Any descriptor works as an endpoint: the bus's tty, the host's pty or socket.
+
+static int fd_read_some(void *ctx, uint8_t *buf, size_t cap, uint32_t timeout_us, size_t *got) {
+    int fd = ((stbus_uart_t *)ctx)->handle;
+    *got = 0;
+    short rev = 0;
+    int err = wait_fd(fd, POLLIN, timeout_us, &rev);
+    if (err != 0) {
+        return err;
+    }
+    if (rev == 0) {
+        return 0;  // nothing within timeout_us
+    }
+    ssize_t r = read(fd, buf, cap);
+    if (r > 0) {
+        *got = (size_t)r;
+        return 0;
+    }
+    if (r == 0) {
+        // A socket's orderly close; a tty in raw mode with VMIN 0 reads 0 only
+        // when poll said readable because of a hang-up.
+        return EPIPE;
+    }
+    if (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR) {
+        return 0;
+    }
+    return errno;
+}
+
+static int fd_send(void *ctx, const uint8_t *buf, size_t n) {
+    int fd = ((stbus_uart_t *)ctx)->handle;
+    size_t off = 0;
+    uint64_t t0 = stbus_ticks_us();
+    while (off < n) {
+        ssize_t r = send_or_write(fd, buf + off, n - off);
+        if (r > 0) {
+            off += (size_t)r;
+            continue;
+        }
+        if (r < 0 && errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR) {
+            return errno;
+        }
+        if (stbus_ticks_us() - t0 > 1000000u) {
+            return ETIMEDOUT;  // nobody reads the other side
+        }
+        short rev;
+        int err = wait_fd(fd, POLLOUT, 10000u, &rev);
+        if (err != 0 && err != EINTR) {
+            return err;
+        }
+    }
+    return 0;
+}
+
+void stbus_end_uart(stbus_end_t *e, stbus_uart_t *u) {
+    e->read_some = fd_read_some;
+    e->send = fd_send;
+    e->ctx = u;
+}
+
+static void *pump_thread(void *arg, int to_bus) {
+    stbus_bridge_t *b = arg;
+    stbus_bridge_pump(b, to_bus);
+    __atomic_sub_fetch(&b->running, 1, __ATOMIC_SEQ_CST);
+    return NULL;
+}
+
+static void *pump_to_bus(void *arg) {
+    return pump_thread(arg, 1);
+}
+
+static void *pump_to_host(void *arg) {
+    return pump_thread(arg, 0);
+}
+
+int stbus_bridge_start(stbus_bridge_t *b) {
+    // Detached threads; join waits for `running` to reach 0, on every back end alike.
+    pthread_attr_t attr;
+    pthread_t t;
+    if (pthread_attr_init(&attr) != 0) {
+        return ENOMEM;
+    }
+    pthread_attr_setdetachstate(&attr, PTHREAD_CREATE_DETACHED);
+    __atomic_store_n(&b->running, 2, __ATOMIC_SEQ_CST);
+    int err = pthread_create(&t, &attr, pump_to_bus, b);
+    if (err == 0) {
+        err = pthread_create(&t, &attr, pump_to_host, b);
+        if (err != 0) {
+            __atomic_sub_fetch(&b->running, 1, __ATOMIC_SEQ_CST);  // the second never ran
+            stbus_bridge_stop(b);
+        }
+    } else {
+        __atomic_store_n(&b->running, 0, __ATOMIC_SEQ_CST);
+    }
+    pthread_attr_destroy(&attr);
+    if (err != 0) {
+        stbus_bridge_join(b);
+    }
+    return err;
+}
+
+void stbus_bridge_join(stbus_bridge_t *b) {
+    stbus_bridge_stop(b);
+    struct timespec ms = {0, 1000000L};
+    while (__atomic_load_n(&b->running, __ATOMIC_SEQ_CST) > 0) {
+        nanosleep(&ms, NULL);
+    }
 }
 
 // Motor PWM stand-in: no hardware on a host.
