@@ -45,7 +45,7 @@ class Procs:
         if first_line is None:
             far = "TCP:127.0.0.1:%d" % port
         else:
-            far = "SYSTEM:{ printf '%%s\\n' '%s'; cat; } | socat - TCP:127.0.0.1:%d" % (first_line, port)
+            far = "SYSTEM:{ echo %s; cat; } | socat - TCP\\:127.0.0.1\\:%d" % (first_line, port)
         self.popen(["socat", "PTY,link=%s,rawer" % link, far])
         deadline = time.monotonic() + 5
         while not os.path.exists(link):

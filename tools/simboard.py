@@ -259,6 +259,11 @@ class SimUart0:
     def feed(self, data):
         self._in.extend(data)
 
+    brk = False  # a break held on the line (tests set it; a pty cannot carry one)
+
+    def break_held(self):
+        return self.brk
+
     def close(self):
         self._closed = True
 
@@ -375,6 +380,9 @@ class SimBoard:
         return self.ble_binding
 
     console_io = None  # the serial console: sim.py's stdin, a SimUart0, or none
+
+    def c_bridge(self, bus, kind, host, baud, echo):
+        return None  # the simulator's bridge is the Python twin, on the simulated bus
 
     def console(self):
         return self.console_io

@@ -21,6 +21,7 @@ _BROADCAST = 0xFE
 _TABLE = 71
 _MAX_SPEED = 3400.0     # steps/s an STS3215 reaches at 12 V
 _STEP_MS = 5            # integration step
+_STALE_MS = 20          # a partial packet this old is dropped, as a servo's receiver times out
 
 
 def _checksum(buf, start, end):
@@ -229,7 +230,7 @@ class VirtualBus:
         self.fault_rate = fault_rate
         self._rand = _Rand(seed)
         self._buf = b""
-        self._last = self.clock()
+        self._last = self._fed = self.clock()
         self.received = []   # every valid instruction packet, newest last (bounded)
         self.faults = 0
 
@@ -245,6 +246,10 @@ class VirtualBus:
                 s.advance(min(ms, 60000))
 
     def feed(self, data):
+        now = self.clock()
+        if self._buf and _ticks_diff(now, self._fed) > _STALE_MS:
+            self._buf = b""  # the sender gave up mid-packet (a tool closed the port)
+        self._fed = now
         self._buf += bytes(data)
         out = b""
         while True:

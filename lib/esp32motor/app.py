@@ -22,6 +22,7 @@ class App:
     ota_last = None  # the last update's outcome this boot (ota.py)
     ota_peak = 0     # the largest piece of the last upload held at once (ota.py)
     _served = False
+    takeover = None  # run(io) a console command left to take the console's stream
     i2c = display = st_bus = _done = exit_reason = failure = None
     watchdog_s = 0
     low_since = None  # when the battery went below the cutoff
@@ -243,6 +244,10 @@ class App:
         from . import http_api
 
         self.spawn(http_api.serve, self)
+        if self.settings.get("bridge_port"):
+            from . import bridge  # loaded only when the TCP bridge is on
+
+            self.spawn(bridge.serve_tcp, self)
 
     def start_ble(self):
         from . import ble_gatt

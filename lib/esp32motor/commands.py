@@ -11,7 +11,7 @@ _ST_SCAN_FROM = const(1)
 _ST_SCAN_TO = const(20)
 # Settings read only at boot; the rest (motor_timeout_ms, low_battery_mv,
 # ble_disconnect_stop, api_token, ...) apply at once.
-AT_BOOT = ("wifi_ssid", "wifi_password", "radio_mode", "motor_mode", "hostname", "watchdog_s")
+AT_BOOT = ("wifi_ssid", "wifi_password", "radio_mode", "motor_mode", "hostname", "watchdog_s", "bridge_port")
 
 
 def number(value, kind, lo, hi, what):
@@ -62,6 +62,8 @@ class Commands:
             raise AttributeError(name)
         if name.startswith("st_"):
             from . import commands_st as m
+        elif name.startswith("bridge_"):
+            from . import commands_bridge as m  # the servo-bus bridge, ~1 KiB
         else:
             from . import commands_setup as m
         setattr(Commands, name, getattr(m, name))
@@ -213,7 +215,7 @@ class Commands:
             "radio": {"mode": st.radio_mode, "active": st.radio_active,
                       "wifi": st.wifi_status, "ip": st.ip},
             "st": {"ids": list(st.st_ids), "bus": st.st_impl, "codec": st.st_codec, "telemetry": tele,
-                   "errors": dict(st.st_errors), "poll": self.st_poll()},
+                   "errors": dict(st.st_errors), "poll": self.st_poll(), "bridge": st.bridge},
             "last_stop": st.last_stop,
             "low_battery": st.low_battery,
             "uptime_ms": ticks_diff(ticks_ms(), self.boot_ms),
@@ -241,6 +243,9 @@ class Commands:
     def _st(self):
         if self.st is None:
             raise CommandError("ST3215 bus is not available", 409)
+        if self.state.bridge:
+            raise CommandError("ST3215 bus is bridged to %s: the bus belongs to the PC until the bridge ends"
+                               % ("USB" if self.state.bridge == "usb" else "a TCP client"), 409)
         return self.st
 
     async def st_scan(self, frm=None, to=None):
@@ -279,7 +284,7 @@ class Commands:
             period = self.settings.get("st_telemetry_ms")
             ids = self._polled()
             t0 = ticks()
-            if period and ids:
+            if period and ids and not st.bridge:  # paused while bridged
                 try:
                     got = await self.st.sync_state(ids)
                     if got != st.st_telemetry:

@@ -145,6 +145,7 @@ def _not_wheel(self, ids):
 
 
 def _discovered(self):
+    self._st()  # a missing or bridged bus is the first thing to say
     if not self.state.st_ids:
         raise CommandError("No ST3215 servos discovered (scan first)", 409)
     return list(self.state.st_ids)

@@ -35,6 +35,7 @@ servo 0 <angle>
 battery 0
 config 0
 st 1 list | st scan [<from> <to>] | st all <id>=<pos> ... | st torque <0|1> | st <id> pos|torque|setid|ping|state ...
+bridge 2 usb [<baud>]
 get 2 [<name>]
 set 2 <name> [<value>]
 reboot 2

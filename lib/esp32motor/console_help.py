@@ -28,6 +28,7 @@ st <id> torque <0|1>|torque off/on for one servo
 st <id> setid <new>|change a servo's id, then rescan
 st <id> ping|ping one servo
 st <id> state|position, load, voltage, temperature
+bridge|servo bus to USB: the board as a bus adapter
 get|show the settings (secrets masked)
 set|change a setting (no value: empty)
 reboot|restart the firmware

@@ -1,5 +1,5 @@
 # The console's setup verbs (wifi, wifi-forget, wi, ble, get, set, reboot,
-# factory-reset), loaded with the first of them typed.
+# factory-reset, bridge), loaded with the first of them typed.
 from .commands import AT_BOOT
 from .console_cmds import _n
 from .errors import CommandError
@@ -46,6 +46,8 @@ def run(app, name, args):
         kept = c.factory_reset(app.boot)
         return "factory-reset: every setting is back to its default%s, rebooting" % (
             (" (kept " + ", ".join(kept) + ")") if kept else "")
+    if name == "bridge":
+        return _bridge(app, args)
     _n(args, 0)
     if name == "wifi-forget":
         had = app.settings.get("wifi_ssid")
@@ -63,3 +65,17 @@ def run(app, name, args):
         note = " (no WiFi credentials stored: BLE fallback after 10 s)"
     c.set_radio_mode(mode)
     return "radio: %s boot mode stored, rebooting%s" % (mode, note)
+
+
+async def _bridge(app, args):
+    # bridge usb [<baud>]: the confirmation line, then the console task hands
+    # its byte stream to the bridge (app.takeover, see line_editor) until it ends.
+    _n(args, 1, 2)
+    if args[0] != "usb":
+        raise CommandError("unknown bridge '%s' (the TCP bridge is the setting bridge_port)" % args[0])
+    baud = await app.commands.bridge_begin("usb", args[1] if len(args) > 1 else None)
+    from . import bridge
+
+    app.takeover = lambda io: bridge.usb(app, io, baud)
+    return ("bridge: servo bus on USB at %d baud, motors stopped; the console is gone until a reset, "
+            "the BOOT button or a held break" % baud)

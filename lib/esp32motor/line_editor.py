@@ -259,6 +259,19 @@ class Console:
             if r is not None:
                 await self.line(r)
 
+    async def _hand_over(self):
+        # A command (bridge usb) takes the byte stream; the console is back
+        # when it returns, with its closing line.
+        run = self.app.takeover
+        self.app.takeover = None
+        self.busy = True
+        try:
+            line = await run(self.io)
+            self.io.write(line.encode() + self.nl)
+        finally:
+            self.busy = False
+        self.draw(True)
+
     async def serve(self, c):
         # The console task from the first byte typed (c) until input closes.
         io = self.io
@@ -273,6 +286,8 @@ class Console:
                 r = self.editor.feed(c)
                 if r is not None:
                     await self.line(r)
+                    if self.app.takeover is not None:
+                        await self._hand_over()
                 n += 1
                 if n >= _BURST:
                     n = 0

@@ -26,6 +26,7 @@ SCHEMA = {
     "watchdog_s": (0, 3600),
     "st_telemetry_ms": (250, 60000),  # ST3215 sync-read period, 0 = off
     "st_telemetry_ids": ("", 192),    # "1,2,5": the servos it reads; "" every discovered one
+    "bridge_port": (0, 65535),        # TCP servo-bus bridge, 0 = off
 }
 
 

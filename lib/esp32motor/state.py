@@ -3,7 +3,7 @@
 
 # Topics (notify's argument), as plain strings: "motors", "servo",
 # "battery", "st_ids", "st_state", "st_telemetry", "radio", "stop", "flash",
-# "settings", "ota".
+# "settings", "ota", "bridge".
 
 class DeviceState:
     def __init__(self, motor_ids):
@@ -21,6 +21,7 @@ class DeviceState:
         self.st_impl = None            # "c" or "python": which bus is active
         self.st_codec = None           # "c" or "python": which packet codec
         self.st_errors = {}            # ST3215 bus counters: timeouts, bad_replies, retries
+        self.bridge = None             # "usb" or "tcp" while the servo bus is bridged
         self.radio_mode = "ble"        # persisted boot mode
         self.radio_active = None       # "wifi", "ble" or "ble-fallback"
         self.wifi_status = "off"       # off, connecting, connected, failed

@@ -11,6 +11,9 @@
 #   .i2c(cfg)                -> machine.I2C-like: readfrom_mem, writeto_mem, scan
 #   .display(cfg, i2c)       -> framebuf-like: fill, text, show, poweroff; None if absent
 #   .st_bus(cfg)             -> (bus, "c" | "python"): the ST3215 transport
+#   .c_bridge(bus, kind, host, baud, echo) -> the C servo-bus bridge (.end(), .stop(), .counts())
+#                            or None: the Python twin runs (st3215/bridge.py)
+#   .console_baud(baud)      optional: the console UART at the bridge's rate (0: back)
 #   .wlan()                  -> network.WLAN(STA_IF)-like
 #   .set_hostname(name)
 #   .ble()                   -> the BLE binding factory (see ble_gatt)

@@ -153,6 +153,26 @@ class Board:
         # (the driver's Python codec).
         return getattr(_c, "codec", None)
 
+    def c_bridge(self, bus, kind, host, baud, echo):
+        # The servo-bus bridge in C (a FreeRTOS task per direction, no VM in
+        # the loop) when the firmware has the stbus module; None: the twin.
+        b = getattr(_c, "Bridge", None)
+        if b is None or not isinstance(bus, _c.Bus):
+            return None
+        if kind == "usb":
+            return b(bus, uart=0, baudrate=baud, echo=echo)
+        return b(bus, sock=host.s.fileno(), echo=echo)  # the client's socket
+
+    def console_baud(self, baud):
+        # The Python twin's USB side: UART0 at the host's rate; 0 restores the
+        # REPL's. Ctrl-C is a servo byte meanwhile. (The C bridge sets both itself.)
+        import micropython
+
+        if getattr(_c, "Bridge", None):
+            return
+        machine.UART(0).init(baudrate=baud or 115200)
+        micropython.kbd_intr(-1 if baud else 3)
+
     def wlan(self):
         import network
 

@@ -49,6 +49,7 @@ class Bus:
         self._timeout = us
 
     timeout_us = property(lambda self: self._timeout, set_timeout)  # checked as the C attribute is
+    stream = property(lambda self: self._s)  # the bridge's twin forwards on it
 
     def close(self):
         s = self._s
