@@ -43,9 +43,9 @@ class Procs:
         # with a token, the line goes first (the README's recipe).
         link = self.path("ttyTCP")
         if first_line is None:
-            far = "TCP:127.0.0.1:%d" % port
+            far = "TCP:127.0.0.1:%d,nodelay" % port
         else:
-            far = "SYSTEM:{ echo %s; cat; } | socat - TCP\\:127.0.0.1\\:%d" % (first_line, port)
+            far = "SYSTEM:{ echo %s; cat; } | socat - TCP\\:127.0.0.1\\:%d\\,nodelay" % (first_line, port)
         self.popen(["socat", "PTY,link=%s,rawer" % link, far])
         deadline = time.monotonic() + 5
         while not os.path.exists(link):

@@ -22,6 +22,7 @@ EXPECT = {
     "http": (6, "GET /motors req/s"),
     "codec": (4, "parse SYNC_READ, 16 replies"),
     "bus": (6, "16-servo telemetry loop"),
+    "bridge": (11, "SDK sync-read 16 servos"),
     "heap": (7, "whole app running"),
     "startup": (2, "sim launch -> HTTP on"),
 }

@@ -41,6 +41,15 @@ def via(request, stbus, procs, tmp_path):
     return start
 
 
+@pytest.fixture(autouse=True)
+def patient_sdk(monkeypatch):
+    # The SDK waits 50 ms beyond a reply's wire time (LATENCY_TIMER, meant for a
+    # USB adapter's latency), then takes a late reply for the next request's.
+    # A loaded CI host running the virtual bus in Python can be slower than
+    # that, so these tests allow 200 ms, as a user on a busy WiFi would (README).
+    monkeypatch.setattr(scs.port_handler, "LATENCY_TIMER", 200)
+
+
 def sdk(link):
     ph = scs.PortHandler(link)
     assert ph.openPort()

@@ -167,7 +167,7 @@ class SeedFourMotorTest(Base):
         for key in ("radio", "st", "last_stop", "uptime_ms", "free_heap"):
             self.assertTrue(key in s)
         self.assertEqual(sorted(s["radio"]), ["active", "ip", "mode", "wifi"])
-        self.assertEqual(sorted(s["st"]), ["bus", "codec", "errors", "ids", "poll", "telemetry"])
+        self.assertEqual(sorted(s["st"]), ["bridge", "bus", "codec", "errors", "ids", "poll", "telemetry"])
 
     async def test_page_for_browsers(self):
         r = await self.get("/", headers={"Accept": "text/html,application/xhtml+xml,*/*;q=0.8"})

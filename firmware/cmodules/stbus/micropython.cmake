@@ -6,6 +6,7 @@ target_sources(usermod_stbus INTERFACE
     ${CMAKE_CURRENT_LIST_DIR}/stbus_core.c
     ${CMAKE_CURRENT_LIST_DIR}/stbus_link.c
     ${CMAKE_CURRENT_LIST_DIR}/stbus_bridge.c
+    ${CMAKE_CURRENT_LIST_DIR}/stbus_bridge_obj.c
     ${CMAKE_CURRENT_LIST_DIR}/stbus_esp32.c
     ${CMAKE_CURRENT_LIST_DIR}/stbus_posix.c
     ${CMAKE_CURRENT_LIST_DIR}/stbus_bindings.c

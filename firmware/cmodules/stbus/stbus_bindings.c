@@ -166,8 +166,11 @@ static mp_obj_t bus_set_timeout(mp_obj_t self_in, mp_obj_t us) {
 }
 static MP_DEFINE_CONST_FUN_OBJ_2(bus_set_timeout_obj, bus_set_timeout);
 
+void stbus_bridge_drop(stbus_uart_t *bus_uart);  // stbus_bridge_obj.c
+
 static mp_obj_t bus_close(mp_obj_t self_in) {
     stbus_bus_obj_t *self = MP_OBJ_TO_PTR(self_in);
+    stbus_bridge_drop(&self->uart);  // a bridge on this link stops first
     stbus_uart_close(&self->uart);
     return mp_const_none;
 }
@@ -563,12 +566,28 @@ static mp_obj_t mod_parse_sync_read(mp_obj_t buf_in, mp_obj_t ids_in, mp_obj_t d
 static MP_DEFINE_CONST_FUN_OBJ_3(mod_parse_sync_read_obj, mod_parse_sync_read);
 
 extern const mp_obj_module_t stbus_codec_module;  // stbus_codec.c
+extern const mp_obj_type_t stbus_type_bridge;  // stbus_bridge_obj.c
+
+// For stbus.Bridge: the link of an open Bus, marked busy while a bridge has it (so
+// transactions raise EBUSY), or given back; NULL when it is no Bus, closed or busy.
+stbus_uart_t *stbus_bus_claim(mp_obj_t bus_in, bool claim) {
+    if (!mp_obj_is_type(bus_in, &stbus_type_bus)) {
+        return NULL;
+    }
+    stbus_bus_obj_t *self = MP_OBJ_TO_PTR(bus_in);
+    if (claim && (self->uart.handle < 0 || self->busy)) {
+        return NULL;
+    }
+    self->busy = claim;
+    return &self->uart;
+}
 
 static const mp_rom_map_elem_t stbus_globals_table[] = {
     { MP_ROM_QSTR(MP_QSTR___name__), MP_ROM_QSTR(MP_QSTR_stbus) },
     { MP_ROM_QSTR(MP_QSTR_Bus), MP_ROM_PTR(&stbus_type_bus) },
     { MP_ROM_QSTR(MP_QSTR_MotorPWM), MP_ROM_PTR(&stbus_type_motor) },
     { MP_ROM_QSTR(MP_QSTR_codec), MP_ROM_PTR(&stbus_codec_module) },
+    { MP_ROM_QSTR(MP_QSTR_Bridge), MP_ROM_PTR(&stbus_type_bridge) },
     { MP_ROM_QSTR(MP_QSTR_checksum), MP_ROM_PTR(&mod_checksum_obj) },
     { MP_ROM_QSTR(MP_QSTR_build_ping), MP_ROM_PTR(&mod_build_ping_obj) },
     { MP_ROM_QSTR(MP_QSTR_build_read), MP_ROM_PTR(&mod_build_read_obj) },

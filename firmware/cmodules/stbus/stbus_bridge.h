@@ -66,6 +66,15 @@ void stbus_bridge_stop(stbus_bridge_t *b);
 // in u->handle: a pty, a serial device, a connected socket.
 void stbus_end_uart(stbus_end_t *e, stbus_uart_t *u);
 
+// The host side on a connected socket (POSIX: any descriptor, as stbus_end_uart;
+// ESP32: an lwIP socket). The caller keeps and closes it.
+void stbus_end_socket(stbus_end_t *e, stbus_uart_t *u);
+
+// The host side on the console UART (ESP32: uart_num 0, taken from the REPL at baud
+// until stbus_console_release); ENODEV where there is none to take (POSIX).
+int stbus_console_take(stbus_end_t *e, stbus_uart_t *u, int uart_num, uint32_t baud);
+void stbus_console_release(stbus_uart_t *u);
+
 // Start one pump per direction in its own thread/task; returns 0 or an errno.
 int stbus_bridge_start(stbus_bridge_t *b);
 // Stop the bridge and wait until both pumps returned.

@@ -12,9 +12,11 @@
 #if defined(ESP_PLATFORM)
 
 #include "stbus_port.h"
+#include "stbus_bridge.h"
 
 #include <errno.h>
 #include <stdbool.h>
+#include <string.h>
 
 #include "driver/gpio.h"
 #include "driver/ledc.h"
@@ -23,7 +25,10 @@
 #include "esp_timer.h"
 #include "freertos/FreeRTOS.h"
 #include "freertos/task.h"
+#include "hal/uart_hal.h"
+#include "lwip/sockets.h"
 #include "soc/soc_caps.h"
+#include "soc/uart_pins.h"
 
 #define RX_RING_SIZE (512)  // must exceed the 128-byte hardware FIFO
 
@@ -314,6 +319,314 @@ void stbus_pwm_deinit(stbus_pwm_t *m) {
     out_pin(m->stby, 0);
     timer_release();
     m->active = 0;
+}
+
+// ---- servo-bus bridge (stbus_bridge.h): endpoints, one FreeRTOS task per direction ----
+// The tasks block in the UART driver or lwIP until bytes come, so nothing of the VM is
+// in the loop; the console side (UART0, whose interrupt belongs to the REPL) is
+// serviced by a 200 us esp_timer instead, see below.
+
+#define BRIDGE_STACK (3072)
+#define BRIDGE_PRIO (ESP_TASK_PRIO_MIN + 2)  // above the MicroPython task: bytes go first
+#define BUS_RX_THRESHOLD (16)  // hand bus bytes over every 16, not 120 (long sync-read bursts)
+
+static TickType_t ticks_for(uint32_t us) {
+    TickType_t t = (TickType_t)(us / (1000u * portTICK_PERIOD_MS));
+    return t > 0 ? t : 1;
+}
+
+// The servo bus: the driver Bus installed.
+static int uart_read_some(void *ctx, uint8_t *buf, size_t cap, uint32_t timeout_us, size_t *got) {
+    int num = ((stbus_uart_t *)ctx)->handle;
+    *got = 0;
+    int r = uart_read_bytes(num, buf, 1, ticks_for(timeout_us));  // wakes with the first byte
+    if (r <= 0) {
+        return r < 0 ? EIO : 0;
+    }
+    size_t more = 0;
+    uart_get_buffered_data_len(num, &more);
+    if (more > cap - 1) {
+        more = cap - 1;
+    }
+    int k = more > 0 ? uart_read_bytes(num, buf + 1, (uint32_t)more, 0) : 0;
+    *got = 1 + (size_t)(k > 0 ? k : 0);
+    return 0;
+}
+
+static int uart_send(void *ctx, const uint8_t *buf, size_t n) {
+    // No TX ring (see stbus_uart_open): returns once the bytes are in the FIFO.
+    return uart_write_bytes(((stbus_uart_t *)ctx)->handle, buf, n) == (int)n ? 0 : EIO;
+}
+
+void stbus_end_uart(stbus_end_t *e, stbus_uart_t *u) {
+    uart_set_rx_full_threshold(u->handle, BUS_RX_THRESHOLD);
+    e->read_some = uart_read_some;
+    e->send = uart_send;
+    e->ctx = u;
+}
+
+// A TCP client: an lwIP socket (asyncio made it non-blocking).
+static int sock_wait(int fd, bool wr, uint32_t timeout_us) {
+    fd_set set;
+    FD_ZERO(&set);
+    FD_SET(fd, &set);
+    struct timeval tv = {.tv_sec = timeout_us / 1000000u, .tv_usec = timeout_us % 1000000u};
+    int r = lwip_select(fd + 1, wr ? NULL : &set, wr ? &set : NULL, NULL, &tv);
+    return r < 0 ? -errno : r;
+}
+
+static int sock_read_some(void *ctx, uint8_t *buf, size_t cap, uint32_t timeout_us, size_t *got) {
+    int fd = ((stbus_uart_t *)ctx)->handle;
+    *got = 0;
+    int r = sock_wait(fd, false, timeout_us);
+    if (r <= 0) {
+        return r < 0 ? -r : 0;
+    }
+    ssize_t k = lwip_recv(fd, buf, cap, MSG_DONTWAIT);
+    if (k > 0) {
+        *got = (size_t)k;
+        return 0;
+    }
+    if (k == 0) {
+        return EPIPE;  // the client closed
+    }
+    return (errno == EAGAIN || errno == EWOULDBLOCK) ? 0 : errno;
+}
+
+static int sock_send(void *ctx, const uint8_t *buf, size_t n) {
+    int fd = ((stbus_uart_t *)ctx)->handle;
+    size_t off = 0;
+    int64_t t0 = esp_timer_get_time();
+    while (off < n) {
+        ssize_t k = lwip_send(fd, buf + off, n - off, MSG_DONTWAIT);
+        if (k > 0) {
+            off += (size_t)k;
+            continue;
+        }
+        if (k < 0 && errno != EAGAIN && errno != EWOULDBLOCK) {
+            return errno;
+        }
+        if (esp_timer_get_time() - t0 > 1000000) {
+            return ETIMEDOUT;  // the client stopped reading
+        }
+        sock_wait(fd, true, 10000u);
+    }
+    return 0;
+}
+
+void stbus_end_socket(stbus_end_t *e, stbus_uart_t *u) {
+    e->read_some = sock_read_some;
+    e->send = sock_send;
+    e->ctx = u;
+}
+
+// The console UART. MicroPython's REPL installed its own interrupt on UART0 and keeps
+// no handle to free it, so the IDF driver cannot be installed there. Instead the
+// REPL's receive interrupts are masked and a 200 us esp_timer moves bytes between the
+// FIFOs (128 bytes each, 1.28 ms at 1 Mbaud) and two rings; it also watches for a
+// break held 100 ms on RX. stbus_console_release unmasks the REPL again.
+#define CON_RING (1024)  // power of two
+#define CON_POLL_US (200)
+#define CON_BREAK_US (100000)
+
+static struct {
+    esp_timer_handle_t timer;
+    TaskHandle_t reader;
+    uint32_t saved_baud;
+    int64_t low_since;  // a break seen and the line still low since then, or 0
+    uint32_t rx_head, rx_tail, tx_head, tx_tail;  // free-running; one writer each
+    uint32_t overruns;
+    uint8_t brk;
+    uint8_t rx[CON_RING], tx[CON_RING];
+} s_con;
+
+#define CON_HAL(name) uart_hal_context_t name = {.dev = UART_LL_GET_HW(0)}
+#define AL(x) __atomic_load_n(&(x), __ATOMIC_ACQUIRE)
+#define AS(x, v) __atomic_store_n(&(x), (v), __ATOMIC_RELEASE)
+
+static void con_poll(void *arg) {
+    (void)arg;
+    CON_HAL(hal);
+    uint8_t tmp[SOC_UART_FIFO_LEN];
+    int n = (int)uart_hal_get_rxfifo_len(&hal);
+    if (n > 0) {
+        if (n > (int)sizeof tmp) {
+            n = sizeof tmp;
+        }
+        uart_hal_read_rxfifo(&hal, tmp, &n);
+        uint32_t head = s_con.rx_head, tail = AL(s_con.rx_tail);
+        for (int i = 0; i < n; i++) {
+            if (head - tail >= CON_RING) {
+                s_con.overruns++;  // the bus side is not keeping up: drop, as a full FIFO would
+                break;
+            }
+            s_con.rx[head++ % CON_RING] = tmp[i];
+        }
+        AS(s_con.rx_head, head);
+    }
+    uint32_t tail = s_con.tx_tail, head = AL(s_con.tx_head);
+    uint32_t room = uart_hal_get_txfifo_len(&hal);
+    while (head != tail && room > 0) {
+        uint32_t i = tail % CON_RING;
+        uint32_t k = head - tail;
+        if (k > CON_RING - i) {
+            k = CON_RING - i;  // up to the end of the ring
+        }
+        if (k > room) {
+            k = room;
+        }
+        uint32_t w = 0;
+        uart_hal_write_txfifo(&hal, s_con.tx + i, k, &w);
+        if (w == 0) {
+            break;
+        }
+        tail += w;
+        room -= w;
+    }
+    AS(s_con.tx_tail, tail);
+    if (uart_hal_get_intraw_mask(&hal) & UART_INTR_BRK_DET) {
+        uart_hal_clr_intsts_mask(&hal, UART_INTR_BRK_DET);
+        if (s_con.low_since == 0) {
+            s_con.low_since = esp_timer_get_time();
+        }
+    }
+    if (s_con.low_since != 0) {
+        if (gpio_get_level(U0RXD_GPIO_NUM) != 0) {
+            s_con.low_since = 0;  // a glitch or a framing error, not a held break
+        } else if (esp_timer_get_time() - s_con.low_since >= CON_BREAK_US) {
+            AS(s_con.brk, 1);
+        }
+    }
+    TaskHandle_t r = s_con.reader;
+    if (r != NULL && (AL(s_con.rx_head) != AL(s_con.rx_tail) || AL(s_con.brk))) {
+        xTaskNotifyGive(r);
+    }
+}
+
+static int con_read_some(void *ctx, uint8_t *buf, size_t cap, uint32_t timeout_us, size_t *got) {
+    (void)ctx;
+    *got = 0;
+    s_con.reader = xTaskGetCurrentTaskHandle();
+    for (int pass = 0; pass < 2; pass++) {
+        if (AL(s_con.brk)) {
+            return STBUS_ERR_BREAK;
+        }
+        uint32_t tail = s_con.rx_tail, head = AL(s_con.rx_head);
+        while (tail != head && *got < cap) {
+            buf[(*got)++] = s_con.rx[tail++ % CON_RING];
+        }
+        AS(s_con.rx_tail, tail);
+        if (*got > 0 || pass > 0) {
+            return 0;
+        }
+        ulTaskNotifyTake(pdTRUE, ticks_for(timeout_us));
+    }
+    return 0;
+}
+
+static int con_send(void *ctx, const uint8_t *buf, size_t n) {
+    (void)ctx;
+    int64_t t0 = esp_timer_get_time();
+    size_t off = 0;
+    while (off < n) {
+        uint32_t head = s_con.tx_head, tail = AL(s_con.tx_tail);
+        while (off < n && head - tail < CON_RING) {
+            s_con.tx[head++ % CON_RING] = buf[off++];
+        }
+        AS(s_con.tx_head, head);
+        if (off < n) {
+            if (esp_timer_get_time() - t0 > 1000000) {
+                return ETIMEDOUT;
+            }
+            vTaskDelay(1);  // the timer drains 128 bytes per FIFO time
+        }
+    }
+    return 0;
+}
+
+int stbus_console_take(stbus_end_t *e, stbus_uart_t *u, int uart_num, uint32_t baud) {
+    u->handle = -1;
+    if (uart_num != 0 || baud == 0) {
+        return EINVAL;
+    }
+    if (s_con.timer != NULL) {
+        return EBUSY;
+    }
+    memset(&s_con, 0, sizeof s_con);
+    const esp_timer_create_args_t args = {.callback = con_poll, .name = "stbus_con"};
+    if (esp_timer_create(&args, &s_con.timer) != ESP_OK) {
+        s_con.timer = NULL;
+        return ENOMEM;
+    }
+    CON_HAL(hal);
+    uart_hal_disable_intr_mask(&hal, UART_INTR_RXFIFO_FULL | UART_INTR_RXFIFO_TOUT);  // the REPL's
+    uart_hal_clr_intsts_mask(&hal, UART_INTR_RXFIFO_FULL | UART_INTR_RXFIFO_TOUT | UART_INTR_BRK_DET);
+    uart_get_baudrate(0, &s_con.saved_baud);
+    uart_wait_tx_idle_polling(0);  // the confirmation line leaves at the old rate
+    if (uart_set_baudrate(0, baud) != ESP_OK || esp_timer_start_periodic(s_con.timer, CON_POLL_US) != ESP_OK) {
+        stbus_console_release(u);
+        return EINVAL;
+    }
+    u->handle = 0;
+    u->baud = baud;
+    e->read_some = con_read_some;
+    e->send = con_send;
+    e->ctx = u;
+    return 0;
+}
+
+void stbus_console_release(stbus_uart_t *u) {
+    if (s_con.timer == NULL) {
+        return;
+    }
+    esp_timer_stop(s_con.timer);
+    esp_timer_delete(s_con.timer);
+    s_con.timer = NULL;
+    s_con.reader = NULL;
+    uart_wait_tx_idle_polling(0);
+    if (s_con.saved_baud) {
+        uart_set_baudrate(0, s_con.saved_baud);
+    }
+    CON_HAL(hal);
+    uart_hal_rxfifo_rst(&hal);  // servo bytes must not reach the REPL
+    uart_hal_clr_intsts_mask(&hal, UART_INTR_RXFIFO_FULL | UART_INTR_RXFIFO_TOUT | UART_INTR_BRK_DET);
+    uart_hal_ena_intr_mask(&hal, UART_INTR_RXFIFO_FULL | UART_INTR_RXFIFO_TOUT);
+    u->handle = -1;
+}
+
+static void pump_task(stbus_bridge_t *b, int to_bus) {
+    stbus_bridge_pump(b, to_bus);
+    __atomic_sub_fetch(&b->running, 1, __ATOMIC_SEQ_CST);
+    vTaskDelete(NULL);
+}
+
+static void pump_to_bus(void *arg) {
+    pump_task(arg, 1);
+}
+
+static void pump_to_host(void *arg) {
+    pump_task(arg, 0);
+}
+
+int stbus_bridge_start(stbus_bridge_t *b) {
+    __atomic_store_n(&b->running, 2, __ATOMIC_SEQ_CST);
+    if (xTaskCreate(pump_to_bus, "stbus_up", BRIDGE_STACK, b, BRIDGE_PRIO, NULL) != pdPASS) {
+        __atomic_store_n(&b->running, 0, __ATOMIC_SEQ_CST);
+        return ENOMEM;
+    }
+    if (xTaskCreate(pump_to_host, "stbus_down", BRIDGE_STACK, b, BRIDGE_PRIO, NULL) != pdPASS) {
+        __atomic_sub_fetch(&b->running, 1, __ATOMIC_SEQ_CST);
+        stbus_bridge_join(b);
+        return ENOMEM;
+    }
+    return 0;
+}
+
+void stbus_bridge_join(stbus_bridge_t *b) {
+    stbus_bridge_stop(b);
+    while (__atomic_load_n(&b->running, __ATOMIC_SEQ_CST) > 0) {
+        vTaskDelay(1);
+    }
 }
 
 #else

@@ -242,6 +242,23 @@ void stbus_end_uart(stbus_end_t *e, stbus_uart_t *u) {
     e->ctx = u;
 }
 
+void stbus_end_socket(stbus_end_t *e, stbus_uart_t *u) {
+    stbus_end_uart(e, u);
+}
+
+// A host has no console UART to take: a pty or socket is the host side there.
+int stbus_console_take(stbus_end_t *e, stbus_uart_t *u, int uart_num, uint32_t baud) {
+    (void)e;
+    (void)uart_num;
+    (void)baud;
+    u->handle = -1;
+    return ENODEV;
+}
+
+void stbus_console_release(stbus_uart_t *u) {
+    (void)u;
+}
+
 static void *pump_thread(void *arg, int to_bus) {
     stbus_bridge_t *b = arg;
     stbus_bridge_pump(b, to_bus);

@@ -25,6 +25,10 @@ class Bridge:
         self.to_bus = self.to_host = 0
         self._mv = memoryview(bytearray(_CHUNK))
         self._readinto = getattr(bus_stream, "readinto", None)
+        k = bus_stream.any()
+        while k:  # a late reply to the firmware's last request is not the host's
+            self._take(min(k, _CHUNK))
+            k = bus_stream.any()
         self._tasks = [asyncio.create_task(self._up()), asyncio.create_task(self._down())]
 
     def end(self):
@@ -65,6 +69,14 @@ class Bridge:
                     self._finish("bus error")
                 self.to_bus += len(data)
 
+    def _take(self, k):
+        # k bytes the bus has into the buffer; -> how many came
+        if self._readinto is not None:
+            return self._readinto(self._mv[:k]) or 0
+        data = self._bus.read(k) or b""
+        self._mv[:len(data)] = data
+        return len(data)
+
     async def _down(self):
         # bus -> host: polled, as the bus twin polls
         s = self._bus
@@ -73,13 +85,7 @@ class Bridge:
             try:
                 k = s.any()
                 if k:
-                    k = min(k, _CHUNK)
-                    if self._readinto is not None:
-                        n = self._readinto(mv[:k]) or 0
-                    else:
-                        data = s.read(k) or b""
-                        n = len(data)
-                        mv[:n] = data
+                    n = self._take(min(k, _CHUNK))
             except OSError:
                 self._finish("bus error")
                 return
