@@ -9,6 +9,7 @@ import pytest
 import scservo_sdk as scs
 
 from bridge_rig import Procs, connect, recv_exactly
+from test_st3215_interop import wait_still
 from test_stbus_core_c import make
 
 SIX = list(range(1, 7))
@@ -68,15 +69,6 @@ def sync_read(pk, ids, addr=scs.SMS_STS_PRESENT_POSITION_L, n=2):
         assert ok and err == 0, i
         out[i] = g.getData(i, addr, n)
     return out
-
-
-def wait_still(pk, ids, limit=5.0):
-    t0 = time.time()
-    while time.time() - t0 < limit:
-        if all(pk.ReadMoving(i)[0] == 0 for i in ids):
-            return
-        time.sleep(0.05)
-    raise AssertionError("servos still moving")
 
 
 def test_ping_scan_read_write(via):

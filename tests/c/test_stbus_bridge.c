@@ -219,18 +219,25 @@ static int wait_read(int fd, uint8_t *buf, size_t n, int ms) {
     return (int)got;
 }
 
-static void test_threads_over_sockets(void) {
-    int host[2], bus[2];
+// A bridge in its threads between two socket pairs: the test holds host[0] and bus[0].
+static void start_pair(int host[2], int bus[2], stbus_uart_t *hu, stbus_uart_t *bu, stbus_bridge_t *b) {
     if (socketpair(AF_UNIX, SOCK_STREAM, 0, host) != 0 || socketpair(AF_UNIX, SOCK_STREAM, 0, bus) != 0) {
         abort();
     }
-    stbus_uart_t hu = {host[1], 0}, bu = {bus[1], 0};
+    hu->handle = host[1];
+    bu->handle = bus[1];
     stbus_end_t he, be;
-    stbus_end_uart(&he, &hu);
-    stbus_end_uart(&be, &bu);
+    stbus_end_uart(&he, hu);
+    stbus_end_uart(&be, bu);
+    stbus_bridge_init(b, &he, &be, 0);
+    CHECK(stbus_bridge_start(b) == 0, "start");
+}
+
+static void test_threads_over_sockets(void) {
+    int host[2], bus[2];
+    stbus_uart_t hu, bu;
     stbus_bridge_t b;
-    stbus_bridge_init(&b, &he, &be, 0);
-    CHECK(stbus_bridge_start(&b) == 0, "start");
+    start_pair(host, bus, &hu, &bu, &b);
     uint8_t buf[600], pkt[600];
     unsigned x = 99;
     int ok = 1;
@@ -263,16 +270,9 @@ static void test_threads_over_sockets(void) {
 
 static void test_join_stops_an_idle_bridge(void) {
     int host[2], bus[2];
-    if (socketpair(AF_UNIX, SOCK_STREAM, 0, host) != 0 || socketpair(AF_UNIX, SOCK_STREAM, 0, bus) != 0) {
-        abort();
-    }
-    stbus_uart_t hu = {host[1], 0}, bu = {bus[1], 0};
-    stbus_end_t he, be;
-    stbus_end_uart(&he, &hu);
-    stbus_end_uart(&be, &bu);
+    stbus_uart_t hu, bu;
     stbus_bridge_t b;
-    stbus_bridge_init(&b, &he, &be, 0);
-    CHECK(stbus_bridge_start(&b) == 0, "start");
+    start_pair(host, bus, &hu, &bu, &b);
     sleep_ms(30);
     stbus_bridge_join(&b);
     CHECK(b.end == STBUS_BRIDGE_STOPPED && b.running == 0, "joined: end %d", b.end);

@@ -120,11 +120,12 @@ static ssize_t send_or_write(int fd, const uint8_t *buf, size_t n) {
     return r;
 }
 
-int stbus_uart_write(stbus_uart_t *u, const uint8_t *buf, size_t n) {
+// Every byte into the descriptor within a second (nobody reading: ETIMEDOUT).
+static int write_all(int fd, const uint8_t *buf, size_t n) {
     size_t off = 0;
     uint64_t t0 = stbus_ticks_us();
     while (off < n) {
-        ssize_t r = write(u->handle, buf + off, n - off);
+        ssize_t r = send_or_write(fd, buf + off, n - off);
         if (r > 0) {
             off += (size_t)r;
             continue;
@@ -136,10 +137,18 @@ int stbus_uart_write(stbus_uart_t *u, const uint8_t *buf, size_t n) {
             return ETIMEDOUT;  // nobody drains the line
         }
         short rev;
-        int err = wait_fd(u->handle, POLLOUT, 10000u, &rev);
+        int err = wait_fd(fd, POLLOUT, 10000u, &rev);
         if (err != 0 && err != EINTR) {
             return err;
         }
+    }
+    return 0;
+}
+
+int stbus_uart_write(stbus_uart_t *u, const uint8_t *buf, size_t n) {
+    int err = write_all(u->handle, buf, n);
+    if (err != 0) {
+        return err;
     }
     while (tcdrain(u->handle) != 0) {
         if (errno != EINTR) {
@@ -212,28 +221,7 @@ static int fd_read_some(void *ctx, uint8_t *buf, size_t cap, uint32_t timeout_us
 }
 
 static int fd_send(void *ctx, const uint8_t *buf, size_t n) {
-    int fd = ((stbus_uart_t *)ctx)->handle;
-    size_t off = 0;
-    uint64_t t0 = stbus_ticks_us();
-    while (off < n) {
-        ssize_t r = send_or_write(fd, buf + off, n - off);
-        if (r > 0) {
-            off += (size_t)r;
-            continue;
-        }
-        if (r < 0 && errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR) {
-            return errno;
-        }
-        if (stbus_ticks_us() - t0 > 1000000u) {
-            return ETIMEDOUT;  // nobody reads the other side
-        }
-        short rev;
-        int err = wait_fd(fd, POLLOUT, 10000u, &rev);
-        if (err != 0 && err != EINTR) {
-            return err;
-        }
-    }
-    return 0;
+    return write_all(((stbus_uart_t *)ctx)->handle, buf, n);
 }
 
 void stbus_end_uart(stbus_end_t *e, stbus_uart_t *u) {
