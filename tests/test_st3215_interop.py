@@ -16,7 +16,8 @@ def sdk(link):
 def wait_still(pk, ids, limit=5.0):
     t0 = time.time()
     while time.time() - t0 < limit:
-        if all(pk.ReadMoving(i)[0] == 0 for i in ids):
+        # a read that failed (the SDK reports 0 with its error) is no answer
+        if all(pk.ReadMoving(i)[:2] == (0, scs.COMM_SUCCESS) for i in ids):
             return
         time.sleep(0.05)
     raise AssertionError("servos still moving")
