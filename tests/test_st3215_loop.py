@@ -14,13 +14,12 @@ class Recorder:
     def __init__(self, bus, log):
         self.bus, self.log = bus, log
 
-    def transact(self, tx, rx, n):
+    def start(self, tx, rx, n):
         self.log.append("T")
-        return self.bus.transact(tx, rx, n)
+        return self.bus.start(tx, rx, n)
 
-    def write(self, tx):
-        self.log.append("T")
-        return self.bus.write(tx)
+    def poll(self, slice_us):
+        return self.bus.poll(slice_us)
 
 
 def test_every_transaction_gives_the_loop_back():

@@ -35,7 +35,17 @@ def lib():
     lib.stbus_transact.argtypes = [ctypes.POINTER(Uart), ctypes.c_char_p, ctypes.c_size_t,
                                    ctypes.c_char_p, ctypes.c_size_t, ctypes.c_uint32, ctypes.c_int,
                                    ctypes.POINTER(Hooks)]
+    lib.stbus_begin.argtypes = [ctypes.POINTER(Uart), ctypes.c_char_p, ctypes.c_size_t, ctypes.c_char_p,
+                                ctypes.c_size_t, ctypes.c_uint32, ctypes.c_int, ctypes.POINTER(Pending),
+                                ctypes.POINTER(Hooks)]
+    lib.stbus_step.argtypes = [ctypes.POINTER(Uart), ctypes.POINTER(Pending), ctypes.c_uint32,
+                               ctypes.POINTER(Hooks)]
     return lib
+
+
+class Pending(ctypes.Structure):
+    _fields_ = [("rx", ctypes.c_void_p), ("rx_max", ctypes.c_size_t), ("got", ctypes.c_size_t),
+                ("skip", ctypes.c_size_t), ("t0", ctypes.c_uint64), ("timeout_us", ctypes.c_uint32)]
 
 
 class Servo(threading.Thread):
@@ -179,3 +189,46 @@ def test_closed_and_bad_opens(lib, tmp_path):
     finally:
         os.close(master)
         os.close(slave)
+
+
+def stepped(lib, u, tx, n, timeout_us, echo=0, slice_us=2000):
+    # begin + steps -> (result, reply, how many steps said "still due", longest step in s)
+    rx = ctypes.create_string_buffer(64)
+    p = Pending()
+    assert lib.stbus_begin(ctypes.byref(u), tx, len(tx), rx, n, timeout_us, echo, ctypes.byref(p), None) == 0
+    waits, longest = 0, 0.0
+    while True:
+        t = time.monotonic()
+        r = lib.stbus_step(ctypes.byref(u), ctypes.byref(p), slice_us, None)
+        longest = max(longest, time.monotonic() - t)
+        if r != 0:
+            return r, rx.raw[:p.got], waits, longest
+        waits += 1
+
+
+def test_steps_never_hold_the_caller_longer_than_a_slice(lib, pty_bus):
+    # A silent servo's 60 ms timeout is spent in 2 ms steps: the caller (the
+    # event loop) runs between them.
+    u, _, _ = pty_bus(lambda req: b"")
+    r, reply, waits, longest = stepped(lib, u, PING1, 6, 60000)
+    assert (r, reply) == (1, b"")
+    assert waits >= 10
+    assert longest < 0.015  # 2 ms plus scheduling on a loaded host
+
+
+def test_a_late_reply_arrives_over_steps(lib, pty_bus):
+    def late(req):
+        time.sleep(0.03)
+        return req + ACK1
+
+    u, _, _ = pty_bus(late)
+    r, reply, waits, longest = stepped(lib, u, PING1, 6, 200000, echo=1)
+    assert (r, reply) == (1, ACK1)
+    assert waits >= 5
+    r, reply, waits, longest = stepped(lib, u, PING1, 6, 200000, echo=1, slice_us=0)  # pure polls
+    assert (r, reply) == (1, ACK1)
+
+
+def test_a_missing_echo_over_steps_is_no_reply(lib, pty_bus):
+    u, _, _ = pty_bus(lambda req: req[:3])
+    assert stepped(lib, u, PING1, 6, 30000, echo=1)[:2] == (1, b"")

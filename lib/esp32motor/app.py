@@ -223,10 +223,18 @@ class App:
             self._cutoff(self, now)
 
     async def _safety(self):
+        # Wakes every _SAFETY_MS, or at the motor timeout's deadline when that
+        # is sooner, so a timeout fires when due rather than up to a period late.
         board = self.board
+        cmd = self.commands
         while True:
             self.check()
-            await board.sleep_ms(_SAFETY_MS)
+            wait = _SAFETY_MS
+            limit = cmd.motor_timeout_ms()
+            if limit and any(self.state.motors):
+                left = limit - ticks_diff(board.ticks_ms(), cmd.last_control_ms)
+                wait = max(1, min(wait, left))
+            await board.sleep_ms(wait)
 
     # --- front ends started by the radio manager ----------------------
     def serving(self):

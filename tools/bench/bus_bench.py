@@ -38,10 +38,47 @@ def _rows(res, where, loop=True):
     return rows
 
 
+async def _scan_stall(timeout_us, to=253):
+    # The longest the event loop went without running an always-ready ticker while the
+    # driver scanned 1..to on the virtual bus (servos 1-3; every other id a
+    # full timeout, twice with the retry): the bus waits in slices, so this
+    # stays near a slice, not a timeout.
+    drv = Driver(Bus(VirtualStream(VirtualBus((1, 2, 3))), timeout_us=timeout_us), log=lambda *a: None)
+    gaps = []
+    done = []
+
+    async def ticker():
+        loop = asyncio.get_running_loop()
+        last = loop.time()
+        while not done:
+            await asyncio.sleep(0)  # runs again right after every other task's step
+            now = loop.time()
+            gaps.append(now - last)
+            last = now
+
+    t = asyncio.create_task(ticker())
+    await asyncio.sleep(0.01)
+    found = await drv.scan(1, to)
+    done.append(1)
+    await t
+    assert found == [1, 2, 3], found
+    gaps.sort()
+    return gaps[-1] * 1000, gaps[int(len(gaps) * 0.99)] * 1000, drv.scan_ms
+
+
 def run(quick=False, seconds=0.5):
     if quick:
         seconds = 0.02
     rows = _rows(asyncio.run(bus_times(p, Driver, Bus, VirtualBus, VirtualStream, seconds)), "CPython")
+    to = 20 if quick else 253
+    stall, p99, took = asyncio.run(_scan_stall(3000, to))
+    rows.append(Row(SECTION, "worst event-loop stall, scan 1-%d (3 ms timeout), CPython" % to,
+                    stall, "ms", "one bus timeout", 3.0))
+    rows.append(Row(SECTION, "p99 event-loop stall, scan 1-%d (3 ms timeout), CPython" % to,
+                    p99, "ms", "one bus timeout", 3.0))
+    notes.append("bus: the scan took %d ms with an always-ready ticker running; the bus waits in slices of at most"
+                 " 2 ms, so a stall beyond that is the host descheduling the process (load average %.1f)"
+                 % (took, os.getloadavg()[0]))
     try:
         _, mpy = codec_bench.vm_rates(seconds)
     except RuntimeError as e:

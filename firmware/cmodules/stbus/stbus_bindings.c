@@ -36,7 +36,10 @@ typedef struct {
     stbus_uart_t uart;
     uint32_t timeout_us;
     bool echo;
-    bool busy;  // a transaction is in flight (GIL released): refuse re-entry
+    bool busy;  // a transaction is in flight (GIL released, or started): refuse re-entry
+    bool stepping;  // start() began one that poll() carries on
+    stbus_pending_t pending;
+    mp_obj_t rx_obj;  // start()'s rx, kept alive until the transaction ends
 } stbus_bus_obj_t;
 
 static void bus_wait_begin(void *ctx) {
@@ -97,6 +100,8 @@ static mp_obj_t bus_make_new(const mp_obj_type_t *type, size_t n_args, size_t n_
     self->timeout_us = timeout_us;
     self->echo = a[ARG_echo].u_bool;
     self->busy = false;
+    self->stepping = false;
+    self->rx_obj = MP_OBJ_NULL;
     int err = stbus_uart_open(&self->uart, path, uart_num, (uint32_t)a[ARG_baudrate].u_int,
         a[ARG_tx].u_int, a[ARG_rx].u_int);
     if (err != 0) {
@@ -159,6 +164,75 @@ static mp_obj_t bus_write(mp_obj_t self_in, mp_obj_t tx_in) {
 }
 static MP_DEFINE_CONST_FUN_OBJ_2(bus_write_obj, bus_write);
 
+static void bus_end(stbus_bus_obj_t *self) {
+    self->busy = false;
+    self->stepping = false;
+    self->rx_obj = MP_OBJ_NULL;
+}
+
+// start(tx, rx, n): flush stale input, write tx (returns once TX is done); poll()
+// carries the reply on. rx must keep its size until poll() returned a count.
+static mp_obj_t bus_start(size_t n_args, const mp_obj_t *args) {
+    (void)n_args;
+    stbus_bus_obj_t *self = MP_OBJ_TO_PTR(args[0]);
+    mp_buffer_info_t tx, rx;
+    mp_get_buffer_raise(args[1], &tx, MP_BUFFER_READ);
+    mp_get_buffer_raise(args[2], &rx, MP_BUFFER_WRITE);
+    mp_int_t n = mp_obj_get_int(args[3]);
+    if (n < 0 || (size_t)n > rx.len) {
+        mp_raise_ValueError(MP_ERROR_TEXT("n must be 0..len(rx)"));
+    }
+    if (self->uart.handle < 0) {
+        mp_raise_OSError(MP_EBADF);
+    }
+    if (self->busy) {
+        mp_raise_OSError(MP_EBUSY);
+    }
+    self->busy = true;
+    nlr_buf_t nlr;
+    if (nlr_push(&nlr) != 0) {
+        bus_end(self);  // KeyboardInterrupt while writing
+        nlr_jump(nlr.ret_val);
+    }
+    int r = stbus_begin(&self->uart, tx.buf, tx.len, rx.buf, (size_t)n, self->timeout_us, self->echo,
+        &self->pending, &bus_hooks);
+    nlr_pop();
+    if (r < 0) {
+        bus_end(self);
+        mp_raise_OSError(-r);
+    }
+    self->stepping = true;
+    self->rx_obj = args[2];
+    return mp_const_none;
+}
+static MP_DEFINE_CONST_FUN_OBJ_VAR_BETWEEN(bus_start_obj, 4, 4, bus_start);
+
+// poll([slice_us]) -> -1 while the reply is still due (waited at most slice_us,
+// default 2000), else the reply bytes stored in rx: the transaction is over.
+static mp_obj_t bus_poll(size_t n_args, const mp_obj_t *args) {
+    stbus_bus_obj_t *self = MP_OBJ_TO_PTR(args[0]);
+    uint32_t slice = n_args > 1 ? get_timeout(args[1]) : 2000;
+    if (!self->stepping) {
+        mp_raise_OSError(MP_EINVAL);
+    }
+    nlr_buf_t nlr;
+    if (nlr_push(&nlr) != 0) {
+        bus_end(self);
+        nlr_jump(nlr.ret_val);
+    }
+    int r = stbus_step(&self->uart, &self->pending, slice, &bus_hooks);
+    nlr_pop();
+    if (r == 0) {
+        return MP_OBJ_NEW_SMALL_INT(-1);
+    }
+    bus_end(self);
+    if (r < 0) {
+        mp_raise_OSError(-r);
+    }
+    return MP_OBJ_NEW_SMALL_INT((mp_int_t)self->pending.got);
+}
+static MP_DEFINE_CONST_FUN_OBJ_VAR_BETWEEN(bus_poll_obj, 1, 2, bus_poll);
+
 static mp_obj_t bus_set_timeout(mp_obj_t self_in, mp_obj_t us) {
     stbus_bus_obj_t *self = MP_OBJ_TO_PTR(self_in);
     self->timeout_us = get_timeout(us);
@@ -199,6 +273,8 @@ static void bus_attr(mp_obj_t self_in, qstr attr, mp_obj_t *dest) {
 static const mp_rom_map_elem_t bus_locals_table[] = {
     { MP_ROM_QSTR(MP_QSTR_transact), MP_ROM_PTR(&bus_transact_obj) },
     { MP_ROM_QSTR(MP_QSTR_write), MP_ROM_PTR(&bus_write_obj) },
+    { MP_ROM_QSTR(MP_QSTR_start), MP_ROM_PTR(&bus_start_obj) },
+    { MP_ROM_QSTR(MP_QSTR_poll), MP_ROM_PTR(&bus_poll_obj) },
     { MP_ROM_QSTR(MP_QSTR_set_timeout), MP_ROM_PTR(&bus_set_timeout_obj) },
     { MP_ROM_QSTR(MP_QSTR_close), MP_ROM_PTR(&bus_close_obj) },
     { MP_ROM_QSTR(MP_QSTR___del__), MP_ROM_PTR(&bus_close_obj) },

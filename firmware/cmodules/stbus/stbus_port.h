@@ -42,6 +42,24 @@ typedef struct {
 int stbus_transact(stbus_uart_t *u, const uint8_t *tx, size_t tx_len, uint8_t *rx,
     size_t rx_max, uint32_t timeout_us, int echo, const stbus_hooks_t *hooks);
 
+// The same transaction in steps, for a caller that must not block (an event loop):
+// stbus_begin flushes stale input and writes tx (returns once TX is done); each
+// stbus_step then reads what arrived, waiting at most slice_us, and returns 0 while
+// the reply is still due, 1 when the transaction is over (p->got reply bytes stored),
+// or -errno. The state lives in *p; rx must stay valid until the end.
+typedef struct {
+    uint8_t *rx;
+    size_t rx_max;
+    size_t got;       // reply bytes stored so far
+    size_t skip;      // echo bytes still to drop
+    uint64_t t0;      // the timeout counts from here (end of TX, end of the echo)
+    uint32_t timeout_us;
+} stbus_pending_t;
+
+int stbus_begin(stbus_uart_t *u, const uint8_t *tx, size_t tx_len, uint8_t *rx,
+    size_t rx_max, uint32_t timeout_us, int echo, stbus_pending_t *p, const stbus_hooks_t *hooks);
+int stbus_step(stbus_uart_t *u, stbus_pending_t *p, uint32_t slice_us, const stbus_hooks_t *hooks);
+
 #define STBUS_PWM_MAX_CH (4)
 
 typedef struct {

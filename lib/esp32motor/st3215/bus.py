@@ -6,6 +6,12 @@
 #                                n bytes into rx until they arrived or timeout_us
 #                                passed; returns the count
 #   write(tx)                    the same with no reply expected
+#   start(tx, rx, n), poll(slice_us=2000) -> int
+#                                the same transaction in steps, for an event
+#                                loop: start flushes and writes (returns once
+#                                TX is done); each poll waits at most slice_us
+#                                and returns -1 while the reply is still due,
+#                                then the count (the transaction is over)
 #   set_timeout(us), close(); attributes timeout_us and echo
 # stream: machine.UART on the device, or any object with write(buf), any() and
 # readinto(buf) or read(n) (the host's serial adapter, the virtual bus).
@@ -24,6 +30,8 @@ except ImportError:
 
 _EBADF = const(9)
 _EBUSY = const(16)
+_EINVAL = const(22)
+_SLICE_US = const(2000)  # longest one poll() holds the caller (the event loop)
 _MAX_TIMEOUT_US = const(60000000)
 
 
@@ -61,6 +69,13 @@ class Bus:
         self.transact(tx, b"", 0)
 
     def transact(self, tx, rx, n):
+        self.start(tx, rx, n)
+        while True:
+            r = self.poll(_MAX_TIMEOUT_US)
+            if r >= 0:
+                return r
+
+    def start(self, tx, rx, n):
         if n < 0 or n > len(rx):
             raise ValueError("n must be 0..len(rx)")
         s = self._s
@@ -79,16 +94,57 @@ class Bus:
                 s.write(tx)
                 if self._txdone is not None:
                     self._txdone()  # the timeout counts from the end of TX
-                if self.echo and self._read(None, ntx) < ntx:
-                    return 0  # the echo never completed, so no reply can follow it
-            if n == 0:
-                return 0
-            if rx is not self._rx:
-                self._rx = rx
-                self._rxmv = memoryview(rx)
-            return self._read(self._rxmv, n)
-        finally:
+        except BaseException:
             self._busy = False
+            raise
+        if rx is not self._rx:
+            self._rx = rx
+            self._rxmv = memoryview(rx)
+        self._n = n
+        self._got = 0
+        self._skip = ntx if self.echo else 0
+        self._t0 = ticks_us()
+
+    def poll(self, slice_us=_SLICE_US):
+        # Reads what arrived, waiting at most slice_us; -1: still due.
+        if not self._busy:
+            raise OSError(_EINVAL)
+        s = self._s
+        if s is None:
+            self._busy = False
+            raise OSError(_EBADF)
+        t1 = ticks_us()
+        try:
+            while True:
+                k = s.any()
+                if self._skip:  # the echo of what we sent
+                    if k:
+                        self._skip -= self._take(self._smv, min(k, self._skip, 32))
+                        if not self._skip:
+                            self._t0 = ticks_us()  # and the timeout again after it
+                        continue
+                    if ticks_diff(ticks_us(), self._t0) >= self._timeout:
+                        return self._end(0)  # the echo never completed, so no reply can follow it
+                else:
+                    n, got = self._n, self._got
+                    if got >= n:
+                        return self._end(got)
+                    if k:
+                        self._got = got + self._take(self._rxmv[got:], min(k, n - got))
+                        continue
+                    if ticks_diff(ticks_us(), self._t0) >= self._timeout:
+                        return self._end(got)
+                if ticks_diff(ticks_us(), t1) >= slice_us:
+                    return -1
+                if _idle is not None:
+                    _idle()
+        except BaseException:
+            self._busy = False
+            raise
+
+    def _end(self, r):
+        self._busy = False
+        return r
 
     def _take(self, mv, k):
         # Read exactly the k bytes any() reported into mv[:k].
@@ -97,23 +153,3 @@ class Bus:
         data = self._s.read(k) or b""
         mv[: len(data)] = data
         return len(data)
-
-    def _read(self, mv, n):
-        # Into mv[:n], or discard n bytes when mv is None. Polls at least once.
-        s = self._s
-        t0 = ticks_us()
-        got = 0
-        while True:
-            k = s.any()
-            if k:
-                k = min(k, n - got)
-                if mv is None:
-                    got += self._take(self._smv, min(k, 32))
-                else:
-                    got += self._take(mv[got:], k)
-                if got >= n:
-                    return got
-            elif ticks_diff(ticks_us(), t0) >= self._timeout:
-                return got
-            elif _idle is not None:
-                _idle()

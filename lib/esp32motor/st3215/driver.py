@@ -26,6 +26,7 @@ _E_NONE = const(-3)
 _E_ID = const(-6)
 _NO_REPLY = const(504)
 _BAD_REPLY = const(502)
+_SLICE_US = const(2000)   # longest the bus holds the event loop at once
 
 
 def decode_state(buf, o, error):
@@ -79,7 +80,7 @@ class Driver:
         return getattr(self, name)
 
     # --- one transaction (called with the lock held) -----------------------
-    def _io(self, ntx, n=-1):
+    async def _io(self, ntx, n=-1):
         # ntx bytes of _tx out, then up to n reply bytes into _rx (n -1: a
         # broadcast, no reply; the bus drops the echo). Returns the count read.
         if ntx <= 0:  # a builder's E_* code must never become a slice of the last packet
@@ -88,10 +89,25 @@ class Driver:
         tx = self._txv.get(ntx)
         if tx is None:
             tx = self._txv[ntx] = self._tx[:ntx]
+        return await self._xfer(tx, n if n > 0 else 0)
+
+    async def _xfer(self, tx, n):
+        # One transaction in slices of at most _SLICE_US (bus.poll), the
+        # event loop running between them: a silent servo's timeout never
+        # holds the loop (README "Nothing blocks the loop").
+        bus = self.bus
         try:
-            if n < 0:
-                return self.bus.write(tx)
-            return self.bus.transact(tx, self._rx, n)
+            bus.start(tx, self._rx, n)
+            try:
+                while True:
+                    r = bus.poll(_SLICE_US)
+                    if r >= 0:
+                        return r
+                    await asyncio.sleep(0)
+            except asyncio.CancelledError:
+                while bus.poll(_SLICE_US) < 0:  # finished here, so the bus is free for the next
+                    pass
+                raise
         except OSError as e:
             raise CommandError("ST3215 bus error (%s)" % e, _BAD_REPLY)
 
@@ -107,11 +123,11 @@ class Driver:
                 if n and not quiet:
                     await asyncio.sleep(0)
                     try:  # let a late or broken reply die out before retrying
-                        self.bus.transact(b"", self._rx, len(self._rx))
-                    except OSError:
+                        await self._xfer(b"", len(self._rx))
+                    except CommandError:
                         pass
             await asyncio.sleep(0)
-            n = self._io(ntx, _STATUS + nparams)
+            n = await self._io(ntx, _STATUS + nparams)
             r = self.codec.parse_status(self._rx, n, sid if accept is None else -1, nparams, st)
             if r >= 0 and accept is not None and st[1] not in accept:
                 r = _E_ID
@@ -179,7 +195,7 @@ class Driver:
         for chunk in self._chunks:
             async with self.lock:
                 await asyncio.sleep(0)
-                got = self._io(c.build_sync_read(self._tx, _STATE_ADDR, _STATE_LEN, chunk),
+                got = await self._io(c.build_sync_read(self._tx, _STATE_ADDR, _STATE_LEN, chunk),
                                len(chunk) * (_STATUS + _STATE_LEN))
                 c.parse_sync_offsets(rx, got, chunk, _STATE_LEN, offs)
                 for j in range(len(chunk)):

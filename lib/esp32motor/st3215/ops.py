@@ -126,13 +126,13 @@ class Ops:
         # moves: [(id, pos, speed, acc), ...] in one SYNC_WRITE: they start together.
         async with self.lock:
             await asyncio.sleep(0)
-            self._io(self.codec.build_sync_move(self._tx, moves))
+            await self._io(self.codec.build_sync_move(self._tx, moves))
 
     async def torque_many(self, ids, on):
         async with self.lock:
             v = 1 if on else 0
             await asyncio.sleep(0)
-            self._io(self.codec.build_sync_write(self._tx, _TORQUE, 1, ids, bytes([v] * len(ids))))
+            await self._io(self.codec.build_sync_write(self._tx, _TORQUE, 1, ids, bytes([v] * len(ids))))
 
     async def state(self, sid):
         async with self.lock:
