@@ -359,3 +359,98 @@ def test_servo_replies(faults, op, sid):
             assert e.status == 504  # silence is "no reply"; line noise is a bad reply
     s = drv.stats
     assert s["timeouts"] + s["bad_replies"] <= s["transactions"]
+
+
+# --- WebSocket frames (issue 20) ------------------------------------------
+# Any opcode, masked or not, RSV bits, any length, as one message or a
+# fragmented one, split at every byte boundary: the reader's verdict (the
+# messages, then the close code or the end of the stream) never depends on
+# how TCP cut the bytes, and follows RFC 6455.
+from esp32motor import ws_frames as wf  # noqa: E402
+from support import ws_frame  # noqa: E402
+
+_frame = st.builds(
+    lambda op, payload, fin, masked, rsv: ws_frame(op, payload, fin=fin, masked=masked, rsv=rsv),
+    st.integers(0, 15), st.binary(max_size=140) | st.just(b"x" * 513), st.booleans(),
+    st.booleans() | st.just(True), st.sampled_from((0, 0, 0, 0x40, 0x20, 0x10)))
+
+
+async def _verdict(chunks):
+    # Feed the chunks into a real asyncio stream: -> (messages, code or "eof", pongs)
+    r = asyncio.StreamReader()
+
+    class W:
+        out = []
+
+        async def awrite(self, b):
+            W.out.append(bytes(b))
+
+    conn = wf.Conn(r, W())
+    got = []
+
+    async def feed():
+        for c in chunks:
+            r.feed_data(c)
+            await asyncio.sleep(0)
+        r.feed_eof()
+
+    f = asyncio.ensure_future(feed())
+    try:
+        while True:
+            m = await conn.receive()
+            if m is not None:
+                got.append(m)
+    except wf.Closed as e:
+        end = e.code
+    except asyncio.IncompleteReadError:
+        end = "eof"
+    await f
+    return got, end, W.out
+
+
+_RESERVED = (3, 4, 5, 6, 7, 11, 12, 13, 14, 15)
+
+
+def _first_verdict(frame):
+    # What RFC 6455 says of a frame from its first two bytes alone, or None.
+    b0, b1 = frame[0], frame[1]
+    op = b0 & 15
+    if b0 & 0x70 or op in _RESERVED or not b1 & 0x80:
+        return 1002  # RSV without an extension, a reserved opcode, unmasked
+    if op >= 8 and (not b0 & 0x80 or b1 & 0x7F > 125):
+        return 1002  # a fragmented or long control frame
+    if op == 2:
+        return 1003  # binary where text is expected
+    return None
+
+
+@given(st.lists(_frame, min_size=1, max_size=4))
+def test_ws_frames_split_anywhere(frames):
+    data = b"".join(frames)
+    whole = run(_verdict([data]))
+    first = _first_verdict(frames[0])
+    if first is not None:
+        assert whole == ([], first, []), (frames, whole)  # failed before running anything
+    for i in range(1, len(data)):  # every byte boundary
+        assert run(_verdict([data[:i], data[i:]])) == whole, i
+    assert run(_verdict([data[i:i + 1] for i in range(len(data))])) == whole  # a byte per segment
+
+
+def test_ws_every_opcode_masked_and_not_at_every_split():
+    for op in range(16):
+        for masked in (True, False):
+            data = ws_frame(op, b'{"cmd": "state"}', masked=masked)
+            whole = run(_verdict([data]))
+            if not masked or op == 0 or op in _RESERVED:
+                want = 1002
+            elif op == 2:
+                want = 1003
+            elif op == 8:
+                want = 1002  # b'{"' is no valid close code
+            else:
+                want = "eof"
+            assert whole[1] == want, (op, masked, whole)
+            if op == 1 and masked:
+                assert whole[0] == [b'{"cmd": "state"}']
+            for i in range(1, len(data)):
+                assert run(_verdict([data[:i], data[i:]])) == whole, (op, masked, i)

@@ -251,6 +251,7 @@ def main(argv=None):
             % (args.state_dir, "make sim-reset" if os.environ.get("SIM_VIA") == "make"
                else started_as(argv, add=("--factory-reset",))))
     board.console_io = con
+    board.log = log  # the board's own lines (an --stbus port lost and back) go with the app's
     _restart_on_new_code(board, appslot.plan(args.state_dir), con)
     rc = 0
     try:

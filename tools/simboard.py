@@ -351,7 +351,7 @@ class SimBoard:
         if self.stbus_port:
             from serial_stream import open_port
 
-            return Bus(open_port(self.stbus_port, cfg.st_baud), echo=cfg.st_echo, timeout_us=50000), "python"
+            return Bus(open_port(self.stbus_port, cfg.st_baud, self.log), echo=cfg.st_echo, timeout_us=50000), "python"
         from stbus_model import VirtualBus, VirtualStream
 
         if self.stbus is None:  # the servos keep their state across app reboots
@@ -380,6 +380,7 @@ class SimBoard:
         return self.ble_binding
 
     console_io = None  # the serial console: sim.py's stdin, a SimUart0, or none
+    log = print  # where the board's own lines go (sim.py: the app's log)
 
     def c_bridge(self, bus, kind, host, baud, echo):
         return None  # the simulator's bridge is the Python twin, on the simulated bus
