@@ -343,6 +343,14 @@ class SimBoard:
     def set_hostname(self, name):
         self.hostname = name
 
+    def unique_id(self):
+        # 6 bytes from the state folder's name (FNV-1a): simulators on their
+        # own folders differ, and one keeps its id across restarts, as a MAC.
+        h = 0x811C9DC5
+        for c in str(self.storage).rstrip("/").encode():
+            h = ((h ^ c) * 0x01000193) & 0xFFFFFFFF
+        return bytes((0x5E, 0x1D, h >> 24, (h >> 16) & 255, (h >> 8) & 255, h & 255))
+
     def st_bus(self, cfg):
         # The ST3215 transport: the Python twin on in-process virtual servos,
         # or on a pyserial port (a USB bus-servo adapter, a tools/stbus_sim.py pty).

@@ -257,6 +257,25 @@ class App:
 
             self.spawn(bridge.serve_tcp, self)
 
+    def start_mqtt(self):
+        # With WiFi up: MQTT runs once a broker is set, now or later (no
+        # reboot); mqtt.py loads only then (a board without a broker pays nothing).
+        if self.settings.get("mqtt_host"):
+            from . import mqtt
+
+            self.spawn(mqtt.run(self))
+        elif not self._mqtt_wait:
+            self._mqtt_wait = True
+            self.state.subscribe(self._mqtt_set)
+
+    _mqtt_wait = False
+
+    def _mqtt_set(self, topic):
+        if topic == "settings" and self.settings.get("mqtt_host"):
+            self.state.unsubscribe(self._mqtt_set)
+            self._mqtt_wait = False
+            self.start_mqtt()
+
     def start_ble(self):
         from . import ble_gatt
 

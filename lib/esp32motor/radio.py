@@ -74,6 +74,7 @@ async def run(app):
                 if start:
                     start()
                     start = None
+                    app.start_mqtt()
             asked = None
         else:
             if st.wifi_status == "connected":

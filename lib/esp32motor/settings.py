@@ -27,7 +27,20 @@ SCHEMA = {
     "st_telemetry_ms": (250, 60000),  # ST3215 sync-read period, 0 = off
     "st_telemetry_ids": ("", 192),    # "1,2,5": the servos it reads; "" every discovered one
     "bridge_port": (0, 65535),        # TCP servo-bus bridge, 0 = off
+    # MQTT (mqtt.py): off while mqtt_host is empty; empty client id and base
+    # mean <hostname>-<chip id> and esp32motor/<client id>
+    "mqtt_host": ("", 64),
+    "mqtt_port": (1883, 65535),
+    "mqtt_user": ("", 64),
+    "mqtt_password": ("", 64),
+    "mqtt_client_id": ("", 64),
+    "mqtt_base": ("", 96),
+    "mqtt_discovery": (True, bool),
+    "mqtt_telemetry_ms": (10000, 600000),  # state republished this often, 0 = on change only
 }
+
+
+_ID_CHARS = "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789-_"
 
 
 def __getattr__(name):
@@ -50,11 +63,17 @@ def valid(name, value):
     if isinstance(rule, tuple):
         return value in rule
     if isinstance(default, int):
-        return isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= rule
+        lo = 1 if name == "mqtt_port" else 0
+        return isinstance(value, int) and not isinstance(value, bool) and lo <= value <= rule
     if not isinstance(value, str):
         return False
     if name == "st_telemetry_ids":
         return len(value) <= rule and id_list(value) is not None
+    if name == "mqtt_client_id":  # it names topics: no '/', '+' or '#'
+        return len(value) <= rule and not value.strip(_ID_CHARS)
+    if name == "mqtt_base":  # a topic prefix: no wildcard, no empty level
+        return (len(value.encode()) <= rule and "+" not in value and "#" not in value
+                and (not value or "//" not in "/" + value + "/"))
     if name == "hostname":  # 1-32 characters of a-z, 0-9 and '-', not at either end
         return (0 < len(value) <= rule and value[0] != "-" and value[-1] != "-"
                 and not value.strip("abcdefghijklmnopqrstuvwxyz0123456789-"))

@@ -9,7 +9,7 @@ from .errors import CommandError
 from .parse import parse_int
 from .settings import SCHEMA, valid
 
-SECRETS = ("wifi_password", "api_token", "ota_key")
+SECRETS = ("wifi_password", "api_token", "ota_key", "mqtt_password")
 _MASK = "********"
 
 
@@ -23,7 +23,11 @@ def describe(name):
     if isinstance(rule, tuple):
         return "%s must be one of: %s" % (name, ", ".join(a for a in rule if a))
     if isinstance(default, int):
-        return "%s must be between 0 and %d" % (name, rule)
+        return "%s must be between %d and %d" % (name, 1 if name == "mqtt_port" else 0, rule)
+    if name == "mqtt_client_id":
+        return "%s must be at most %d characters of A-Z, a-z, 0-9, '-' and '_'" % (name, rule)
+    if name == "mqtt_base":
+        return "%s must be a topic of at most %d bytes without '+', '#' or empty levels" % (name, rule)
     if name == "hostname":
         return "%s must be 1-%d characters of a-z, 0-9 and '-'" % (name, rule)
     if name == "st_telemetry_ids":

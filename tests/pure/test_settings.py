@@ -117,3 +117,30 @@ class SettingsTest(unittest.TestCase):
         ):
             with self.assertRaises(CommandError):
                 from_text(name, text)
+
+    def test_mqtt_settings(self):
+        # off by default; the rules a broker's names need, each as its message
+        s = Settings(tempdir())
+        self.assertEqual([s.get(k) for k in ("mqtt_host", "mqtt_port", "mqtt_discovery", "mqtt_telemetry_ms")],
+                         ["", 1883, True, 10000])
+        self.assertEqual(from_text("mqtt_port", "8883"), 8883)
+        self.assertEqual(from_text("mqtt_client_id", "Robot_7-a"), "Robot_7-a")
+        self.assertEqual(from_text("mqtt_base", "site/lab/robot7"), "site/lab/robot7")
+        self.assertEqual(from_text("mqtt_base", ""), "")  # empty: the default
+        for name, text, message in (
+            ("mqtt_port", "0", "mqtt_port must be between 1 and 65535"),
+            ("mqtt_port", "65536", "mqtt_port must be between 1 and 65535"),
+            ("mqtt_client_id", "a/b", "mqtt_client_id must be at most 64 characters of A-Z, a-z, 0-9, '-' and '_'"),
+            ("mqtt_client_id", "a+", "mqtt_client_id must be at most 64 characters of A-Z, a-z, 0-9, '-' and '_'"),
+            ("mqtt_base", "a/#", "mqtt_base must be a topic of at most 96 bytes without '+', '#' or empty levels"),
+            ("mqtt_base", "a/+/b", "mqtt_base must be a topic of at most 96 bytes without '+', '#' or empty levels"),
+            ("mqtt_base", "/a", "mqtt_base must be a topic of at most 96 bytes without '+', '#' or empty levels"),
+            ("mqtt_base", "a//b", "mqtt_base must be a topic of at most 96 bytes without '+', '#' or empty levels"),
+            ("mqtt_base", "a/", "mqtt_base must be a topic of at most 96 bytes without '+', '#' or empty levels"),
+            ("mqtt_discovery", "2", "mqtt_discovery must be 0 or 1"),
+        ):
+            with self.assertRaises(CommandError) as cm:
+                from_text(name, text)
+            self.assertEqual(cm.exception.message, message)
+        s.update({"mqtt_password": "s3cret"})
+        self.assertEqual(s.public()["mqtt_password"], "********")

@@ -16,6 +16,7 @@
 #   .console_baud(baud)      optional: the console UART at the bridge's rate (0: back)
 #   .wlan()                  -> network.WLAN(STA_IF)-like
 #   .set_hostname(name)
+#   .unique_id()             -> bytes that no other board has, the same every boot (MQTT client id)
 #   .ble()                   -> the BLE binding factory (see ble_gatt)
 #   .boot_button()           -> True while the BOOT button is held
 #   .watchdog(seconds)       -> .feed()

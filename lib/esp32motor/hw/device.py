@@ -183,6 +183,9 @@ class Board:
 
         network.hostname(name)
 
+    def unique_id(self):
+        return machine.unique_id()  # the ESP32's base MAC: 6 bytes, fixed
+
     def ble(self):
         import bluetooth
 
