@@ -263,7 +263,7 @@ class App:
         if self.settings.get("mqtt_host"):
             from . import mqtt
 
-            self.spawn(mqtt.run(self))
+            self.spawn(mqtt.run, self)
         elif not self._mqtt_wait:
             self._mqtt_wait = True
             self.state.subscribe(self._mqtt_set)
