@@ -116,8 +116,10 @@ class Watcher:
         raise AssertionError("no reply to %s %r" % (verb, payload))
 
     def close(self):
-        self.c.loop_stop()
-        self.c.disconnect()
+        if self.c is not None:
+            self.c.loop_stop()
+            self.c.disconnect()
+            self.c = None
 
 
 def retained(broker, topic_filter="#", wait=1.0, **kw):

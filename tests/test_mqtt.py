@@ -5,10 +5,10 @@ import asyncio
 import copy
 import json
 import re
-import signal
 import socket
 import threading
 import time
+import urllib.error
 import urllib.request
 import uuid
 
@@ -40,6 +40,26 @@ def broker(tmp_path):
     b = Broker(tmp_path / "broker")
     yield b
     b.stop()
+
+
+@pytest.fixture
+def online(tmp_path, broker):
+    # online(*sim_args, **settings) -> (sim, watcher, base): a simulator that
+    # reported online on the broker, and a client watching everything.
+    made = []
+
+    def start(*args, **settings):
+        sim = Sim(tmp_path / ("sim%d" % len(made)), *args)
+        w = Watcher(broker)
+        made.append((sim, w))
+        base = connect_sim(sim, broker, **settings)
+        w.wait(base + "/status", lambda p: p == "online")
+        return sim, w, base
+
+    yield start
+    for sim, w in made:
+        w.close()
+        sim.stop()
 
 
 # --- the app in-process, for the pins ------------------------------------
@@ -268,75 +288,56 @@ def test_discovery_state_and_stable_ids(tmp_path, broker):
         sim.stop()
 
 
-def test_state_follows_changes_and_settings_apply_without_reboot(tmp_path, broker):
-    sim = Sim(tmp_path / "sim")
-    w = Watcher(broker)
-    try:
-        base = connect_sim(sim, broker, mqtt_discovery="0")
-        w.wait(base + "/status", lambda p: p == "online")
-        sim.get("/motor/b/-25")  # a change over HTTP shows on MQTT
-        w.wait(base + "/state", lambda p: json.loads(p)["motors"]["b"] == -25)
-        assert not [t for t, _, _ in w.all() if t.startswith("homeassistant/")]  # discovery off
-        # a new base topic: the old one says offline, the new one online
-        sim.get("/settings?mqtt_base=robots/left")
-        sim.wait_for("topics under robots/left/")
-        w.wait("robots/left/status", lambda p: p == "online")
-        held = retained(broker)
-        assert held[base + "/status"] == "offline" and held["robots/left/status"] == "online"
-        assert w.ask("robots/left", "motor/a", "12") == {"motor": "a", "power": 12}
-        # no broker: off, and says so
-        sim.get("/settings?mqtt_host=")
-        w.wait("robots/left/status", lambda p: p == "offline")
-        assert sim.get("/settings")[1]["mqtt_host"] == ""
-    finally:
-        w.close()
-        sim.stop()
+def test_state_follows_changes_and_settings_apply_without_reboot(online, broker):
+    sim, w, base = online(mqtt_discovery="0")
+    sim.get("/motor/b/-25")  # a change over HTTP shows on MQTT
+    w.wait(base + "/state", lambda p: json.loads(p)["motors"]["b"] == -25)
+    assert not [t for t, _, _ in w.all() if t.startswith("homeassistant/")]  # discovery off
+    # a new base topic: the old one says offline, the new one online
+    sim.get("/settings?mqtt_base=robots/left")
+    sim.wait_for("topics under robots/left/")
+    w.wait("robots/left/status", lambda p: p == "online")
+    held = retained(broker)
+    assert held[base + "/status"] == "offline" and held["robots/left/status"] == "online"
+    assert w.ask("robots/left", "motor/a", "12") == {"motor": "a", "power": 12}
+    # no broker: off, and says so
+    sim.get("/settings?mqtt_host=")
+    w.wait("robots/left/status", lambda p: p == "offline")
+    assert sim.get("/settings")[1]["mqtt_host"] == ""
 
 
-def test_broker_restart_reconnects_and_no_motor_runs_unwatched(tmp_path, broker):
-    sim = Sim(tmp_path / "sim")
-    w = Watcher(broker)
+def test_broker_restart_reconnects_and_no_motor_runs_unwatched(online, broker):
+    sim, w, base = online()
+    assert w.ask(base, "motors", '{"a": 60, "b": 60}') == {"a": 60, "b": 60, "c": None, "d": None}
+    broker.kill()
+    t0 = time.time()
+    sim.wait_for("motors stopped: mqtt disconnect", timeout=10)
+    stopped_s = time.time() - t0
+    s = sim.get("/state")[1]
+    assert s["motors"] == {"a": 0, "b": 0, "c": 0, "d": 0} and s["last_stop"] == "mqtt disconnect"
+    assert sim.get("/health")[1] == {"healthy": True}  # HTTP kept serving meanwhile
+    time.sleep(2)
+    broker.start()  # no persistence: it holds nothing until the board republishes
+    t1 = time.time()
+    w2 = Watcher(broker)
     try:
-        base = connect_sim(sim, broker)
-        w.wait(base + "/status", lambda p: p == "online")
-        assert w.ask(base, "motors", '{"a": 60, "b": 60}') == {"a": 60, "b": 60, "c": None, "d": None}
-        w.close()
-        broker.kill()
-        t0 = time.time()
-        sim.wait_for("motors stopped: mqtt disconnect", timeout=10)
-        stopped_s = time.time() - t0
-        s = sim.get("/state")[1]
-        assert s["motors"] == {"a": 0, "b": 0, "c": 0, "d": 0} and s["last_stop"] == "mqtt disconnect"
-        assert sim.get("/health")[1] == {"healthy": True}  # HTTP kept serving meanwhile
-        time.sleep(2)
-        broker.start()  # no persistence: it holds nothing until the board republishes
-        t1 = time.time()
-        w = Watcher(broker)
-        w.wait(base + "/status", lambda p: p == "online", timeout=40)
-        state = json.loads(w.wait(base + "/state", timeout=10))
+        w2.wait(base + "/status", lambda p: p == "online", timeout=40)
+        state = json.loads(w2.wait(base + "/state", timeout=10))
         back_s = time.time() - t1
         assert state["last_stop"] == "mqtt disconnect" and state["motors"]["a"] == 0
-        assert w.ask(base, "motor/d", "-5") == {"motor": "d", "power": -5}
-        print("stopped %.2f s after the broker died, back %.2f s after it restarted" % (stopped_s, back_s))
-        assert back_s < 35  # the backoff doubles from 1 s up to 60 s: the 4th try is due by then
+        assert w2.ask(base, "motor/d", "-5") == {"motor": "d", "power": -5}
     finally:
-        w.close()
-        sim.stop()
+        w2.close()
+    print("stopped %.2f s after the broker died, back %.2f s after it restarted" % (stopped_s, back_s))
+    assert back_s < 35  # the backoff doubles from 1 s up to 60 s: the 4th try is due by then
 
 
-def test_the_last_will_marks_a_killed_board_offline(tmp_path, broker):
-    sim = Sim(tmp_path / "sim")
-    w = Watcher(broker)
-    try:
-        base = connect_sim(sim, broker)
-        w.wait(base + "/status", lambda p: p == "online")
-        w.clear()
-        sim.kill()  # SIGKILL: no chance to say goodbye, the broker sends the will
-        assert w.wait(base + "/status", timeout=10) == "offline"
-        assert retained(broker)[base + "/status"] == "offline"
-    finally:
-        w.close()
-        sim.stop()
+def test_the_last_will_marks_a_killed_board_offline(online, broker):
+    sim, w, base = online()
+    w.clear()
+    sim.kill()  # SIGKILL: no chance to say goodbye, the broker sends the will
+    assert w.wait(base + "/status", timeout=10) == "offline"
+    assert retained(broker)[base + "/status"] == "offline"
 
 
 def test_the_password_is_never_shown(tmp_path):
@@ -394,54 +395,42 @@ def test_three_boards_on_one_broker_are_found_and_driven_apart(tmp_path, broker)
             s.stop()
 
 
-def test_heartbeat_lease_stops_the_motors_when_mqtt_goes_quiet(tmp_path, broker):
-    sim = Sim(tmp_path / "sim")
-    w = Watcher(broker)
-    try:
-        base = connect_sim(sim, broker)
-        assert w.ask(base, "heartbeat", '{"timeout_ms": 400}') == {"ok": True, "timeout_ms": 400}
-        w.ask(base, "motors", '{"a": 30}')
-        for _ in range(5):  # heartbeats keep it driving
-            time.sleep(0.2)
-            assert w.ask(base, "heartbeat", "") == {"ok": True, "timeout_ms": 400}
-        assert sim.get("/state")[1]["motors"]["a"] == 30
-        sim.wait_for("motors stopped: timeout", timeout=5)  # then it went quiet
-        assert sim.get("/state")[1]["last_stop"] == "timeout"
-    finally:
-        w.close()
-        sim.stop()
+def test_heartbeat_lease_stops_the_motors_when_mqtt_goes_quiet(online):
+    sim, w, base = online()
+    assert w.ask(base, "heartbeat", '{"timeout_ms": 400}') == {"ok": True, "timeout_ms": 400}
+    w.ask(base, "motors", '{"a": 30}')
+    for _ in range(5):  # heartbeats keep it driving
+        time.sleep(0.2)
+        assert w.ask(base, "heartbeat", "") == {"ok": True, "timeout_ms": 400}
+    assert sim.get("/state")[1]["motors"]["a"] == 30
+    sim.wait_for("motors stopped: timeout", timeout=5)  # then it went quiet
+    assert sim.get("/state")[1]["last_stop"] == "timeout"
 
 
-def test_a_command_flood_starves_neither_http_nor_the_safety_check(tmp_path, broker):
-    sim = Sim(tmp_path / "sim")
-    w = Watcher(broker)
-    try:
-        base = connect_sim(sim, broker, motor_timeout_ms="600")
-        sim.get("/motors?a=70")  # over HTTP, and no heartbeat follows
-        t0 = time.time()
-        worst = 0.0
-        stopped_at = None
-        flood = threading.Thread(target=lambda: [w.c.publish(base + "/set/servo", str(i % 181)) for i in range(5000)])
-        flood.start()
-        while flood.is_alive() or time.time() - t0 < 1.5:
-            t = time.time()
-            assert sim.get("/health")[1] == {"healthy": True}
-            worst = max(worst, time.time() - t)
-            if stopped_at is None and "motors stopped: timeout" in sim.log():
-                stopped_at = time.time() - t0
-            time.sleep(0.05)
-        flood.join()
-        sim.wait_for("motors stopped: timeout", timeout=5)
-        if stopped_at is None:
+def test_a_command_flood_starves_neither_http_nor_the_safety_check(online):
+    sim, w, base = online(motor_timeout_ms="600")
+    sim.get("/motors?a=70")  # over HTTP, and no heartbeat follows
+    t0 = time.time()
+    worst = 0.0
+    stopped_at = None
+    flood = threading.Thread(target=lambda: [w.c.publish(base + "/set/servo", str(i % 181)) for i in range(5000)])
+    flood.start()
+    while flood.is_alive() or time.time() - t0 < 1.5:
+        t = time.time()
+        assert sim.get("/health")[1] == {"healthy": True}
+        worst = max(worst, time.time() - t)
+        if stopped_at is None and "motors stopped: timeout" in sim.log():
             stopped_at = time.time() - t0
-        replies = sum(1 for t, _, _ in w.all() if t == base + "/reply")
-        print("flood: %d replies, HTTP worst %.0f ms, timeout stop after %.2f s" % (replies, worst * 1000, stopped_at))
-        assert stopped_at < 3.0  # 0.6 s timeout, checked every 100 ms, on a shared machine
-        assert worst < 2.0
-        assert sim.get("/state")[1]["motors"]["a"] == 0
-    finally:
-        w.close()
-        sim.stop()
+        time.sleep(0.05)
+    flood.join()
+    sim.wait_for("motors stopped: timeout", timeout=5)
+    if stopped_at is None:
+        stopped_at = time.time() - t0
+    replies = sum(1 for t, _, _ in w.all() if t == base + "/reply")
+    print("flood: %d replies, HTTP worst %.0f ms, timeout stop after %.2f s" % (replies, worst * 1000, stopped_at))
+    assert stopped_at < 3.0  # 0.6 s timeout, checked every 100 ms, on a shared machine
+    assert worst < 2.0
+    assert sim.get("/state")[1]["motors"]["a"] == 0
 
 
 def test_a_broker_that_hangs_or_refuses_leaves_http_console_and_safety_working(tmp_path):

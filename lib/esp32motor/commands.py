@@ -120,6 +120,20 @@ class Commands:
 
     set_motor_list = set_motors
 
+    def set_named_motors(self, msg, who=LOCAL):
+        # A JSON object's motors (WebSocket, MQTT), as /motors: only the ids
+        # it names change, all at once; the answer has null for the others.
+        ids = self.state.motor_ids
+        values = {}
+        for m in ids:
+            if m in msg:
+                values[m] = msg[m]
+        new = self.set_motors(values, True, who)
+        r = {}
+        for i, m in enumerate(ids):
+            r[m] = new[i] if m in values else None
+        return r
+
     def set_motor(self, mid, power, who=LOCAL):
         i = self.motor_index(mid)  # the id is checked before the power
         return self.set_motors({mid: power}, True, who)[i]

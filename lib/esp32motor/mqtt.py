@@ -191,16 +191,7 @@ class Mqtt:
             except UnicodeError:
                 raise CommandError("Payload must be UTF-8")
             if verb == "motors":
-                msg = _object(text, 'set/motors takes a JSON object of powers, e.g. {"a": 50}')
-                ids = self.app.state.motor_ids
-                values = {}
-                for m in ids:
-                    if m in msg:
-                        values[m] = msg[m]
-                new = cmd.set_motors(values)
-                r = {}
-                for i, m in enumerate(ids):
-                    r[m] = new[i] if m in values else None
+                r = cmd.set_named_motors(_object(text, 'set/motors takes a JSON object of powers, e.g. {"a": 50}'))
                 self._drove()
             elif verb[:6] == "motor/":
                 m = verb[6:]

@@ -126,15 +126,7 @@ class Client:
         cmd = self.cmd
         try:
             if name == "motors":  # only the given motors, as /motors
-                ids = self.app.state.motor_ids
-                values = {}
-                for m in ids:
-                    if m in msg:
-                        values[m] = msg[m]
-                new = cmd.set_motors(values, True, self)
-                r = {}
-                for i, m in enumerate(ids):
-                    r[m] = new[i] if m in values else None
+                r = cmd.set_named_motors(msg, self)
             elif name == "servo":
                 r = {"angle": cmd.set_servo(msg.get("angle"))}
             elif name == "heartbeat":
