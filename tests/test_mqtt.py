@@ -143,11 +143,12 @@ ZERO = "/motors?a=0&b=0&c=0&d=0"
 
 
 def steady(state):
-    # /state without what changes by itself (clock, heap, bus counters)
+    # /state without what changes by itself (clock, heap, bus counters and rate)
     s = copy.deepcopy(state)
     for k in ("uptime_ms", "free_heap"):
         s.pop(k)
-    s["st"].pop("errors")
+    for k in ("errors", "poll"):
+        s["st"].pop(k, None)
     return s
 
 
