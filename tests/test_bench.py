@@ -25,6 +25,7 @@ EXPECT = {
     "bridge": (11, "SDK sync-read 16 servos"),
     "heap": (7, "whole app running"),
     "startup": (2, "sim launch -> HTTP on"),
+    "mqtt": (2, "set/motor -> PWM p50"),
 }
 
 

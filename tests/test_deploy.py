@@ -193,6 +193,22 @@ def test_password_is_never_on_a_command_line_or_printed(tmp_path):
     assert not os.path.exists(run_file)
 
 
+def test_set_stores_settings_by_the_consoles_rules_and_masks_secrets(tmp_path):
+    b = board(tmp_path)
+    r = run(b, "--port", "p", "--motors", "two", "--no-mip", "--set", "mqtt_host=192.168.1.10",
+            "--set", "mqtt_password=mq-98765", "--set", "mqtt_discovery=0")
+    assert "mq-98765" not in r.stdout + r.stderr
+    assert 'mqtt_discovery=false mqtt_host="192.168.1.10" mqtt_password=********' in r.stdout
+    stored = json.loads((b / "fs" / "settings.json").read_text())
+    assert (stored["mqtt_host"], stored["mqtt_password"], stored["mqtt_discovery"]) == ("192.168.1.10", "mq-98765", False)
+    for item, why in (("mqtt_port=0", "mqtt_port must be between 1 and 65535"), ("nope=1", "Unknown setting 'nope'"),
+                      ("mqtt_host", "--set takes NAME=VALUE"), ("wifi_password=x", "it has its own option")):
+        c = board(tmp_path / item.replace("=", "_"))
+        r = run(c, "--port", "p", "--set", item, check=False)
+        assert r.returncode != 0 and why in r.stderr, r.stderr
+        assert calls(c) == []
+
+
 @pytest.mark.parametrize("ssid, pw, why", [
     ("x" * 33, "pw", "SSID must be 1-32 bytes"),
     ("", "pw", "SSID must be 1-32 bytes"),

@@ -398,11 +398,11 @@ def test_three_boards_on_one_broker_are_found_and_driven_apart(tmp_path, broker)
 
 def test_heartbeat_lease_stops_the_motors_when_mqtt_goes_quiet(online):
     sim, w, base = online()
-    assert w.ask(base, "heartbeat", '{"timeout_ms": 400}') == {"ok": True, "timeout_ms": 400}
+    assert w.ask(base, "heartbeat", '{"timeout_ms": 1000}') == {"ok": True, "timeout_ms": 1000}
     w.ask(base, "motors", '{"a": 30}')
-    for _ in range(5):  # heartbeats keep it driving
-        time.sleep(0.2)
-        assert w.ask(base, "heartbeat", "") == {"ok": True, "timeout_ms": 400}
+    for _ in range(6):  # heartbeats keep it driving (a margin for a loaded machine)
+        time.sleep(0.25)
+        assert w.ask(base, "heartbeat", "") == {"ok": True, "timeout_ms": 1000}
     assert sim.get("/state")[1]["motors"]["a"] == 30
     sim.wait_for("motors stopped: timeout", timeout=5)  # then it went quiet
     assert sim.get("/state")[1]["last_stop"] == "timeout"

@@ -114,6 +114,8 @@ def parse_args(argv=None):
     p.add_argument("--ota-key", metavar="KEY", help="store the key that signs updates over WiFi (tools/ota.py)")
     p.add_argument("--board", metavar="FILE",
                    help="JSON object of pin/address overrides for the settings key 'board' (see board.py)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="store a setting, checked as the console's `set` checks it (repeatable; e.g. mqtt_host=...)")
     p.add_argument("--dry-run", action="store_true",
                    help="print every mpremote command, change nothing (asks the board only with --port)")
     p.add_argument("--force", action="store_true", help="copy and install everything, changed or not")
@@ -163,6 +165,13 @@ def settings_values(args):
     for name in ("motor_mode", "radio_mode", "ota_key"):
         if name in values:
             from_text(name, values[name])
+    for item in args.set:
+        name, eq, text = item.partition("=")
+        if not eq:
+            raise CommandError("--set takes NAME=VALUE, got %r" % item)
+        if name in ("wifi_ssid", "wifi_password", "radio_mode", "motor_mode", "board"):
+            raise CommandError("--set %s: it has its own option (--wifi, --radio, --motors, --board)" % name)
+        values[name] = from_text(name, text)
     return values
 
 
