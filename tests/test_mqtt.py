@@ -216,13 +216,17 @@ def test_invalid_commands_change_nothing_and_publish_https_error(inproc, broker)
             ("servo", "-1", "/servo/-1"),
             ("motors", '{"a": 500}', "/motors?a=500"),
             ("motors", '{"a": 50, "b": "abc"}', "/motors?a=50&b=abc"),
-            ("heartbeat", '{"timeout_ms": 999999999}', "/heartbeat?timeout_ms=999999999"),
         ]
         state0, pins0 = b.http("/state")[1], b.pins()[0]
         for verb, payload, path in cases:
             status, http_body = b.http(path)
             assert status == 400, path
             assert w.ask(b.base, verb, payload) == http_body, verb
+        # a heartbeat's timeout out of range, from the client in control (HTTP, then MQTT)
+        status, http_body = b.http("/heartbeat?timeout_ms=999999999")
+        assert status == 400
+        assert w.ask(b.base, "motor/a", "20") == {"motor": "a", "power": 20}  # MQTT takes control, same power
+        assert w.ask(b.base, "heartbeat", '{"timeout_ms": 999999999}') == http_body
         # errors of MQTT's own: the payload's shape, the topic, a retained command
         assert w.ask(b.base, "motors", "50") == {"error": 'set/motors takes a JSON object of powers, e.g. {"a": 50}'}
         assert w.ask(b.base, "motors", "{nope") == {"error": 'set/motors takes a JSON object of powers, e.g. {"a": 50}'}
@@ -460,3 +464,19 @@ def test_a_broker_that_hangs_or_refuses_leaves_http_console_and_safety_working(t
     finally:
         sim.stop()
         silent.close()
+
+
+def test_mqtt_holds_control_like_any_other_client(online, broker):
+    sim, w, base = online()
+    sim.get("/motors?a=20&client=arm")  # an HTTP program drives: it holds control
+    status, http_body = sim.get("/heartbeat?client=other")
+    assert status == 409
+    assert w.ask(base, "heartbeat", "") == http_body  # the same refusal for MQTT's heartbeat
+    assert w.ask(base, "motor/b", "15") == {"motor": "b", "power": 15}  # driving takes control
+    assert sim.get("/heartbeat?client=arm")[0] == 409  # now MQTT holds it
+    sim.get("/motors?a=25&client=arm")  # and HTTP takes it back
+    broker.kill()  # MQTT does not hold control: its broker going away stops nothing
+    sim.wait_for("mqtt: disconnected")
+    time.sleep(0.3)
+    assert sim.get("/state")[1]["motors"] == {"a": 25, "b": 15, "c": 0, "d": 0}
+    assert "motors stopped" not in sim.log()

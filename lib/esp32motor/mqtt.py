@@ -19,6 +19,7 @@ _KEYS = ("mqtt_host", "mqtt_port", "mqtt_user", "mqtt_password", "mqtt_client_id
          "mqtt_discovery")
 _QUIET = ("flash", "st_telemetry")  # topics that do not republish the state (the period does)
 USAGE = "set/motors, set/motor/<id>, set/servo, set/stop, set/heartbeat"
+WHO = "mqtt"  # who holds control: MQTT 3.1.1 does not say which client sent a message
 
 
 def names(app):
@@ -33,7 +34,6 @@ def names(app):
 class Mqtt:
     client = None      # the connected Client, else None
     lost = None        # why the reader stopped (the connection is gone)
-    drove_ms = None    # commands.last_control_ms of our last motor command
 
     def __init__(self, app):
         self.app = app
@@ -87,17 +87,13 @@ class Mqtt:
             backoff = min(backoff * 2, _BACKOFF_MAX_MS)
 
     def _dropped(self):
-        # The broker is gone: a client that drove over MQTT can no longer
-        # send heartbeats, so its motors stop (as a closed WebSocket's).
+        # The broker is gone: if MQTT held control, its controller can no
+        # longer send heartbeats or a stop, so the motors stop (as a closed
+        # WebSocket's).
         c, self.client = self.client, None
         if c is not None:
             self.app.log("mqtt: disconnected")
-        cmd = self.cmd
-        if self.drove_ms is not None and self.drove_ms == cmd.last_control_ms:
-            cmd.lease_ms = 0
-            if any(self.app.state.motors):
-                cmd.stop_motors("mqtt disconnect")
-        self.drove_ms = None
+        self.cmd.let_go(WHO, "mqtt disconnect")
 
     async def _session(self, host):
         app = self.app
@@ -191,33 +187,25 @@ class Mqtt:
             except UnicodeError:
                 raise CommandError("Payload must be UTF-8")
             if verb == "motors":
-                r = cmd.set_named_motors(_object(text, 'set/motors takes a JSON object of powers, e.g. {"a": 50}'))
-                self._drove()
+                r = cmd.set_named_motors(_object(text, 'set/motors takes a JSON object of powers, e.g. {"a": 50}'), WHO)
             elif verb[:6] == "motor/":
                 m = verb[6:]
-                r = {"motor": m, "power": cmd.set_motor(m, text)}
-                self._drove()
+                r = {"motor": m, "power": cmd.set_motor(m, text, WHO)}
             elif verb == "servo":
                 r = {"angle": cmd.set_servo(text)}
             elif verb == "stop":
-                cmd.set_all_motors(0)
+                cmd.set_all_motors(0, WHO)
                 r = self.app.state.motor_dict()
-                self._drove()
             elif verb == "heartbeat":
                 t = None
                 if text:
                     t = _object(text, 'set/heartbeat takes nothing or {"timeout_ms": <ms>}').get("timeout_ms")
-                r = cmd.heartbeat(t)
-                self._drove()
+                r = cmd.heartbeat(t, WHO)
             else:
                 raise CommandError("Unknown command topic '%s' (%s)" % (verb, USAGE))
         except CommandError as e:
             return {"error": e.message}
         return r
-
-    def _drove(self):
-        # MQTT holds control until another front end sends a motor command.
-        self.drove_ms = self.cmd.last_control_ms
 
 
 def _object(text, usage):
