@@ -169,8 +169,8 @@ def settings_values(args):
         name, eq, text = item.partition("=")
         if not eq:
             raise CommandError("--set takes NAME=VALUE, got %r" % item)
-        if name in ("wifi_ssid", "wifi_password", "radio_mode", "motor_mode", "board"):
-            raise CommandError("--set %s: it has its own option (--wifi, --radio, --motors, --board)" % name)
+        if name in ("wifi_ssid", "wifi_password", "radio_mode", "motor_mode", "board", "ota_key"):
+            raise CommandError("--set %s: it has its own option (--wifi, --radio, --motors, --board, --ota-key)" % name)
         values[name] = from_text(name, text)
     return values
 
