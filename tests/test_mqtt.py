@@ -31,8 +31,14 @@ def connect_sim(sim, broker, **extra):
     # Points the simulator at the broker over HTTP (no reboot) -> its base topic.
     status, body = sim.get(mqtt_settings(broker, **extra))
     assert status == 200, body
-    line = sim.wait_for("mqtt: connected to 127.0.0.1:%d" % broker.port)
-    return re.findall(r"topics under (\S+)/\n", line)[-1]
+    sim.wait_for("mqtt: connected to 127.0.0.1:%d" % broker.port)
+    end = time.time() + 10
+    while time.time() < end:  # the whole line: the log arrives in pieces
+        found = re.findall(r"mqtt: connected to 127\.0\.0\.1:%d as \S+, topics under (\S+)/\n" % broker.port, sim.log())
+        if found:
+            return found[-1]
+        time.sleep(0.02)
+    raise AssertionError(sim.log())
 
 
 @pytest.fixture
