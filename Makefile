@@ -55,7 +55,7 @@ test-vm: node venv
 
 # Benchmarks (README "Performance"): one table of figures against baselines
 # from the same run, and the machine. Never fails the build; BENCH_ARGS=--quick
-# for a tiny run, --only http|codec|bus|heap|startup|mqtt for one.
+# for a tiny run, --only http|codec|bus|bridge|heap|startup|mqtt for one.
 BENCH_ARGS ?=
 .PHONY: bench
 bench: venv node $(BUILD)/c/stbus_core_bench
