@@ -158,3 +158,25 @@ def test_a_bundle_for_a_micropython_board_holds_mpy_files(tmp_path):
         assert (int(size), sha) == (n, hashlib.sha256(data).hexdigest()), name
         if name.endswith(".mpy"):
             assert data[:2] == b"M\x06"  # the .mpy header, version 6
+
+
+def test_ble_serving_passes_probation(tmp_path):
+    # An update that boots into BLE (the boot mode, or WiFi's fallback)
+    # serves once it advertises: that passes probation too.
+    import shutil
+
+    from esp32motor import appslot
+
+    state = state_dir(tmp_path, radio_mode="ble")
+    lib = tree(tmp_path, "0.6.0")
+    shutil.copytree(os.path.join(lib, "esp32motor"), os.path.join(state, "ota", "app1", "esp32motor"))
+    appslot.save(state, {"app": "app1", "prev": "", "updated": "bundle",
+                         "trial": {"kind": "bundle", "version": "0.6.0", "from": VERSION, "booted": False}})
+    sim = start(state, "--radio", "ble", http=False)
+    try:
+        sim.wait_for("ota: version 0.6.0 passed probation")
+        rec = appslot.load(state)
+        assert "trial" not in rec and rec["app"] == "app1"
+        assert sim.say("version").startswith("version: esp32motor 0.6.0")
+    finally:
+        sim.stop()

@@ -108,7 +108,7 @@ async def _run(req, **kw):
             elif f == "st" or f[:3] == "st_":
                 from . import http_st as m
             elif f[:3] == "ota":
-                from . import http_ota as m  # updates, ~? KiB
+                from . import http_ota as m  # updates over WiFi (ota.py loads with the first)
             else:
                 from . import http_admin as m
             r = getattr(m, f)(req, **kw)
