@@ -67,7 +67,7 @@ def test_a_bundle_that_never_serves_rolls_back(tmp_path):
     def mute(pkg):
         # HTTP comes up but the app never says it serves, and gives up soon
         edit(os.path.join(pkg, "http_api.py"), "        app.serving()\n", "")
-        edit(os.path.join(pkg, "ota.py"), "PROBATION_MS = const(60000)", "PROBATION_MS = const(2000)")
+        edit(os.path.join(pkg, "ota_status.py"), "PROBATION_MS = const(60000)", "PROBATION_MS = const(2000)")
 
     sim = start(state_dir(tmp_path))
     try:

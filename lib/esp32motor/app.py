@@ -21,6 +21,7 @@ class App:
     up = None    # asyncio.Event made by run(): every boot step done (booted())
     ota_last = None  # the last update's outcome this boot (ota.py)
     ota_peak = 0     # the largest piece of the last upload held at once (ota.py)
+    ota_busy = None  # the upload being received: {"kind", "received", "total"} (ota.py)
     _served = False
     takeover = None  # run(io) a console command left to take the console's stream
     i2c = display = st_bus = _done = exit_reason = failure = None
@@ -79,7 +80,7 @@ class App:
             spawn(self._boot_ok)
             if "trial" in boot.rec or "fw_rollback" in boot.rec:
                 # loaded on first use: an update on probation, or one that failed
-                from . import ota
+                from . import ota_status as ota
 
                 if ota.firmware_rollback(self):
                     self.stop("reboot")
@@ -244,7 +245,7 @@ class App:
         self._served = True
         boot = self.boot
         if boot is not None and "trial" in boot.rec:
-            from .ota import confirm  # loaded on first use: only after an update
+            from .ota_status import confirm  # loaded on first use: only after an update
 
             confirm(self)
 

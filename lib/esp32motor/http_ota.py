@@ -1,7 +1,7 @@
 # The REST API's update routes (http_api loads this on first use). The two
 # POST routes are the only ones that take a body; http_api raises the body
 # limit for them alone and streams the body here (ota.receive reads it in
-# pieces). Refusals are CommandErrors: JSON answers that changed nothing.
+# pieces); the status and rollback are ota_status's. Refusals are CommandErrors: JSON answers that changed nothing.
 from .http_admin import _AfterSend
 from .http_api import _JSON, arg
 
@@ -37,12 +37,12 @@ def ota_firmware(req):
 
 
 def ota(req):
-    from . import ota as m
+    from .ota_status import status
 
-    return m.status(req.app.app)
+    return status(req.app.app)
 
 
 def ota_rollback(req):
-    from . import ota as m
+    from .ota_status import rollback
 
-    return _answer(req, m.rollback(req.app.app))
+    return _answer(req, rollback(req.app.app))

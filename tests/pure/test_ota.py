@@ -7,14 +7,14 @@ import hashlib
 import json
 import os
 
-from esp32motor import VERSION, appslot, http_api, ota
+from esp32motor import VERSION, appslot, http_api, ota, ota_status
 from esp32motor.errors import CommandError
 from esp32motor.ota_format import Hmac, build, check_path, hexlify, parse_line, version_tuple
 from simflash import SimFlash, image_version, make_image
 from support import AsyncTestCase, make_app
 
 KEY = "board-secret"
-MPY = "none" if ota.MPY is None else str(ota.MPY)
+MPY = "none" if ota_status.MPY is None else str(ota_status.MPY)
 
 
 def sha(b):
@@ -441,7 +441,7 @@ class ProgressTest(Base):
         class Watch(Stream):
             async def read(self, n=-1):
                 if self.sent > 600 and not seen:
-                    seen.append(ota.status(app))
+                    seen.append(ota_status.status(app))
                 return await Stream.read(self, n)
 
         head = b"POST /ota/bundle HTTP/1.1\r\nContent-Length: " + str(len(data)).encode() + b"\r\n\r\n"

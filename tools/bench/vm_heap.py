@@ -254,6 +254,7 @@ async def upload():
         req = b"POST /ota/" + kind.encode() + b" HTTP/1.1\r\nContent-Length: " + str(total).encode() + b"\r\n\r\n"
         up = _Upload(req + head, piece, n)
         import esp32motor.ota  # noqa: F401 (loaded first: its import is not the upload's)
+        import esp32motor.ota_firmware  # noqa: F401
 
         base = await used()
         w = _Writer()
