@@ -33,7 +33,8 @@ def parse_args(argv=None):
                    help="a firmware image (make firmware's firmware.bin) instead of an app bundle")
     p.add_argument("--motors", choices=("four", "two"), default=None,
                    help="the motor mode it is built for (default: the board's; for --firmware, from the file name)")
-    p.add_argument("--force", action="store_true", help="install an older version than the board runs")
+    p.add_argument("--force", action="store_true",
+                   help="install an older version than the board runs (signed into the manifest)")
     p.add_argument("--dry-run", action="store_true", help="show what would be sent, send nothing")
     p.add_argument("--lib", default=os.path.join(ROOT, "lib"), help="the folder holding the esp32motor package")
     p.add_argument("--wait", type=float, default=120, help="seconds to wait for the board to come back healthy")
@@ -143,7 +144,7 @@ def bundle_parts(lib, mpy):
     return parts
 
 
-def make_bundle(key, lib, mpy, motor_mode):
+def make_bundle(key, lib, mpy, motor_mode, force=False):
     # -> (head bytes, [(local file, size)], payload size, version)
     version = tree_version(lib)
     if mpy is not None:
@@ -156,10 +157,12 @@ def make_bundle(key, lib, mpy, motor_mode):
         entries.append(("file", size, sha256_file(local), rel))
         parts.append((local, size))
     meta = {"kind": "bundle", "version": version, "motor_mode": motor_mode, "mpy": "none" if mpy is None else mpy}
+    if force:
+        meta["force"] = "yes"
     return build(key.encode(), meta, entries), parts, version
 
 
-def make_firmware(key, image, lib, motor_mode):
+def make_firmware(key, image, lib, motor_mode, force=False):
     # An app image (the build's micropython.bin): ESP32 image magic, then
     # the app descriptor's magic word 32 bytes in. firmware.bin would be the
     # bootloader and partition table too, which an app partition cannot take.
@@ -171,6 +174,8 @@ def make_firmware(key, image, lib, motor_mode):
     version = tree_version(lib)
     size = os.path.getsize(image)
     meta = {"kind": "firmware", "version": version, "motor_mode": motor_mode}
+    if force:
+        meta["force"] = "yes"
     return build(key.encode(), meta, [("image", size, sha256_file(image))]), [(image, size)], version
 
 
@@ -221,11 +226,11 @@ def main(argv=None):
             raise SystemExit("ota: say which motor mode the image is built for (--motors four|two)")
     mode = mode or info.get("motor_mode") or "four_motor"
     if args.firmware:
-        head, parts, version = make_firmware(args.key, args.firmware, args.lib, mode)
+        head, parts, version = make_firmware(args.key, args.firmware, args.lib, mode, args.force)
     else:
-        head, parts, version = make_bundle(args.key, args.lib, info.get("mpy"), mode)
+        head, parts, version = make_bundle(args.key, args.lib, info.get("mpy"), mode, args.force)
     total = len(head) + sum(n for _, n in parts)
-    path = "/ota/" + kind + ("?force=1" if args.force else "")
+    path = "/ota/" + kind
     print("# board: version %s, %s; sending %s %s for %s (%d bytes, %d file%s)" % (
         info.get("version"), info.get("motor_mode"), kind, version, mode, total, len(parts),
         "" if len(parts) == 1 else "s"))

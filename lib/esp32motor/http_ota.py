@@ -3,7 +3,7 @@
 # limit for them alone and streams the body here (ota.receive reads it in
 # pieces); the status and rollback are ota_status's. Refusals are CommandErrors: JSON answers that changed nothing.
 from .http_admin import _AfterSend
-from .http_api import _JSON, arg
+from .http_api import _JSON
 
 
 def _answer(req, r):
@@ -23,8 +23,7 @@ def _answer(req, r):
 async def _upload(req, kind):
     from . import ota
 
-    force = arg(req, "force") in ("1", "true")
-    r = await ota.receive(req.app.app, req.stream, req.content_length, kind, force)
+    r = await ota.receive(req.app.app, req.stream, req.content_length, kind)
     return _answer(req, r)
 
 

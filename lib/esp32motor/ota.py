@@ -114,7 +114,7 @@ async def read_manifest(body, key, kind, sink=None):
     return meta
 
 
-def check(app, meta, kind, force):
+def check(app, meta, kind):
     # The signed values against this board.
     if meta.get("kind") != kind:
         raise CommandError("This is a %s, not a %s (POST it to /ota/%s)" % (
@@ -131,8 +131,9 @@ def check(app, meta, kind, force):
     elif "image" not in meta:
         raise CommandError("Firmware update has no image line")
     v = meta.get("version")
-    if version_tuple(v) < version_tuple(VERSION) and not force:
-        raise CommandError("Version %s is older than the running %s (add force=1 to install it anyway)" % (v, VERSION), 409)
+    if version_tuple(v) < version_tuple(VERSION) and meta.get("force") != "yes":
+        raise CommandError("Version %s is older than the running %s (tools/ota.py --force signs it to install"
+                           " anyway)" % (v, VERSION), 409)
 
 
 def _key(app):
@@ -142,7 +143,7 @@ def _key(app):
     return key.encode()
 
 
-async def receive(app, stream, length, kind, force=False):
+async def receive(app, stream, length, kind):
     # The HTTP route's body: -> the answer's dict. CommandError on any refusal,
     # with nothing changed.
     if not length:
@@ -154,11 +155,11 @@ async def receive(app, stream, length, kind, force=False):
     body = Body(stream, length, progress)
     try:
         if kind == "bundle":
-            r = await _bundle(app, body, key, force)
+            r = await _bundle(app, body, key)
         else:
             from .ota_firmware import install  # loaded on first use: firmware images
 
-            r = await install(app, body, key, force)
+            r = await install(app, body, key)
         note(app, "ok", "installed %s %s, rebooting into it on probation" % (kind, r["version"]))
         return r
     except CommandError as e:
@@ -237,7 +238,7 @@ def _clean(folder, keep):
             rmtree(base + "/" + n)
 
 
-async def _bundle(app, body, key, force):
+async def _bundle(app, body, key):
     folder = app.board.storage
     rec = app.boot.rec if app.boot else appslot.load(folder)
     keep = [s for s in (rec.get("app"), rec.get("prev")) if s]
@@ -248,7 +249,7 @@ async def _bundle(app, body, key, force):
     try:
         with open(stage + "/" + _MANIFEST, "wb") as man:
             meta = await read_manifest(body, key, "bundle", man.write)
-        check(app, meta, "bundle", force)
+        check(app, meta, "bundle")
         with open(stage + "/" + _MANIFEST, "rb") as man:
             sizes(meta, body, man)
         free = _free(folder)

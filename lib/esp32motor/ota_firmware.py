@@ -15,10 +15,10 @@ from .ota_status import partitions, switch
 _BLOCK = const(4096)  # a flash erase block (Partition.ioctl(5))
 
 
-async def install(app, body, key, force):
+async def install(app, body, key):
     P, cur, nxt = partitions(app)
     meta = await read_manifest(body, key, "firmware")
-    check(app, meta, "firmware", force)
+    check(app, meta, "firmware")
     sizes(meta, body)
     size, sha = meta["image"][0], meta["image"][1]
     room = nxt.ioctl(4, 0) * nxt.ioctl(5, 0)

@@ -6,6 +6,7 @@
 #   version 0.2.0\n
 #   motor_mode four_motor\n
 #   mpy 6|none\n                    bundles: the .mpy ABI, none for sources
+#   force yes\n                     optional: an older version may replace a newer
 #   file <size> <sha256> <path>\n   bundles: one a file, in payload order
 #   image <size> <sha256>\n         firmware: the image
 #   end\n
@@ -13,7 +14,8 @@
 #
 # Lines, not JSON: the board reads the manifest a line at a time (a bundle's
 # is kept in flash next to its files, not in RAM), and the signature covers
-# it byte for byte, so a file's size and hash are as signed as the key.
+# it byte for byte, so a file's size and hash are as signed as the key, and
+# so is "force": a captured update cannot be replayed to downgrade a board.
 # HMAC with a shared key rather than a public-key signature: MicroPython has
 # SHA-256 built in, and no Ed25519/ECDSA verifier fits a stock board's heap.
 import hashlib
@@ -24,7 +26,7 @@ from .errors import CommandError
 MAGIC = b"ESP32MOTOR-OTA 1\n"
 LINE_MAX = const(256)     # one manifest line, bytes
 LINES_MAX = const(300)    # manifest lines (a bundle has ~60 files)
-HEADER_KEYS = ("kind", "version", "motor_mode", "mpy")
+HEADER_KEYS = ("kind", "version", "motor_mode", "mpy", "force")
 _BLOCK = const(64)        # SHA-256's block size, for HMAC
 
 

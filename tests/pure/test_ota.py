@@ -32,11 +32,13 @@ def app_files(version="0.2.0"):
 
 
 def bundle(files=None, key=KEY, version="0.2.0", motor_mode="four_motor", mpy=MPY, kind="bundle",
-           listed=None):
+           listed=None, force=False):
     # -> the upload's bytes; `listed` overrides the manifest's entries.
     files = app_files(version) if files is None else files
     entries = listed if listed is not None else [("file", len(b), sha(b), p) for p, b in files]
     meta = {"kind": kind, "version": version, "motor_mode": motor_mode, "mpy": mpy}
+    if force:
+        meta["force"] = "yes"
     return build(key.encode(), meta, entries) + b"".join(b for _, b in files)
 
 
@@ -258,8 +260,15 @@ class BundleTest(Base):
             self.assertEqual(self.reboots, [])
         status, s = await self.get("/ota")
         self.assertTrue(s["last_result"].startswith("refused: Not an update"))
-        # Older with force=1 is taken.
-        status, body = await self.post("/ota/bundle?force=1", bundle(version="0.0.1"))
+        # Forcing is part of what is signed: a query cannot add it, the key can.
+        before = tree(self.folder)  # (GET /ota made the simulated partitions)
+        code, body = await self.post("/ota/bundle?force=1", bundle(version="0.0.1"))
+        self.assertEqual(code, 409, body)
+        forged = bundle(version="0.0.1").replace(b"mpy " + MPY.encode() + b"\n", b"mpy " + MPY.encode() + b"\nforce yes\n")
+        code, body = await self.post("/ota/bundle", forged)
+        self.assertEqual((code, body["error"][:13]), (403, "Bad signature"))
+        self.assertEqual(tree(self.folder), before)
+        status, body = await self.post("/ota/bundle", bundle(version="0.0.1", force=True))
         self.assertEqual(status, 200, body)
 
     async def test_no_key_no_updates_and_the_token(self):
