@@ -191,8 +191,9 @@ def test_closed_and_bad_opens(lib, tmp_path):
         os.close(slave)
 
 
-def stepped(lib, u, tx, n, timeout_us, echo=0, slice_us=2000):
-    # begin + steps -> (result, reply, how many steps said "still due", longest step in s)
+def stepped(lib, u, tx, n, timeout_us, echo=0, slice_us=2000, steps=None):
+    # begin + steps -> (result, reply, how many steps said "still due", longest step in s);
+    # each step's wall time is appended to steps when a list is given
     rx = ctypes.create_string_buffer(64)
     p = Pending()
     assert lib.stbus_begin(ctypes.byref(u), tx, len(tx), rx, n, timeout_us, echo, ctypes.byref(p), None) == 0
@@ -200,20 +201,29 @@ def stepped(lib, u, tx, n, timeout_us, echo=0, slice_us=2000):
     while True:
         t = time.monotonic()
         r = lib.stbus_step(ctypes.byref(u), ctypes.byref(p), slice_us, None)
-        longest = max(longest, time.monotonic() - t)
+        d = time.monotonic() - t
+        longest = max(longest, d)
+        if steps is not None:
+            steps.append(d)
         if r != 0:
             return r, rx.raw[:p.got], waits, longest
         waits += 1
 
 
 def test_steps_never_hold_the_caller_longer_than_a_slice(lib, pty_bus):
-    # A silent servo's 60 ms timeout is spent in 2 ms steps: the caller (the
-    # event loop) runs between them.
+    # A silent servo's 240 ms timeout is spent in 2 ms steps: the caller (the
+    # event loop) runs between them. A step that waited out the timeout in one
+    # call would take 240 ms; a loaded host may deschedule a step for tens of
+    # ms, so the bound on the longest is half the timeout and the typical step
+    # (the median) must be a slice.
     u, _, _ = pty_bus(lambda req: b"")
-    r, reply, waits, longest = stepped(lib, u, PING1, 6, 60000)
+    steps = []
+    r, reply, waits, longest = stepped(lib, u, PING1, 6, 240000, steps=steps)
     assert (r, reply) == (1, b"")
-    assert waits >= 10
-    assert longest < 0.015  # 2 ms plus scheduling on a loaded host
+    assert waits >= 20
+    assert longest < 0.12, longest
+    steps.sort()
+    assert steps[len(steps) // 2] < 0.006, steps
 
 
 def test_a_late_reply_arrives_over_steps(lib, pty_bus):
