@@ -245,6 +245,25 @@ def test_invalid_commands_change_nothing_and_publish_https_error(inproc, broker)
         w.close()
 
 
+def test_a_wifi_drop_ends_the_session_and_the_board_comes_back(inproc, broker):
+    b = inproc()
+    w = Watcher(broker, (b.base + "/#",))
+    try:
+        w.wait(b.base + "/status", lambda p: p == "online")
+        assert w.ask(b.base, "motor/a", "35") == {"motor": "a", "power": 35}
+        w.clear()
+        b.loop.call_soon_threadsafe(setattr, b.board.wlan_obj, "dropped", True)  # the station loses the AP
+        b.wait_log("mqtt: 127.0.0.1:%d lost with WiFi" % broker.port)
+        assert w.wait(b.base + "/status", timeout=10) == "offline"  # the will: no clean goodbye
+        assert b.http("/state")[1]["motors"]["a"] == 0  # MQTT held control: it stopped
+        assert b.http("/state")[1]["last_stop"] == "mqtt disconnect"
+        # the radio manager asks the station again (every 10 s); then MQTT is back by itself
+        w.wait(b.base + "/status", lambda p: p == "online", timeout=40)
+        assert w.ask(b.base, "motor/b", "-10") == {"motor": "b", "power": -10}
+    finally:
+        w.close()
+
+
 # --- the simulator as a subprocess ---------------------------------------------
 def test_discovery_state_and_stable_ids(tmp_path, broker):
     sim = Sim(tmp_path / "sim", "--motors", "two")

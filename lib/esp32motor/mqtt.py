@@ -127,6 +127,8 @@ class Mqtt:
             while True:
                 if self.lost is not None:
                     raise self.lost
+                if app.state.wifi_status != "connected":  # the socket goes with the station
+                    raise MQTTError("lost with WiFi")
                 if self.reconf:
                     await c.publish(status, "offline", True)  # a clean DISCONNECT drops the will
                     await c.disconnect()
