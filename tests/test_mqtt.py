@@ -373,9 +373,10 @@ def test_the_last_will_marks_a_killed_board_offline(online, broker):
 def test_the_password_is_never_shown(tmp_path):
     secret = "pw-" + uuid.uuid4().hex
     broker = Broker(tmp_path / "broker", users={"robot": secret, "reader": "r"})
-    sim = Sim(tmp_path / "sim")
+    sim = None
     seen = []
     try:
+        sim = Sim(tmp_path / "sim")
         # a wrong password is refused (so the right one below is really sent)
         sim.get(mqtt_settings(broker, mqtt_user="robot", mqtt_password="wrong"))
         sim.wait_for("broker refused: not authorized")  # mosquitto 2 answers a wrong password so
@@ -394,14 +395,17 @@ def test_the_password_is_never_shown(tmp_path):
         for text in seen:
             assert secret not in text
     finally:
-        sim.stop()
+        if sim is not None:
+            sim.stop()
         broker.stop()
 
 
 def test_three_boards_on_one_broker_are_found_and_driven_apart(tmp_path, broker):
-    sims = [Sim(tmp_path / ("sim%d" % i)) for i in range(3)]
+    sims = []
     w = Watcher(broker)
     try:
+        for i in range(3):
+            sims.append(Sim(tmp_path / ("sim%d" % i)))
         bases = [connect_sim(s, broker) for s in sims]
         assert len(set(bases)) == 3
         for base in bases:
