@@ -14,7 +14,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(_HERE), "lib"))
 sys.path.insert(0, _HERE)
 
 from simboard import SimBoard  # noqa: E402
-from simconsole import StdioConsole  # noqa: E402
+from simconsole import PtyConsole, StdioConsole  # noqa: E402
 
 
 def _ids(text):
@@ -36,6 +36,9 @@ def parse_args(argv=None):
     p.add_argument("--ble", default=None, help="Bumble HCI transport (default: in-process virtual controller)")
     p.add_argument("--battery-mv", type=int, default=11720)
     p.add_argument("--no-console", action="store_true", help="do not read commands from stdin")
+    p.add_argument("--console-pty", metavar="LINK", default=None,
+                   help="the console on a pty linked at LINK, as a board's USB serial port (a terminal program "
+                        "types there; after `bridge usb` a servo tool opens it)")
     p.add_argument("--exit-at-eof", action="store_true", help="stop when stdin ends (scripts)")
     p.add_argument("--hold-boot", action="store_true", help="the BOOT button is held at reset: safe mode")
     p.add_argument("--leave-safe-mode", action="store_true", help="clear the crash count before booting")
@@ -228,12 +231,19 @@ def main(argv=None):
         return 2
     signal.signal(signal.SIGTERM, _terminate)
     os.makedirs(args.state_dir, exist_ok=True)
-    con = None if args.no_console else StdioConsole(exit_at_eof=args.exit_at_eof)
+    if args.console_pty:
+        con = PtyConsole(args.console_pty)
+        say("console on %s (%s): open it with a terminal program, e.g. picocom %s" % (
+            args.console_pty, con.path, args.console_pty))
+    else:
+        con = None if args.no_console else StdioConsole(exit_at_eof=args.exit_at_eof)
     # Commands piped in: stdout carries only their answers, the log goes to stderr.
     out = sys.stdout if con is None or con.interactive else sys.stderr
 
     def log(*a):
         print(*a, file=out, flush=True)
+        if args.console_pty:  # a board's log is on its console UART too
+            con.write((" ".join(str(x) for x in a) + "\r\n").encode())
 
     # As main.py on a board: the update's app, if one was installed, before
     # any of the package is imported for good.

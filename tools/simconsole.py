@@ -59,3 +59,59 @@ class StdioConsole:
 
             termios.tcsetattr(self.fd, termios.TCSADRAIN, self._saved)
             self._saved = None
+
+
+class PtyConsole:
+    # UART0 as a pty (--console-pty LINK): the port a board's USB serial chip
+    # gives a PC. A terminal program (picocom, screen) types commands there,
+    # and after `bridge usb` a servo tool opens the same port. The port stays
+    # when a program closes it, as the board's does. The log goes there too,
+    # as on the board, and to the simulator's stdout.
+    interactive = True
+    newline = b"\r\n"
+
+    def __init__(self, link):
+        import fcntl
+        import tty
+
+        self.master, self._slave = os.openpty()
+        tty.setraw(self.master)
+        tty.setraw(self._slave)  # bytes pass untouched: servo packets, Ctrl-C
+        fl = fcntl.fcntl(self.master, fcntl.F_GETFL)
+        fcntl.fcntl(self.master, fcntl.F_SETFL, fl | os.O_NONBLOCK)
+        self.path = os.ttyname(self._slave)
+        self.link = link
+        if os.path.islink(link):
+            os.unlink(link)
+        os.symlink(self.path, link)
+        self._data = b""
+        self._i = 0
+
+    def getc(self):
+        if self._i < len(self._data):
+            c = self._data[self._i]
+            self._i += 1
+            return c
+        try:
+            data = os.read(self.master, 512)
+        except BlockingIOError:
+            return None
+        except OSError:  # EIO: nobody has the port open (cannot happen while we hold it)
+            return None
+        self._data, self._i = data, 0
+        return self.getc() if data else None
+
+    def write(self, data):
+        try:
+            os.write(self.master, data)
+        except BlockingIOError:
+            pass  # nobody reads the port: a board's USB chip drops the bytes too
+
+    def close(self):
+        try:
+            if os.readlink(self.link) == self.path:
+                os.unlink(self.link)
+        except OSError:
+            pass
+        os.close(self._slave)
+        os.close(self.master)
