@@ -125,6 +125,25 @@ def test_token_first_line(sim, procs):
     assert s.get("/state", h)[1]["st"]["bridge"] in ("tcp", None)
 
 
+def test_issue20_a_token_change_ends_an_open_session(sim):
+    # a session opened under no token, then one under the old token: each
+    # ends when api_token changes, with a line that says why
+    s = sim()
+    a = connect(s.bridge_port)
+    a.sendall(PING1)
+    assert recv_exactly(a, 6) == ACK1
+    s.get("/settings?api_token=t1")
+    assert recv_exactly(a, 200) == b"\r\nbridge: API token changed (connect again with the new one)\r\n"
+    a.close()
+    wait_log(s, "bridge: tcp bridge ended (API token changed)")
+    b = connect(s.bridge_port)
+    b.sendall(b"t1\n" + PING1)
+    assert recv_exactly(b, 6) == ACK1
+    s.get("/settings?api_token=t2", {"Authorization": "Bearer t1"})
+    assert recv_exactly(b, 200).endswith(b"bridge: API token changed (connect again with the new one)\r\n")
+    b.close()
+
+
 def test_one_client_at_a_time_and_closing_mid_packet(sim):
     s = sim()
     a = connect(s.bridge_port)

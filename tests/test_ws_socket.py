@@ -249,3 +249,33 @@ def test_issue20_token_change_closes_open_websockets(capfd, caplog):
     assert b" 401 " in refused
     assert last == "reply"
     clean(capfd, caplog)
+
+
+def test_socket_cap_closes_the_longest_idle_websocket(monkeypatch):
+    from esp32motor import http_api
+
+    monkeypatch.setattr(http_api, "_MAX_SOCKETS", 2)
+
+    async def main():
+        app, api, port, task = await listening()
+        quiet = await open_ws(port)
+        busy = await open_ws(port)
+        await asyncio.sleep(0.05)
+        busy[1].write(text({"cmd": "state"}))
+        await until(busy[0], reply)
+        r, w = await asyncio.open_connection("127.0.0.1", port)  # a third socket
+        w.write(b"GET /health HTTP/1.1\r\n\r\n")
+        answer = await asyncio.wait_for(r.read(), 5)
+        op, p = await until(quiet[0], closing)
+        busy[1].write(text({"cmd": "state"}))
+        op2, p2 = await until(busy[0], reply)
+        for s in (quiet, busy):
+            s[1].close()
+        w.close()
+        await stop(api, task)
+        return answer, close_code(p), op2
+
+    answer, (code, reason), op2 = run(main())
+    assert b" 200 " in answer.split(b"\r\n", 1)[0]
+    assert code == 1001 and reason.startswith("Too many connections")
+    assert op2 == 1  # the active one stays

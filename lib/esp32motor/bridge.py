@@ -77,8 +77,9 @@ def _engine(app, kind, host, twin_host, baud):
     return e
 
 
-async def _watch(app, engine, boot):
-    # Until the engine ends; the BOOT button (USB mode) ends it too.
+async def _watch(app, engine, boot, token=None):
+    # Until the engine ends; the BOOT button (USB mode) ends it too, and for a
+    # TCP client a change of api_token from the one it came in under.
     board = app.board
     while True:
         why = engine.end()
@@ -87,6 +88,9 @@ async def _watch(app, engine, boot):
         if boot and board.boot_button():
             engine.stop()
             return "BOOT button"
+        if token is not None and app.settings.get("api_token") != token:
+            engine.stop()
+            return TOKEN_CHANGED
         await board.sleep_ms(_POLL_MS)
 
 
@@ -134,6 +138,9 @@ async def usb(app, io, baud):
     return "bridge: ended (%s) after %d bytes to the bus, %d back; console back" % (why, n[0], n[1])
 
 
+TOKEN_CHANGED = "API token changed"
+
+
 async def _token_line(reader):
     # The first line, read a byte at a time so no servo byte after it is taken.
     line = b""
@@ -178,7 +185,10 @@ async def _client(app, reader, writer, busy):
         engine = None
         try:
             engine = _engine(app, "tcp", writer, _StreamHost(reader, writer), 0)
-            why = await _watch(app, engine, False)
+            why = await _watch(app, engine, False, token or "")
+            if why == TOKEN_CHANGED:
+                writer.write(b"\r\nbridge: API token changed (connect again with the new one)\r\n")
+                await writer.drain()
         except (OSError, ValueError) as e:
             why = "could not start: %s" % e
         finally:
