@@ -3,7 +3,8 @@
 # alone: make -f tests/c/c.mk c-test
 #   c-lib    build/c/libstbus_core.so (codec) and libstbus_host.so (codec + link +
 #            POSIX back end), loaded by the ctypes tests
-#   c-test   the C tests (codec; bridge core and its POSIX pumps) under ASan/UBSan,
+#   c-test   the C tests (codec; bridge core and its POSIX pumps; the stepped
+#            transaction on a pty) under ASan/UBSan,
 #            then under valgrind
 #   c-bench  codec micro-benchmark: "name packets_per_second" lines
 BUILD ?= build
@@ -21,16 +22,20 @@ STBUS_BRIDGE := $(STBUS_DIR)/stbus_bridge.c $(STBUS_DIR)/stbus_bridge.h
 STBUS_HOST := $(STBUS_CORE) $(STBUS_DIR)/stbus_link.c $(STBUS_DIR)/stbus_posix.c $(STBUS_DIR)/stbus_port.h $(STBUS_BRIDGE)
 STBUS_BRIDGE_TEST := tests/c/test_stbus_bridge.c $(STBUS_BRIDGE) $(STBUS_DIR)/stbus_posix.c $(STBUS_DIR)/stbus_port.h
 STBUS_TEST := tests/c/test_stbus_core.c $(STBUS_CORE) $(STBUS_OUT)/st3215_vectors.h
+STBUS_LINK_TEST := tests/c/test_stbus_link.c $(STBUS_DIR)/stbus_link.c $(STBUS_DIR)/stbus_posix.c $(STBUS_DIR)/stbus_port.h $(STBUS_BRIDGE)
 
 .PHONY: c-lib c-test c-bench
 
 c-lib: $(STBUS_OUT)/libstbus_core.so $(STBUS_OUT)/libstbus_host.so
 
-c-test: $(STBUS_OUT)/test_stbus_core_san $(STBUS_OUT)/test_stbus_core $(STBUS_OUT)/test_stbus_bridge_san $(STBUS_OUT)/test_stbus_bridge
+c-test: $(STBUS_OUT)/test_stbus_core_san $(STBUS_OUT)/test_stbus_core $(STBUS_OUT)/test_stbus_bridge_san $(STBUS_OUT)/test_stbus_bridge \
+        $(STBUS_OUT)/test_stbus_link_san $(STBUS_OUT)/test_stbus_link
 	$(STBUS_OUT)/test_stbus_core_san
 	$(VALGRIND) -q --error-exitcode=1 --leak-check=full $(STBUS_OUT)/test_stbus_core
 	$(STBUS_OUT)/test_stbus_bridge_san
 	$(VALGRIND) -q --error-exitcode=1 --leak-check=full $(STBUS_OUT)/test_stbus_bridge
+	$(STBUS_OUT)/test_stbus_link_san
+	$(VALGRIND) -q --error-exitcode=1 --leak-check=full $(STBUS_OUT)/test_stbus_link
 
 c-bench: $(STBUS_OUT)/stbus_core_bench
 	$(STBUS_OUT)/stbus_core_bench $(STBUS_BENCH_SECONDS)
@@ -57,6 +62,12 @@ $(STBUS_OUT)/test_stbus_bridge_san: $(STBUS_BRIDGE_TEST) | $(STBUS_OUT)
 	$(STBUS_CC) $(STBUS_WARN) -O1 -g $(STBUS_SAN) -pthread -I$(STBUS_DIR) -o $@ $(filter %.c,$^)
 
 $(STBUS_OUT)/test_stbus_bridge: $(STBUS_BRIDGE_TEST) | $(STBUS_OUT)
+	$(STBUS_CC) $(STBUS_WARN) -O1 -g -pthread -I$(STBUS_DIR) -o $@ $(filter %.c,$^)
+
+$(STBUS_OUT)/test_stbus_link_san: $(STBUS_LINK_TEST) | $(STBUS_OUT)
+	$(STBUS_CC) $(STBUS_WARN) -O1 -g $(STBUS_SAN) -pthread -I$(STBUS_DIR) -o $@ $(filter %.c,$^)
+
+$(STBUS_OUT)/test_stbus_link: $(STBUS_LINK_TEST) | $(STBUS_OUT)
 	$(STBUS_CC) $(STBUS_WARN) -O1 -g -pthread -I$(STBUS_DIR) -o $@ $(filter %.c,$^)
 
 $(STBUS_OUT)/stbus_core_bench: tools/bench/stbus_core_bench.c $(STBUS_CORE) | $(STBUS_OUT)
