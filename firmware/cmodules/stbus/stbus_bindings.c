@@ -119,7 +119,8 @@ static void bus_print(const mp_print_t *print, mp_obj_t self_in, mp_print_kind_t
         self->uart.handle < 0 ? ", closed" : "");
 }
 
-static int bus_run(stbus_bus_obj_t *self, const uint8_t *tx, size_t tx_len, uint8_t *rx, size_t n) {
+// A closed bus, or one in a transaction, refuses another.
+static void bus_claim(stbus_bus_obj_t *self) {
     if (self->uart.handle < 0) {
         mp_raise_OSError(MP_EBADF);
     }
@@ -127,6 +128,21 @@ static int bus_run(stbus_bus_obj_t *self, const uint8_t *tx, size_t tx_len, uint
         mp_raise_OSError(MP_EBUSY);
     }
     self->busy = true;
+}
+
+// transact's and start's (self, tx, rx, n), checked: -> n
+static size_t get_txrx(const mp_obj_t *args, mp_buffer_info_t *tx, mp_buffer_info_t *rx) {
+    mp_get_buffer_raise(args[1], tx, MP_BUFFER_READ);
+    mp_get_buffer_raise(args[2], rx, MP_BUFFER_WRITE);
+    mp_int_t n = mp_obj_get_int(args[3]);
+    if (n < 0 || (size_t)n > rx->len) {
+        mp_raise_ValueError(MP_ERROR_TEXT("n must be 0..len(rx)"));
+    }
+    return (size_t)n;
+}
+
+static int bus_run(stbus_bus_obj_t *self, const uint8_t *tx, size_t tx_len, uint8_t *rx, size_t n) {
+    bus_claim(self);
     nlr_buf_t nlr;
     if (nlr_push(&nlr) != 0) {
         self->busy = false;  // KeyboardInterrupt or other exception while waiting
@@ -146,13 +162,8 @@ static mp_obj_t bus_transact(size_t n_args, const mp_obj_t *args) {
     (void)n_args;
     stbus_bus_obj_t *self = MP_OBJ_TO_PTR(args[0]);
     mp_buffer_info_t tx, rx;
-    mp_get_buffer_raise(args[1], &tx, MP_BUFFER_READ);
-    mp_get_buffer_raise(args[2], &rx, MP_BUFFER_WRITE);
-    mp_int_t n = mp_obj_get_int(args[3]);
-    if (n < 0 || (size_t)n > rx.len) {
-        mp_raise_ValueError(MP_ERROR_TEXT("n must be 0..len(rx)"));
-    }
-    return MP_OBJ_NEW_SMALL_INT(bus_run(self, tx.buf, tx.len, rx.buf, (size_t)n));
+    size_t n = get_txrx(args, &tx, &rx);
+    return MP_OBJ_NEW_SMALL_INT(bus_run(self, tx.buf, tx.len, rx.buf, n));
 }
 static MP_DEFINE_CONST_FUN_OBJ_VAR_BETWEEN(bus_transact_obj, 4, 4, bus_transact);
 
@@ -176,25 +187,14 @@ static mp_obj_t bus_start(size_t n_args, const mp_obj_t *args) {
     (void)n_args;
     stbus_bus_obj_t *self = MP_OBJ_TO_PTR(args[0]);
     mp_buffer_info_t tx, rx;
-    mp_get_buffer_raise(args[1], &tx, MP_BUFFER_READ);
-    mp_get_buffer_raise(args[2], &rx, MP_BUFFER_WRITE);
-    mp_int_t n = mp_obj_get_int(args[3]);
-    if (n < 0 || (size_t)n > rx.len) {
-        mp_raise_ValueError(MP_ERROR_TEXT("n must be 0..len(rx)"));
-    }
-    if (self->uart.handle < 0) {
-        mp_raise_OSError(MP_EBADF);
-    }
-    if (self->busy) {
-        mp_raise_OSError(MP_EBUSY);
-    }
-    self->busy = true;
+    size_t n = get_txrx(args, &tx, &rx);
+    bus_claim(self);
     nlr_buf_t nlr;
     if (nlr_push(&nlr) != 0) {
         bus_end(self);  // KeyboardInterrupt while writing
         nlr_jump(nlr.ret_val);
     }
-    int r = stbus_begin(&self->uart, tx.buf, tx.len, rx.buf, (size_t)n, self->timeout_us, self->echo,
+    int r = stbus_begin(&self->uart, tx.buf, tx.len, rx.buf, n, self->timeout_us, self->echo,
         &self->pending, &bus_hooks);
     nlr_pop();
     if (r < 0) {
