@@ -29,7 +29,10 @@ def test_issue20_a_bus_port_that_comes_back_is_reopened(tmp_path):
     try:
         assert sim.get("/st/1/ping") == (200, {"id": 1, "ok": True, "error": 0})
         _end(bus)  # unplugged
-        statuses = [sim.get("/st/1/ping")[0] for _ in range(5)]
+        try:
+            statuses = [sim.get("/st/1/ping")[0] for _ in range(5)]
+        except OSError:
+            raise AssertionError(sim.log())
         assert set(statuses) <= {502, 504} and 502 in statuses, statuses
         bus = _bus(link)  # plugged in again (a new pty behind the same link)
         end = time.time() + 10

@@ -4,6 +4,8 @@
 # restarted) is reopened when it comes back: at most one attempt a second,
 # one log line when it goes and one when it is back; meanwhile every call
 # fails with OSError(EIO), which the driver answers as a bus error (502).
+# Any failure of the port counts (OSError, SerialException, and termios.error
+# from tcdrain on a pty whose other side is gone).
 import errno
 import time
 
@@ -34,7 +36,7 @@ class SerialStream:
             self._retry_at = now + _RETRY_S
             try:
                 self.ser = self._open()
-            except (OSError, serial.SerialException):
+            except Exception:  # still absent
                 raise OSError(errno.EIO, "ST3215 bus port %s is gone" % self.port) from None
             self.log("st3215: bus port %s is back" % self.port)
         return self.ser
@@ -53,25 +55,25 @@ class SerialStream:
     def write(self, buf):
         try:
             return self._port().write(bytes(buf))
-        except (OSError, serial.SerialException) as e:
+        except Exception as e:
             self._lost(e)
 
     def flush(self):
         try:
             self._port().flush()  # returns once the bytes left (tcdrain)
-        except (OSError, serial.SerialException) as e:
+        except Exception as e:
             self._lost(e)
 
     def any(self):
         try:
             return self._port().in_waiting
-        except (OSError, serial.SerialException) as e:
+        except Exception as e:
             self._lost(e)
 
     def readinto(self, buf):
         try:
             data = self._port().read(len(buf))
-        except (OSError, serial.SerialException) as e:
+        except Exception as e:
             self._lost(e)
         buf[: len(data)] = data
         return len(data)

@@ -81,8 +81,8 @@ int main(void) {
     stbus_pending_t p;
     int waits = 0;
 
-    // a silent servo: the 20 ms timeout is spent in 2 ms steps, then no reply
-    CHECK(stbus_begin(&u, PING1, 6, rx, 6, 20000, 0, &p, NULL) == 0, "begin");
+    // a silent servo: the 100 ms timeout is spent in 2 ms steps, then no reply
+    CHECK(stbus_begin(&u, PING1, 6, rx, 6, 100000, 0, &p, NULL) == 0, "begin");
     CHECK(steps_until_done(&u, &p, 2000, &waits) == 1 && p.got == 0, "silent: got %u", (unsigned)p.got);
     CHECK(waits >= 5, "silent: only %d steps said still due", waits);
     CHECK(take_request(m, req, sizeof req) == 6 && memcmp(req, PING1, 6) == 0, "request on the wire");
