@@ -509,3 +509,14 @@ def test_mqtt_holds_control_like_any_other_client(online, broker):
     time.sleep(0.3)
     assert sim.get("/state")[1]["motors"] == {"a": 25, "b": 15, "c": 0, "d": 0}
     assert "motors stopped" not in sim.log()
+
+
+def test_turning_discovery_off_removes_the_device(online, broker):
+    sim, w, base = online("--motors", "two")
+    time.sleep(0.3)
+    assert len(retained(broker, "homeassistant/#")) == 10  # 2 motors, servo, stop, 2 battery, 4 diagnostics
+    sim.get("/settings?mqtt_discovery=0")
+    sim.wait_for("settings: mqtt_discovery = False")
+    w.wait(base + "/status", lambda p: p == "online", timeout=20)
+    time.sleep(0.5)
+    assert retained(broker, "homeassistant/#") == {}  # empty retained messages deleted them

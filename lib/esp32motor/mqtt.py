@@ -130,6 +130,12 @@ class Mqtt:
                 if app.state.wifi_status != "connected":  # the socket goes with the station
                     raise MQTTError("lost with WiFi")
                 if self.reconf:
+                    if discovery and not app.settings.get("mqtt_discovery"):
+                        # turned off: empty retained configs remove the device from Home Assistant
+                        from .mqtt_ha import configs
+
+                        for topic, _ in configs(app, cid, base, chip):
+                            await c.publish(topic, b"", True)
                     await c.publish(status, "offline", True)  # a clean DISCONNECT drops the will
                     await c.disconnect()
                     return
