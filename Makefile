@@ -5,6 +5,8 @@ VENV := .venv
 BIN := $(VENV)/bin
 BUILD ?= build
 SIM_ARGS ?=
+# cpython, or micropython: the same simulator under the pinned unix port
+RUNTIME ?= cpython
 DEVICE_FILES = $(shell find lib -name '*.py') boot.py main.py
 
 .PHONY: venv node sim sim-reset test test-py test-vm test-mpy clean fuzz frozen-deps firmware package-json
@@ -22,18 +24,20 @@ tests/vm/node_modules/.installed: tests/vm/package.json tests/vm/package-lock.js
 
 # SIM_VIA: the simulator's hints name make sim, not tools/sim.py.
 sim: venv
-	SIM_VIA=make $(BIN)/python tools/sim.py $(SIM_ARGS)
+	SIM_VIA=make $(BIN)/python tools/sim.py --runtime $(RUNTIME) $(SIM_ARGS)
 
 # The simulator from factory state: the state dir's settings and boot record
 # erased first (the same as the console's factory-reset).
 sim-reset: venv
-	SIM_VIA=make $(BIN)/python tools/sim.py --factory-reset $(SIM_ARGS)
+	SIM_VIA=make $(BIN)/python tools/sim.py --runtime $(RUNTIME) --factory-reset $(SIM_ARGS)
 
+# pytest last: its summary ends with the count of end-to-end tests that
+# ran, and were skipped, under the MicroPython unix port.
 test: venv node
 	$(MAKE) test-mpy
-	$(BIN)/python -m pytest -q tests
 	$(MAKE) test-vm
 	$(MAKE) c-test
+	$(BIN)/python -m pytest -q tests
 
 # Every input surface under hypothesis, 10 000 examples each (tests/test_fuzz.py).
 fuzz: venv

@@ -1,6 +1,7 @@
 # pytest on CPython: the device package, the host tools and the shared pure
 # tests are importable the same way the MicroPython VM runner sees them.
 import os
+import re
 import subprocess
 import sys
 
@@ -42,3 +43,41 @@ def stbus(tmp_path):
         p.wait(5)
         p.stdout.close()
         p.stderr.close()
+
+
+# --- the simulator's two runtimes ------------------------------------------
+# Every test that drives tools/sim.py as a process takes `runtime` and runs
+# once per runtime with the same assertions. A test that cannot run under
+# the MicroPython unix port says why with @pytest.mark.cpython_only(reason);
+# the summary counts those skips.
+from sim_proc import RUNTIMES  # noqa: E402
+
+_MPY_SKIP = "not on the MicroPython unix port: "
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "cpython_only(reason): the test cannot run on the MicroPython unix port")
+
+
+@pytest.fixture(scope="module", params=RUNTIMES)
+def runtime(request):
+    return request.param
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        mark = item.get_closest_marker("cpython_only")
+        spec = getattr(item, "callspec", None)
+        if mark and spec and spec.params.get("runtime") == "micropython":
+            item.add_marker(pytest.mark.skip(reason=_MPY_SKIP + mark.args[0]))
+
+
+def pytest_terminal_summary(terminalreporter):
+    skipped = [r for r in terminalreporter.stats.get("skipped", [])
+               if isinstance(r.longrepr, tuple) and _MPY_SKIP in str(r.longrepr[2])]
+    ran = [r for key in ("passed", "failed") for r in terminalreporter.stats.get(key, [])
+           if r.when == "call" and re.search(r"[\[-]micropython[\]-]", r.nodeid)]
+    terminalreporter.write_line("MicroPython unix port: %d end-to-end tests ran, %d skipped (cannot run there)"
+                                % (len(ran), len(skipped)))
+    for r in skipped:
+        terminalreporter.write_line("  skipped on MicroPython: %s (%s)" % (r.nodeid, r.longrepr[2]))

@@ -47,7 +47,12 @@ def probe():
         p = os.path.join(FS, n)
         if os.path.exists(p):
             files["/" + n] = hashlib.sha256(open(p, "rb").read()).hexdigest()
-    info.update(files=files, dirs=dirs)
+    mode = None  # the real probe reads this one key of the settings
+    try:
+        mode = json.load(open(os.path.join(FS, "settings.json"))).get("motor_mode")
+    except (OSError, ValueError):
+        pass
+    info.update(files=files, dirs=dirs, motor_mode=mode if mode in ("four_motor", "two_motor") else None)
     print("DEPLOY-PROBE " + json.dumps(info))
 
 

@@ -2,24 +2,21 @@
 # real-socket and browser tests.
 import http.client
 import json
-import os
 import socket
 import subprocess
-import sys
 import threading
 import time
 
-from sim_proc import ROOT, end_process, free_port
+from sim_proc import ROOT, end_process, free_port, sim_command
 
 
 class Sim:
-    def __init__(self, state_dir, *args):
+    def __init__(self, state_dir, *args, runtime="cpython"):
         self.port = free_port()
+        self.runtime = runtime
         self.lines = []
         self.p = subprocess.Popen(
-            [sys.executable, "-u", "-W", "error::RuntimeWarning", os.path.join(ROOT, "tools", "sim.py"),
-             "--http-port", str(self.port),
-             "--state-dir", str(state_dir), "--no-console", *args],
+            sim_command(runtime, "--http-port", str(self.port), "--state-dir", str(state_dir), "--no-console", *args),
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True,
         )
         threading.Thread(target=self._read, daemon=True).start()

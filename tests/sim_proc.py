@@ -12,6 +12,20 @@ import urllib.error
 import urllib.request
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+# The two runtimes of the simulator (conftest's `runtime` fixture): the
+# same application on CPython and under the MicroPython unix port.
+RUNTIMES = ("cpython", "micropython")
+
+
+def sim_command(runtime="cpython", *args):
+    # tools/sim.py on `runtime`, with args
+    assert runtime in RUNTIMES, runtime
+    # A coroutine left un-awaited anywhere is an error on CPython (its warning
+    # is printed, and tests look for it: tests/test_console_sim.py).
+    cmd = [sys.executable, "-u", "-W", "error::RuntimeWarning", os.path.join(ROOT, "tools", "sim.py")]
+    if runtime != "cpython":
+        cmd += ["--runtime", runtime]
+    return cmd + list(args)
 
 
 def free_port():
@@ -46,12 +60,10 @@ def end_process(p, sig=None):
 
 
 class Sim:
-    def __init__(self, state_dir, *args, http=True):
+    def __init__(self, state_dir, *args, http=True, runtime="cpython"):
         self.port = free_port()
-        # A coroutine left un-awaited anywhere is an error (its warning is
-        # printed, and tests look for it: tests/test_console_sim.py).
-        cmd = [sys.executable, "-W", "error::RuntimeWarning", os.path.join(ROOT, "tools", "sim.py"), "--state-dir", str(state_dir),
-               "--http-port", str(self.port)] + list(args)
+        self.runtime = runtime
+        cmd = sim_command(runtime, "--state-dir", str(state_dir), "--http-port", str(self.port), *args)
         self.p = subprocess.Popen(cmd, cwd=ROOT, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                   stderr=subprocess.PIPE)
         self.out = bytearray()   # console answers

@@ -8,12 +8,15 @@ import subprocess
 import sys
 import time
 
+import pytest
 from bumble.device import Device
 from bumble.hci import Address
 from bumble.transport import open_transport
 
 from ble_central import Central  # tools/ble_central.py
-from sim_proc import ROOT, end_process, free_port, wait_port
+from sim_proc import ROOT, end_process, free_port, sim_command, wait_port
+
+pytestmark = pytest.mark.cpython_only("BLE on the host is Bumble, a CPython library")
 BIN = os.path.dirname(sys.executable)
 
 
@@ -43,7 +46,7 @@ class Proc:
         self.log.close()
 
 
-def test_simulator_on_virtual_controllers(tmp_path):
+def test_simulator_on_virtual_controllers(tmp_path, runtime):
     board_port, client_port = free_port(), free_port()
     ctl = Proc([sys.executable, "-m", "bumble.apps.controllers",
                 "tcp-server:127.0.0.1:%d" % board_port, "tcp-server:127.0.0.1:%d" % client_port], logdir=tmp_path)
@@ -51,8 +54,8 @@ def test_simulator_on_virtual_controllers(tmp_path):
     try:
         wait_port(board_port)
         wait_port(client_port)
-        sim = Proc([sys.executable, "tools/sim.py", "--radio", "ble", "--ble", "tcp-client:127.0.0.1:%d" % board_port,
-                    "--state-dir", str(tmp_path / "state"), "--http-port", str(free_port())], logdir=tmp_path)
+        sim = Proc(sim_command(runtime, "--radio", "ble", "--ble", "tcp-client:127.0.0.1:%d" % board_port,
+                    "--state-dir", str(tmp_path / "state"), "--http-port", str(free_port())), logdir=tmp_path)
         sim.wait_for("radio: BLE mode")
 
         async def drive():
@@ -97,11 +100,12 @@ def test_simulator_on_virtual_controllers(tmp_path):
     assert "Traceback" not in sim.text() and "InvalidStateError" not in sim.text()
 
 
-def test_unreachable_transport_leaves_the_rest_running(tmp_path):
+def test_unreachable_transport_leaves_the_rest_running(tmp_path, runtime):
     port = free_port()  # nothing listens there
     http = free_port()
-    sim = Proc([sys.executable, "tools/sim.py", "--radio", "ble", "--ble", "tcp-client:127.0.0.1:%d" % port,
-                "--state-dir", str(tmp_path / "state"), "--http-port", str(http), "--no-console"], logdir=tmp_path)
+    sim = Proc(sim_command(runtime, "--radio", "ble", "--ble", "tcp-client:127.0.0.1:%d" % port,
+                           "--state-dir", str(tmp_path / "state"), "--http-port", str(http), "--no-console"),
+               logdir=tmp_path)
     try:
         sim.wait_for("ble: cannot open Bumble transport tcp-client:127.0.0.1:%d" % port)
         time.sleep(0.5)

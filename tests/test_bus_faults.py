@@ -4,6 +4,8 @@
 # are the documented 502/504 errors, and the counters are in /state.
 import time
 
+import pytest
+
 from sim_proc import Sim
 
 READS = 60
@@ -41,8 +43,8 @@ def _check(sim, label):
     print("%s: %d/%d reads ok, %d failed cleanly; /state errors %s" % (label, ok, READS, failed, errors))
 
 
-def test_in_process_fault_rate(tmp_path):
-    sim = Sim(tmp_path, "--fault-rate", "0.1")
+def test_in_process_fault_rate(tmp_path, runtime):
+    sim = Sim(tmp_path, "--fault-rate", "0.1", runtime=runtime)
     try:
         sim.wait_for("st: scan 1-20 found")
         _check(sim, "in-process bus, fault rate 0.1")
@@ -50,9 +52,10 @@ def test_in_process_fault_rate(tmp_path):
         sim.stop()
 
 
-def test_stbus_sim_fault_rate(tmp_path, stbus):
+@pytest.mark.cpython_only("--stbus opens a pyserial port; the unix port has no pyserial")
+def test_stbus_sim_fault_rate(tmp_path, stbus, runtime):
     link = stbus("--ids", "1,2,3", "--fault-rate", "0.1")
-    sim = Sim(tmp_path / "state", "--stbus", link)
+    sim = Sim(tmp_path / "state", "--stbus", link, runtime=runtime)
     try:
         sim.wait_for("st: scan 1-20 found")
         ids = sim.get("/st")[1]["ids"]

@@ -8,9 +8,7 @@ import pty
 import queue
 import select
 import signal
-import socket
 import subprocess
-import sys
 import termios
 import threading
 import time
@@ -18,14 +16,7 @@ import urllib.request
 
 import pytest
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-SIM = [sys.executable, os.path.join(ROOT, "tools", "sim.py")]
-
-
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from sim_proc import ROOT, free_port, sim_command
 
 
 def get(port, path, timeout=10.0):
@@ -41,11 +32,11 @@ def get(port, path, timeout=10.0):
 
 
 class PipedSim:
-    def __init__(self, tmp_path, *args):
+    def __init__(self, tmp_path, runtime, *args):
         self.port = free_port()
         self.state_dir = str(tmp_path / "state")
         self.p = subprocess.Popen(
-            SIM + ["--state-dir", self.state_dir, "--http-port", str(self.port)] + list(args),
+            sim_command(runtime, "--state-dir", self.state_dir, "--http-port", str(self.port), *args),
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=ROOT)
         self.lines = queue.Queue()
         self.err = []
@@ -81,11 +72,11 @@ class PipedSim:
 
 
 @pytest.fixture
-def sim(tmp_path):
+def sim(tmp_path, runtime):
     sims = []
 
     def start(*args):
-        s = PipedSim(tmp_path, *args)
+        s = PipedSim(tmp_path, runtime, *args)
         sims.append(s)
         return s
 
@@ -174,12 +165,12 @@ def _own_terminal():
 
 
 class PtySim:
-    def __init__(self, tmp_path):
+    def __init__(self, tmp_path, runtime):
         self.port = free_port()
         self.master, slave = pty.openpty()
         self.slave = slave
         self.p = subprocess.Popen(
-            SIM + ["--state-dir", str(tmp_path / "state"), "--http-port", str(self.port)],
+            sim_command(runtime, "--state-dir", str(tmp_path / "state"), "--http-port", str(self.port)),
             stdin=slave, stdout=slave, stderr=subprocess.DEVNULL, cwd=ROOT, preexec_fn=_own_terminal)
         self.out = b""
 
@@ -202,8 +193,8 @@ class PtySim:
         return seen
 
 
-def test_terminal_session(tmp_path):
-    t = PtySim(tmp_path)
+def test_terminal_session(tmp_path, runtime):
+    t = PtySim(tmp_path, runtime)
     try:
         t.expect(b"console ready, type help\r\n")
         t.expect(b"HTTP on http://127.0.0.1:%d/" % t.port)
@@ -233,9 +224,9 @@ def test_terminal_session(tmp_path):
         os.close(t.slave)
 
 
-def test_script_with_exit_at_eof(tmp_path):
+def test_script_with_exit_at_eof(tmp_path, runtime):
     r = subprocess.run(
-        SIM + ["--state-dir", str(tmp_path / "state"), "--http-port", str(free_port()), "--exit-at-eof"],
+        sim_command(runtime, "--state-dir", str(tmp_path / "state"), "--http-port", str(free_port()), "--exit-at-eof"),
         input=b"ma 5\n\nconfig\nservo -1\n", capture_output=True, timeout=60, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     assert r.stdout.decode().splitlines() == [
@@ -244,14 +235,13 @@ def test_script_with_exit_at_eof(tmp_path):
     assert b"motors stopped: terminated" in r.stderr
 
 
-def test_readme_piped_script_runs_after_boot_and_leaves_no_coroutine(tmp_path):
+def test_readme_piped_script_runs_after_boot_and_leaves_no_coroutine(tmp_path, runtime):
     # The README's example on a two_motor build: the lines arrive before the
     # board has booted and run once it is up (WiFi and HTTP, the ST3215 scan,
     # the battery read); un-awaited coroutines are errors in this process.
     r = subprocess.run(
-        [sys.executable, "-W", "error::RuntimeWarning"] + SIM[1:]
-        + ["--state-dir", str(tmp_path / "state"), "--http-port", str(free_port()), "--exit-at-eof",
-           "--motors", "two"],
+        sim_command(runtime, "--state-dir", str(tmp_path / "state"), "--http-port", str(free_port()),
+                    "--exit-at-eof", "--motors", "two"),
         input=b"ma 50\nservo 90\nstatus\n", capture_output=True, timeout=60, cwd=ROOT)
     err = r.stderr.decode()
     assert r.returncode == 0, err
@@ -264,20 +254,20 @@ def test_readme_piped_script_runs_after_boot_and_leaves_no_coroutine(tmp_path):
     assert err.index("HTTP on http://") < err.index("motors stopped: terminated")
 
 
-def test_lines_typed_during_boot_wait_for_the_fallback(tmp_path):
+def test_lines_typed_during_boot_wait_for_the_fallback(tmp_path, runtime):
     # No IP: the console runs the line once BLE has taken over (10 s).
     r = subprocess.run(
-        SIM + ["--state-dir", str(tmp_path / "state"), "--http-port", str(free_port()), "--exit-at-eof",
-               "--wifi-fail"],
+        sim_command(runtime, "--state-dir", str(tmp_path / "state"), "--http-port", str(free_port()),
+                    "--exit-at-eof", "--wifi-fail"),
         input=b"status\n", capture_output=True, timeout=60, cwd=ROOT)
     assert "  radio: boot mode wifi, active ble-fallback, wifi failed" in r.stdout.decode().splitlines()
 
 
-def test_screen_draws_the_simulated_oled(tmp_path):
+def test_screen_draws_the_simulated_oled(tmp_path, runtime):
     # What the SSD1306 shows, 16 x 8 characters, as the display task drew it.
     r = subprocess.run(
-        SIM + ["--state-dir", str(tmp_path / "state"), "--http-port", str(free_port()), "--exit-at-eof",
-               "--motors", "two", "--battery-mv", "9400"],
+        sim_command(runtime, "--state-dir", str(tmp_path / "state"), "--http-port", str(free_port()),
+                    "--exit-at-eof", "--motors", "two", "--battery-mv", "9400"),
         input=b"ma 30\nservo 45\nscreen\nscreen now\n", capture_output=True, timeout=60, cwd=ROOT)
     out = r.stdout.decode().splitlines()
     i = out.index("screen:")

@@ -88,7 +88,7 @@ def test_dry_run_without_board_prints_the_whole_plan(motors, tmp_path):
     b = board(tmp_path)
     r = run(b, "--dry-run", "--motors", motors)
     cmds = printed(r.stdout)
-    assert cmds[0] == ["exec", "<probe: version, mpy ABI, file hashes>"]
+    assert cmds[0] == ["exec", "<probe: version, mpy ABI, file hashes, stored motor mode>"]
     copy = split_chain(cmds[1])
     dirs = sorted({"/lib"} | {p.rsplit("/", 1)[0] for p in expected_files() if p.startswith("/lib/")})
     assert copy[: len(dirs)] == [["fs", "mkdir", ":" + d] for d in dirs]
@@ -330,3 +330,39 @@ def test_deploy_reports_the_version_the_board_holds(tmp_path):
     b = board(tmp_path)
     r = run(b, "--port", "p", "--motors", "two")
     assert "# the board holds esp32motor %s" % deploy.VERSION in r.stdout
+
+
+def test_rerun_without_motors_keeps_the_stored_mode_and_says_why(tmp_path):
+    b = board(tmp_path)
+    r = run(b, "--port", "p", "--motors", "two")
+    assert "# motor mode: two_motor, written (--motors two)" in r.stdout
+    for args in (("--port", "p"), ("--port", "p", "--radio", "wifi")):
+        r = run(b, *args)
+        assert "# motor mode: two_motor, kept: the board stores it and --motors was not given" in r.stdout
+        stored = json.loads((b / "fs" / "settings.json").read_text())
+        assert stored["motor_mode"] == "two_motor", stored
+    r = run(b, "--port", "p", "--motors", "four", "--dry-run")
+    assert "# motor mode: four_motor, written (--motors four) (the board stores two_motor)" in r.stdout
+    assert json.loads((b / "fs" / "settings.json").read_text())["motor_mode"] == "two_motor"  # a dry run
+    run(b, "--port", "p", "--motors", "four")
+    assert json.loads((b / "fs" / "settings.json").read_text())["motor_mode"] == "four_motor"
+    r = run(board(tmp_path / "new"), "--dry-run")
+    assert "# motor mode: four_motor, the firmware's default: the board stores none" in r.stdout
+
+
+def test_staleness_is_decided_by_content_not_by_time(tmp_path):
+    src, dst = tmp_path / "m.py", tmp_path / "out" / "m.mpy"
+    src.write_text("X = 1\n")
+    assert deploy._compile(str(src), str(dst), "m.py") is True
+    first = dst.read_bytes()
+    assert deploy._compile(str(src), str(dst), "m.py") is False  # unchanged: kept
+    # An edit that keeps an old time (a checkout, cp -p): compiled again.
+    old = os.path.getmtime(dst) - 3600
+    src.write_text("X = 2\n")
+    os.utime(src, (old, old))
+    assert deploy._compile(str(src), str(dst), "m.py") is True
+    assert dst.read_bytes() != first
+    # --force compiles what is up to date.
+    os.utime(dst, (old, old))
+    assert deploy._compile(str(src), str(dst), "m.py", force=True) is True
+    assert os.path.getmtime(dst) > old

@@ -19,8 +19,8 @@ pytestmark = pytest.mark.skipif(not os.path.exists(CHROMIUM), reason="needs Debi
 
 
 @pytest.fixture(scope="module")
-def sim(tmp_path_factory):
-    s = Sim(tmp_path_factory.mktemp("sim"))
+def sim(tmp_path_factory, runtime):
+    s = Sim(tmp_path_factory.mktemp("sim"), runtime=runtime)
     yield s
     s.stop()
 
@@ -115,8 +115,8 @@ def test_falls_back_to_get_without_websocket(sim, page):
     assert page.errors == []
 
 
-def test_two_motor_page_battery_and_switch_to_ble(tmp_path, page):
-    s = Sim(tmp_path / "sim2", "--motors", "two")
+def test_two_motor_page_battery_and_switch_to_ble(tmp_path, page, runtime):
+    s = Sim(tmp_path / "sim2", "--motors", "two", runtime=runtime)
     try:
         page.goto(s.url + "ui")
         page.wait_for_selector("#m-b")
@@ -141,8 +141,8 @@ def test_two_motor_page_battery_and_switch_to_ble(tmp_path, page):
         s.stop()
 
 
-def test_page_with_an_api_token(tmp_path, page):
-    s = Sim(tmp_path / "sim3", "--motors", "two")
+def test_page_with_an_api_token(tmp_path, page, runtime):
+    s = Sim(tmp_path / "sim3", "--motors", "two", runtime=runtime)
     try:
         assert s.json("/settings?api_token=page-secret")["api_token"] != "page-secret"  # masked
         assert s.get("/ui")[0] == 200  # the page holds no data: it loads, then needs the token
@@ -161,8 +161,8 @@ def test_page_with_an_api_token(tmp_path, page):
         s.stop()
 
 
-def test_page_shows_version_real_servo_positions_and_the_servo_angle(tmp_path, page):
-    s = Sim(tmp_path / "sim4")
+def test_page_shows_version_real_servo_positions_and_the_servo_angle(tmp_path, page, runtime):
+    s = Sim(tmp_path / "sim4", runtime=runtime)
     try:
         page.goto(s.url + "ui")
         page.wait_for_function("document.getElementById('conntext').textContent === 'live'")

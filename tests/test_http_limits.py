@@ -150,6 +150,9 @@ def test_a_close_that_fails_does_not_end_the_sweeps(monkeypatch):
             if self.fails:
                 raise OSError(104)
 
+        async def wait_closed(self):
+            pass
+
     async def until_closed(writers):
         for _ in range(200):
             if all(w.closed for w in writers):

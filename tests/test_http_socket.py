@@ -10,8 +10,8 @@ from http_sim import Sim
 
 
 @pytest.fixture(scope="module")
-def sim(tmp_path_factory):
-    s = Sim(tmp_path_factory.mktemp("sim"))
+def sim(tmp_path_factory, runtime):
+    s = Sim(tmp_path_factory.mktemp("sim"), runtime=runtime)
     yield s
     s.stop()
 
@@ -134,3 +134,22 @@ def test_websocket_oversize_message_closes_only_that_socket(sim):
                 ws.recv(timeout=5)
         assert e.value.rcvd.code == 1009
     assert sim.json("/health") == {"healthy": True}
+
+
+def _keys(sim, path):
+    # The body's keys in the order the firmware wrote them.
+    st, headers, body = sim.get(path, headers={"Accept": "*/*"})
+    assert st == 200, (path, st, body)
+    return [k for k, v in json.loads(body, object_pairs_hook=list)]
+
+
+def test_bodies_keep_the_api_reference_order(sim):
+    # MicroPython's dicts are not insertion-ordered: where the API reference
+    # (and the README for /st/<id>) shows an order, both runtimes write it.
+    assert _keys(sim, "/config") == ["motor_mode", "motor_count", "motors"]
+    assert _keys(sim, "/motors?d=0&a=0") == ["a", "b", "c", "d"]
+    assert _keys(sim, "/motor/c/0") == ["motor", "power"]
+    assert _keys(sim, "/battery") == ["voltage", "voltage_mv", "percentage"]
+    assert _keys(sim, "/") == ["status", "message", "endpoints"]
+    assert _keys(sim, "/st/1") == ["id", "position", "speed", "load", "voltage", "temperature", "moving",
+                                   "current", "error"]

@@ -12,8 +12,8 @@ from http_sim import Sim
 pytestmark = pytest.mark.skipif(not os.path.exists(CHROMIUM), reason="needs Debian's chromium (.ci/run installs it)")
 
 
-def test_page_asks_for_the_token_once_and_keeps_the_motors_alive(tmp_path, page):  # noqa: F811
-    sim = Sim(tmp_path / "state")
+def test_page_asks_for_the_token_once_and_keeps_the_motors_alive(tmp_path, page, runtime):  # noqa: F811
+    sim = Sim(tmp_path / "state", runtime=runtime)
     try:
         sim.json("/settings?api_token=pg-t0ken")
         asked = []

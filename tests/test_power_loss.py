@@ -10,14 +10,14 @@ from sim_proc import Sim
 WRITES = 200
 
 
-def test_sigkill_during_settings_writes(tmp_path):
+def test_sigkill_during_settings_writes(tmp_path, runtime):
     rng = random.Random(2026)
     acked = "esp32-motor"       # the default: nothing written yet
     in_flight = None
     written = restarts = 0
     got_new = 0  # restarts that found the write in flight completed
     while written < WRITES:
-        sim = Sim(tmp_path)
+        sim = Sim(tmp_path, runtime=runtime)
         try:
             loaded = sim.say("get hostname")
             assert loaded in ("hostname = " + acked, "hostname = %s" % in_flight), (loaded, acked, in_flight)
@@ -43,7 +43,7 @@ def test_sigkill_during_settings_writes(tmp_path):
         finally:
             sim.kill()
         restarts += 1
-    sim = Sim(tmp_path)
+    sim = Sim(tmp_path, runtime=runtime)
     try:
         last = sim.say("get hostname")
         assert last in ("hostname = " + acked, "hostname = " + in_flight), last

@@ -7,8 +7,8 @@ import time
 from sim_proc import Sim
 
 
-def test_motor_timeout_and_heartbeat(tmp_path):
-    sim = Sim(tmp_path)
+def test_motor_timeout_and_heartbeat(tmp_path, runtime):
+    sim = Sim(tmp_path, runtime=runtime)
     try:
         assert sim.get("/settings?motor_timeout_ms=400")[1]["motor_timeout_ms"] == 400
         sim.get("/motors?a=50&b=-50")
@@ -29,10 +29,10 @@ def test_motor_timeout_and_heartbeat(tmp_path):
         sim.stop()
 
 
-def test_websocket_driver_disconnect(tmp_path):
+def test_websocket_driver_disconnect(tmp_path, runtime):
     from websockets.sync.client import connect
 
-    sim = Sim(tmp_path)
+    sim = Sim(tmp_path, runtime=runtime)
     try:
         with connect("ws://127.0.0.1:%d/ws" % sim.port) as ws:
             ws.send(json.dumps({"cmd": "heartbeat", "timeout_ms": 5000}))
@@ -48,8 +48,8 @@ def test_websocket_driver_disconnect(tmp_path):
         sim.stop()
 
 
-def test_low_battery_cutoff(tmp_path):
-    sim = Sim(tmp_path, "--motors", "two", "--battery-mv", "9400")
+def test_low_battery_cutoff(tmp_path, runtime):
+    sim = Sim(tmp_path, "--motors", "two", "--battery-mv", "9400", runtime=runtime)
     try:
         assert sim.get("/motors?a=60&b=60")[0] == 200  # within the 5 s grace
         sim.wait_for("motors stopped: low battery", timeout=15)
@@ -65,17 +65,17 @@ def test_low_battery_cutoff(tmp_path):
         sim.stop()
 
 
-def test_ctrl_c_and_sigterm_stop_the_motors(tmp_path):
+def test_ctrl_c_and_sigterm_stop_the_motors(tmp_path, runtime):
     for sig, reason in ((signal.SIGINT, "ctrl-c"), (signal.SIGTERM, "terminated")):
-        sim = Sim(tmp_path)
+        sim = Sim(tmp_path, runtime=runtime)
         sim.get("/motors?a=70")
         log = sim.stop(sig)
         assert "motors stopped: " + reason in log, log
         assert "simulator stopped, motors off" in log
 
 
-def test_reboot_stops_the_motors(tmp_path):
-    sim = Sim(tmp_path)
+def test_reboot_stops_the_motors(tmp_path, runtime):
+    sim = Sim(tmp_path, runtime=runtime)
     try:
         sim.get("/motor/b/-20")
         assert sim.say("reboot") == "rebooting"
@@ -84,8 +84,8 @@ def test_reboot_stops_the_motors(tmp_path):
         sim.stop()
 
 
-def test_boot_button_safe_mode(tmp_path):
-    sim = Sim(tmp_path, "--hold-boot", http=False)
+def test_boot_button_safe_mode(tmp_path, runtime):
+    sim = Sim(tmp_path, "--hold-boot", http=False, runtime=runtime)
     sim.p.wait(20)
     log = sim.stop()
     assert "SAFE MODE: the BOOT button was held at reset." in log
@@ -93,8 +93,8 @@ def test_boot_button_safe_mode(tmp_path):
     assert "HTTP on" not in log
 
 
-def test_console_settings_on_the_simulator(tmp_path):
-    sim = Sim(tmp_path)
+def test_console_settings_on_the_simulator(tmp_path, runtime):
+    sim = Sim(tmp_path, runtime=runtime)
     try:
         assert sim.say("set motor_timeout_ms 250") == "settings: motor_timeout_ms = 250"
         assert sim.get("/settings")[1]["motor_timeout_ms"] == 250
@@ -108,7 +108,7 @@ def test_console_settings_on_the_simulator(tmp_path):
         sim.stop()
 
 
-def test_issue20_sigterm_under_load_logs_no_traceback(tmp_path):
+def test_issue20_sigterm_under_load_logs_no_traceback(tmp_path, runtime):
     # SIGTERM while 8 clients send requests and a WebSocket drives: five
     # tracebacks (SystemExit inside asyncio callbacks) before.
     import threading
@@ -117,7 +117,7 @@ def test_issue20_sigterm_under_load_logs_no_traceback(tmp_path):
     from websockets.sync.client import connect
 
     for attempt in range(3):
-        sim = Sim(tmp_path)
+        sim = Sim(tmp_path, runtime=runtime)
         stop = threading.Event()
 
         def hammer():

@@ -15,7 +15,7 @@ from ble_central import Central
 from sim_proc import ROOT, Sim, free_port, wait_port
 
 
-def test_password_is_never_shown(tmp_path):
+def test_password_is_never_shown(tmp_path, runtime):
     serial_pw = "ser-" + uuid.uuid4().hex
     ble_pw = "ble-" + uuid.uuid4().hex
     token = "tok-" + uuid.uuid4().hex
@@ -28,8 +28,12 @@ def test_password_is_never_shown(tmp_path):
     try:
         wait_port(board_port)
         wait_port(client_port)
-        sim = Sim(tmp_path, "--radio", "ble", "--ble", "tcp-client:127.0.0.1:%d" % board_port, http=False)
-        sim.wait_for("radio: BLE mode")
+        # BLE on the host is Bumble (CPython): under the MicroPython unix port
+        # the board boots into WiFi and the serial and HTTP halves run.
+        ble_too = runtime == "cpython"
+        radio = ("--radio", "ble", "--ble", "tcp-client:127.0.0.1:%d" % board_port) if ble_too else ()
+        sim = Sim(tmp_path, *radio, http=False, runtime=runtime)
+        sim.wait_for("radio: BLE mode" if ble_too else "HTTP on")
         # over serial: the password, then every command that shows settings or state
         assert sim.say("wifi homenet " + serial_pw).startswith("wifi: credentials saved for 'homenet'")
         for line in ("get", "get wifi_password", "status", "help", "set api_token " + token, "get api_token",
@@ -50,10 +54,11 @@ def test_password_is_never_shown(tmp_path):
             finally:
                 await t.close()
 
-        asyncio.run(asyncio.wait_for(ble(), 60))
-        sim.wait_for("ble: write WiFi Config")
-        # then WiFi mode: every HTTP endpoint that reads back settings or state
-        assert sim.say("wi").startswith("radio: wifi boot mode stored")
+        if ble_too:
+            asyncio.run(asyncio.wait_for(ble(), 60))
+            sim.wait_for("ble: write WiFi Config")
+            # then WiFi mode: every HTTP endpoint that reads back settings or state
+            assert sim.say("wi").startswith("radio: wifi boot mode stored")
         sim.wait_for("HTTP on http://127.0.0.1:%d/" % sim.port, timeout=30)
         auth = {"Authorization": "Bearer " + token}
         for path in ("/", "/health", "/config", "/state", "/settings", "/settings?wifi_password=x",
@@ -67,7 +72,8 @@ def test_password_is_never_shown(tmp_path):
         ctl.terminate()
         ctl.wait(10)
     printed = sim.printed()
-    assert b"homenet2" in printed and b"********" in printed  # the scenario did run
+    assert b"homenet2" in printed or not ble_too  # the scenario did run
+    assert b"********" in printed
     for pw in (serial_pw, ble_pw):
         assert pw.encode() not in printed, pw
         assert not any(pw in text for text in seen), pw

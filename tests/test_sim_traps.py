@@ -8,9 +8,16 @@ import socket
 import subprocess
 import sys
 
+import pytest
+
 from sim_proc import ROOT, Sim, free_port
 
 SIM = os.path.join(ROOT, "tools", "sim.py")
+
+
+def flags(runtime):
+    # tools/sim.py's flag for the runtime (the hints repeat it)
+    return [] if runtime == "cpython" else ["--runtime", runtime]
 
 
 def run_sim(args, env=None, timeout=60, stdin=b""):
@@ -21,14 +28,14 @@ def run_sim(args, env=None, timeout=60, stdin=b""):
                           capture_output=True, timeout=timeout)
 
 
-def test_busy_port_is_one_line_a_nonzero_exit_and_no_crash(tmp_path):
+def test_busy_port_is_one_line_a_nonzero_exit_and_no_crash(tmp_path, runtime):
     port = free_port()
     with socket.socket() as s:
         s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         s.bind(("127.0.0.1", port))
         s.listen()
         for _ in range(4):  # more than the three crashes that would mean safe mode
-            r = run_sim(["--state-dir", str(tmp_path), "--http-port", str(port), "--exit-at-eof"])
+            r = run_sim(flags(runtime) + ["--state-dir", str(tmp_path), "--http-port", str(port), "--exit-at-eof"])
             assert r.returncode == 2
             err = r.stderr.decode().strip()
             assert "\n" not in err and "Traceback" not in err
@@ -37,7 +44,7 @@ def test_busy_port_is_one_line_a_nonzero_exit_and_no_crash(tmp_path):
             assert r.stdout == b""
     assert not os.path.exists(tmp_path / "boot.json")  # the app never started: no crash counted
     # The port free again: the simulator runs at once.
-    sim = Sim(tmp_path)
+    sim = Sim(tmp_path, runtime=runtime)
     try:
         assert sim.get("/health") == (200, {"healthy": True})
     finally:
@@ -48,9 +55,9 @@ def crashed_three_times(state):
     (state / "boot.json").write_text(json.dumps({"crashes": 3, "running": False, "last": "ValueError"}))
 
 
-def test_safe_mode_names_the_tools_sim_command_that_leaves_it(tmp_path):
+def test_safe_mode_names_the_tools_sim_command_that_leaves_it(tmp_path, runtime):
     crashed_three_times(tmp_path)
-    args = ["--state-dir", str(tmp_path), "--http-port", str(free_port()), "--motors", "two"]
+    args = flags(runtime) + ["--state-dir", str(tmp_path), "--http-port", str(free_port()), "--motors", "two"]
     r = run_sim(args)
     log = (r.stdout + r.stderr).decode()
     assert r.returncode == 3, log
@@ -58,23 +65,23 @@ def test_safe_mode_names_the_tools_sim_command_that_leaves_it(tmp_path):
     hint = log.splitlines()[-1].strip()
     assert hint.endswith("tools/sim.py " + " ".join(args) + " --leave-safe-mode")
     # The hint as printed works.
-    sim = Sim(tmp_path, "--motors", "two", "--leave-safe-mode")
+    sim = Sim(tmp_path, "--motors", "two", "--leave-safe-mode", runtime=runtime)
     try:
         assert sim.get("/config")[1]["motor_mode"] == "two_motor"
     finally:
         sim.stop()
 
 
-def test_safe_mode_under_make_sim_names_make_sim(tmp_path):
+def test_safe_mode_under_make_sim_names_make_sim(tmp_path, runtime):
     crashed_three_times(tmp_path)
-    args = ["--state-dir", str(tmp_path), "--http-port", str(free_port())]
+    args = flags(runtime) + ["--state-dir", str(tmp_path), "--http-port", str(free_port())]
     log = (lambda r: (r.stdout + r.stderr).decode())(run_sim(args, env={"SIM_VIA": "make"}))
     assert "  make sim SIM_ARGS='%s --leave-safe-mode'" % " ".join(args) in log
     assert "tools/sim.py" not in log
 
 
-def test_held_boot_button_says_to_start_without_it(tmp_path):
-    args = ["--state-dir", str(tmp_path), "--http-port", str(free_port())]
+def test_held_boot_button_says_to_start_without_it(tmp_path, runtime):
+    args = flags(runtime) + ["--state-dir", str(tmp_path), "--http-port", str(free_port())]
     for env, want in ((None, "tools/sim.py " + " ".join(args)), ({"SIM_VIA": "make"}, "make sim SIM_ARGS='%s'" % " ".join(args))):
         r = run_sim(args + ["--hold-boot"], env=env)
         log = (r.stdout + r.stderr).decode()
@@ -83,8 +90,8 @@ def test_held_boot_button_says_to_start_without_it(tmp_path):
         assert log.splitlines()[-1].strip().endswith(want) and "--hold-boot" not in log.splitlines()[-1]
 
 
-def test_stored_ble_mode_is_announced_with_the_ways_out(tmp_path):
-    sim = Sim(tmp_path)
+def test_stored_ble_mode_is_announced_with_the_ways_out(tmp_path, runtime):
+    sim = Sim(tmp_path, runtime=runtime)
     try:
         assert sim.say("ble") == "radio: ble boot mode stored, rebooting"
         sim.wait_for("radio: BLE mode")
@@ -92,21 +99,22 @@ def test_stored_ble_mode_is_announced_with_the_ways_out(tmp_path):
         sim.stop()
     # Started again, even with --radio wifi: it says why there is no HTTP.
     port = free_port()
-    r = run_sim(["--state-dir", str(tmp_path), "--http-port", str(port), "--radio", "wifi", "--exit-at-eof"])
+    r = run_sim(flags(runtime) + ["--state-dir", str(tmp_path), "--http-port", str(port), "--radio", "wifi",
+                                  "--exit-at-eof"])
     err = r.stderr.decode()
     line = [x for x in err.splitlines() if x.startswith("sim: ")][0]
     assert "holds BLE as the boot mode" in line and "`wi`" in line and "--factory-reset" in line
-    r = run_sim(["--state-dir", str(tmp_path), "--exit-at-eof"], env={"SIM_VIA": "make"})
+    r = run_sim(flags(runtime) + ["--state-dir", str(tmp_path), "--exit-at-eof"], env={"SIM_VIA": "make"})
     assert "make sim-reset" in r.stderr.decode()
     # `wi` gets out of it; so does starting from factory state.
-    sim = Sim(tmp_path, http=False)
+    sim = Sim(tmp_path, http=False, runtime=runtime)
     try:
         assert sim.say("wi").startswith("radio: wifi boot mode stored, rebooting")
         sim.wait_for("HTTP on http://127.0.0.1:%d/" % sim.port)
         sim.say("ble")
     finally:
         sim.stop()
-    sim = Sim(tmp_path, "--factory-reset")
+    sim = Sim(tmp_path, "--factory-reset", runtime=runtime)
     try:
         assert sim.get("/state")[1]["radio"]["mode"] == "wifi"
         assert "holds BLE" not in sim.log()
@@ -117,14 +125,15 @@ def test_stored_ble_mode_is_announced_with_the_ways_out(tmp_path):
 ECHO_HINT = "st3215: the replies are our own requests echoed back (one-wire bus): set the board option st_echo"
 
 
-def test_an_echoing_bus_without_st_echo_is_named_and_st_echo_fixes_it(tmp_path, stbus):
-    sim = Sim(tmp_path / "a", "--stbus", stbus("--ids", "1,2,3", "--echo"))
+@pytest.mark.cpython_only("--stbus opens a pyserial port; the unix port has no pyserial")
+def test_an_echoing_bus_without_st_echo_is_named_and_st_echo_fixes_it(tmp_path, stbus, runtime):
+    sim = Sim(tmp_path / "a", "--stbus", stbus("--ids", "1,2,3", "--echo"), runtime=runtime)
     try:
         sim.wait_for(ECHO_HINT)
         assert sim.log().count(ECHO_HINT) == 1  # said once
     finally:
         sim.stop()
-    sim = Sim(tmp_path / "b", "--stbus", stbus("--ids", "1,2,3", "--echo"), "--st-echo")
+    sim = Sim(tmp_path / "b", "--stbus", stbus("--ids", "1,2,3", "--echo"), "--st-echo", runtime=runtime)
     try:
         assert sim.say("st list") == "st: ids 1 2 3"
         assert ECHO_HINT not in sim.log()
@@ -134,9 +143,9 @@ def test_an_echoing_bus_without_st_echo_is_named_and_st_echo_fixes_it(tmp_path, 
         sim.stop()
 
 
-def test_board_options_as_a_deploy_stores_them(tmp_path):
+def test_board_options_as_a_deploy_stores_them(tmp_path, runtime):
     (tmp_path / "board.json").write_text(json.dumps({"oled_addr": 61}))
-    sim = Sim(tmp_path, "--board", str(tmp_path / "board.json"), "--st-echo")
+    sim = Sim(tmp_path, "--board", str(tmp_path / "board.json"), "--st-echo", runtime=runtime)
     try:
         assert json.loads(sim.say("get board").split(" = ", 1)[1]) == {"oled_addr": 61, "st_echo": True}
         assert json.loads((tmp_path / "settings.json").read_text())["board"] == {"oled_addr": 61, "st_echo": True}

@@ -3,12 +3,15 @@
 # firmware's own driver, reachable over the REST API on loopback.
 import time
 
+import pytest
+
 from http_sim import Sim
 
 
-def test_simulator_on_a_serial_bus(tmp_path, stbus):
+@pytest.mark.cpython_only("--stbus opens a pyserial port; the unix port has no pyserial")
+def test_simulator_on_a_serial_bus(tmp_path, stbus, runtime):
     link = stbus("--ids", "4,6")
-    sim = Sim(tmp_path / "state", "--stbus", link)
+    sim = Sim(tmp_path / "state", "--stbus", link, runtime=runtime)
     try:
         sim.wait_for("st3215: Python bus")
         sim.wait_for("st: scan 1-20 found [4, 6]")

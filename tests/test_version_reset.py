@@ -8,11 +8,12 @@ from esp32motor import VERSION
 from sim_proc import Sim
 
 
-def test_version_in_the_boot_log_the_console_and_state(tmp_path):
-    sim = Sim(tmp_path, "--motors", "two")
+def test_version_in_the_boot_log_the_console_and_state(tmp_path, runtime):
+    sim = Sim(tmp_path, "--motors", "two", runtime=runtime)
     try:
         first = sim.log().splitlines()[0]
-        assert first.startswith("esp32motor %s (CPython " % VERSION) and first.endswith(", two_motor)")
+        impl = {"cpython": "CPython", "micropython": "MicroPython"}[runtime]
+        assert first.startswith("esp32motor %s (%s " % (VERSION, impl)) and first.endswith(", two_motor)")
         assert sim.say("version") == "version: " + first
         sim.p.stdin.write(b"status\n")
         sim.p.stdin.flush()
@@ -24,8 +25,8 @@ def test_version_in_the_boot_log_the_console_and_state(tmp_path):
         sim.stop()
 
 
-def test_wifi_forget_erases_the_credentials(tmp_path):
-    sim = Sim(tmp_path)
+def test_wifi_forget_erases_the_credentials(tmp_path, runtime):
+    sim = Sim(tmp_path, runtime=runtime)
     try:
         assert sim.say("wifi HomeNet s3cretpw").startswith("wifi: credentials saved for 'HomeNet'")
         assert sim.say("wifi-forget") == "wifi: credentials for 'HomeNet' erased; the next boot has none (BLE fallback)"
@@ -41,15 +42,15 @@ def test_wifi_forget_erases_the_credentials(tmp_path):
         sim.stop()
 
 
-def test_factory_reset_asks_first_then_the_board_boots_as_new(tmp_path):
-    fresh = Sim(tmp_path / "fresh")
+def test_factory_reset_asks_first_then_the_board_boots_as_new(tmp_path, runtime):
+    fresh = Sim(tmp_path / "fresh", runtime=runtime)
     try:
         new_settings = fresh.get("/settings")[1]
         new_state = fresh.get("/state")[1]
     finally:
         fresh.stop()
     used = tmp_path / "used"
-    sim = Sim(used)
+    sim = Sim(used, runtime=runtime)
     try:
         for line in ("set motor_timeout_ms 500", "set api_token s3cret", "set hostname robot-1",
                      "set ble_disconnect_stop 0", "set watchdog_s 0", "wifi HomeNet pw12345678"):

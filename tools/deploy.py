@@ -46,10 +46,11 @@ MIN_VERSION = (1, 28, 0)
 MODES = {"four": "four_motor", "two": "two_motor"}
 _PROBE_MARK = "DEPLOY-PROBE"
 _SETTINGS_MARK = "DEPLOY-SETTINGS"
-_PROBE_SHOWN = "<probe: version, mpy ABI, file hashes>"
+_PROBE_SHOWN = "<probe: version, mpy ABI, file hashes, stored motor mode>"
 
-# Runs on the board (raw REPL): version, mpy ABI and a sha256 of every file
-# under /lib and of boot.py/main.py. Reads nothing else (never settings.json).
+# Runs on the board (raw REPL): version, mpy ABI, a sha256 of every file
+# under /lib and of boot.py/main.py, and the motor mode settings.json holds
+# (that one key: nothing else of the settings is read out, no secret).
 PROBE = """\
 import sys, os, json, hashlib, binascii
 def _h(p):
@@ -81,8 +82,15 @@ for _p in (%(root)r + 'boot.py', %(root)r + 'main.py'):
         _f[_p] = _h(_p)
     except OSError:
         pass
+_m = None
+try:
+    with open(%(root)r + 'settings.json') as _s:
+        _m = json.load(_s).get('motor_mode')
+except Exception:
+    pass
 print(%(mark)r, json.dumps({'name': sys.implementation.name, 'version': list(sys.implementation.version[:3]),
-    'mpy': getattr(sys.implementation, '_mpy', 0), 'platform': sys.platform, 'files': _f, 'dirs': _d}))
+    'mpy': getattr(sys.implementation, '_mpy', 0), 'platform': sys.platform, 'files': _f, 'dirs': _d,
+    'motor_mode': _m if _m in ('four_motor', 'two_motor') else None}))
 """
 
 # Runs on the board after the copy: the package's own settings store, so the
@@ -108,7 +116,9 @@ class Refused(Exception):
 def parse_args(argv=None):
     p = argparse.ArgumentParser(description="Deploy the firmware onto a board running stock MicroPython v1.28.")
     p.add_argument("--port", help="serial port of the board (default: mpremote's auto)")
-    p.add_argument("--motors", choices=sorted(MODES), default="four", help="the board's motor configuration")
+    p.add_argument("--motors", choices=sorted(MODES),
+                   help="store the board's motor configuration (default: keep the stored one; a new board "
+                        "boots four_motor)")
     p.add_argument("--wifi", nargs=2, metavar=("SSID", "PASSWORD"), help="store WiFi credentials")
     p.add_argument("--radio", choices=("ble", "wifi"), help="store the boot radio mode (default: leave it)")
     p.add_argument("--ota-key", metavar="KEY", help="store the key that signs updates over WiFi (tools/ota.py)")
@@ -131,7 +141,7 @@ def parse_args(argv=None):
 def settings_values(args):
     # The settings the board gets, checked by the command layer's own rules
     # (Commands.set_wifi, the settings schema) before the board is touched.
-    values = {"motor_mode": MODES[args.motors]}
+    values = {"motor_mode": MODES[args.motors]} if args.motors else {}
     if args.board:
         from esp32motor.board import BoardConfig
 
@@ -140,7 +150,8 @@ def settings_values(args):
                 overrides = json.load(f)
             if not isinstance(overrides, dict):
                 raise ValueError("it must hold a JSON object")
-            BoardConfig(values["motor_mode"], **dict(overrides))  # the firmware's own checks
+            # the firmware's own checks (against the default mode when --motors is not given)
+            BoardConfig(values.get("motor_mode", MODES["four"]), **dict(overrides))
         except (OSError, ValueError, TypeError) as e:
             raise CommandError("--board %s: %s" % (args.board, e))
         values["board"] = overrides
@@ -200,12 +211,19 @@ def mpy_cross_version():
     return int(m.group(1)), int(m.group(2))
 
 
-def _compile(src, dst, name):
-    # Output newer than its source is kept: re-runs compile only what changed.
-    if os.path.exists(dst) and os.path.getmtime(dst) >= os.path.getmtime(src):
-        return
+def _compile(src, dst, name, force=False):
+    # Compiled again when the source's content is not what the output was
+    # made from (its sha256 beside it) or with --force. Modification times
+    # do not decide: a checkout, `cp -p` or an editor can leave an edit older.
+    digest = sha256(src)
+    made_from = dst + ".src-sha256"
+    if not force and os.path.exists(dst) and frozen._read(made_from) == digest:
+        return False
     os.makedirs(os.path.dirname(dst), exist_ok=True)
     subprocess.run([_mpy_cross(), "-s", name, "-o", dst, src], check=True)
+    with open(made_from, "w") as f:
+        f.write(digest)
+    return True
 
 
 def package_sources(lib=None):
@@ -235,13 +253,13 @@ def package_files():
     return files
 
 
-def build_files(out):
+def build_files(out, force=False):
     # -> {path under /lib: local file to copy}, compiled into `out`.
     files = {}
     for rel, (src, compiled) in package_files().items():
         if compiled:
             dst = os.path.join(out, rel)
-            _compile(src, dst, rel[:-4] + ".py")
+            _compile(src, dst, rel[:-4] + ".py", force)
             files[rel] = dst
         else:
             files[rel] = src
@@ -406,6 +424,18 @@ def missing_mip(info, root, force):
             if force or any(root + "lib/" + n not in have for n in MIP_PACKAGES[p][1])]
 
 
+def motor_mode_plan(args, info):
+    # What the board will run and why: only --motors changes a stored mode.
+    stored = info.get("motor_mode")
+    if args.motors:
+        new = MODES[args.motors]
+        was = " (the board stores %s)" % stored if stored and stored != new else ""
+        return "%s, written (--motors %s)%s" % (new, args.motors, was)
+    if stored:
+        return "%s, kept: the board stores it and --motors was not given" % stored
+    return "four_motor, the firmware's default: the board stores none and --motors was not given"
+
+
 def deploy(args):
     root = os.path.abspath(args.unix_root).rstrip("/") + "/" if args.unix_root else "/"
     values = settings_values(args)
@@ -431,7 +461,7 @@ def deploy(args):
         os.makedirs(out)
         with open(stamp, "w") as f:
             f.write(version)
-    files = build_files(out)
+    files = build_files(out, args.force)
     words, n = copy_plan(files, info, root, args.force)
     if words:
         print("# files: %d changes" % n)
@@ -448,7 +478,8 @@ def deploy(args):
         else:
             print("# mip: %s already installed" % ", ".join(sorted(MIP_PACKAGES)))
 
-    print("# settings: " + masked(values))
+    print("# motor mode: " + motor_mode_plan(args, info))
+    print("# settings: " + (masked(values) or "none to write"))
     script = SETTINGS_SCRIPT % {"root": root, "lib": root + "lib", "values": json.dumps(values),
                                 "mark": _SETTINGS_MARK}
     if args.dry_run:

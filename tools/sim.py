@@ -13,7 +13,6 @@ _HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(os.path.dirname(_HERE), "lib"))
 sys.path.insert(0, _HERE)
 
-from simboard import SimBoard  # noqa: E402
 from simconsole import PtyConsole, StdioConsole  # noqa: E402
 
 
@@ -49,6 +48,10 @@ def parse_args(argv=None):
                    help="store the board option st_echo: the ST3215 bus hears its own bytes (one-wire wiring)")
     p.add_argument("--factory-reset", action="store_true",
                    help="start from factory state: erase the state dir's settings and boot record first")
+    p.add_argument("--runtime", choices=("cpython", "micropython"), default="cpython",
+                   help="micropython: the same application under the pinned MicroPython unix port")
+    p.add_argument("--lib", metavar="DIR", help="with --runtime micropython: run the package from DIR, e.g. "
+                   "the lib/ of a tools/deploy.py --unix-root tree (its .mpy files), instead of lib/")
     return p.parse_args(argv)
 
 
@@ -113,56 +116,24 @@ def boot_mode(args):
     return Settings(args.state_dir, log=lambda *a: None, defaults={"radio_mode": args.radio}).get("radio_mode")
 
 
-def make_board(args, argv=()):
+def prepare(args, argv):
+    # What happens to the state dir before the app starts (on either
+    # runtime), and the hints the safe-mode message shows
+    # (tools/simstart.make_board sets them on the board).
     os.makedirs(args.state_dir, exist_ok=True)
-    board = SimBoard(
-        args.state_dir,
-        motor_mode=args.motors + "_motor",
-        wifi_fail=args.wifi_fail,
-        battery_mv=args.battery_mv,
-        http_port=args.http_port,
-        servos=args.servos,
-        stbus=args.stbus,
-    )
-    board.ble_transport = args.ble
-    board.st_fault_rate = args.fault_rate
-    board.boot_held = args.hold_boot
-    board.leave_hint = started_as(argv, drop=("--hold-boot",), add=("--leave-safe-mode",))
-    board.release_hint = started_as(argv, drop=("--hold-boot",))
+    args.leave_hint = started_as(argv, drop=("--hold-boot",), add=("--leave-safe-mode",))
+    args.release_hint = started_as(argv, drop=("--hold-boot",))
+    from esp32motor.safemode import Boot
+
     if args.factory_reset:
         from esp32motor.factory import reset
-        from esp32motor.safemode import Boot
         from esp32motor.settings import Settings
 
         reset(Settings(args.state_dir), Boot(args.state_dir))
     if args.board is not None or args.st_echo is not None:
         store_board(args)
     if args.leave_safe_mode:
-        from esp32motor.safemode import Boot
-
         Boot(args.state_dir).leave()
-    # Factory defaults of the simulated board: boot mode from --radio and a
-    # station that has credentials, so `make sim` serves HTTP right away.
-    board.factory_settings = {"radio_mode": args.radio, "wifi_ssid": "simulated"}
-    board.partition()  # the simulated bootloader picks the app partition at power-on
-    return board
-
-
-def show_screen(app, args):
-    # The console's `screen` (simulator only): the OLED as it is now.
-    from esp32motor.errors import CommandError
-
-    if args:
-        raise CommandError("too many arguments")
-    oled = app.board.oled
-    if oled is None or app.display is None:
-        return "screen: no display"
-    return _drawn(app, oled)
-
-
-async def _drawn(app, oled):
-    await app.board.sleep_ms(300)  # the display task redraws a change within 250 ms
-    return ["screen:"] + oled.render()
 
 
 def _restart_on_new_code(board, loaded, con):
@@ -215,6 +186,15 @@ def _quiet(loop, context):
 _BOARD = [None]
 
 
+def announce_ble(args, argv):
+    if args.radio != "ble" and boot_mode(args) == "ble":
+        say("the state dir %s holds BLE as the boot mode (stored by `ble` or \"Switch to BLE\"; --radio only "
+            "applies when it holds none), so there is no HTTP: type `wi` here to switch back to WiFi, or start "
+            "from factory state with %s"
+            % (args.state_dir, "make sim-reset" if os.environ.get("SIM_VIA") == "make"
+               else started_as(argv, add=("--factory-reset",))))
+
+
 def say(line):
     print("sim: " + line, file=sys.stderr, flush=True)
 
@@ -228,6 +208,19 @@ def main(argv=None):
         say("127.0.0.1:%d is in use (%s): stop what holds it (another simulator?) or choose another port, "
             "e.g. %s" % (args.http_port, why, started_as(argv, drop=("--http-port", str(args.http_port)),
                                                          add=("--http-port", str(args.http_port + 1)))))
+        return 2
+    if args.runtime == "micropython":
+        from sim_unix import launch, unsupported
+
+        why = unsupported(args)
+        if why:
+            say(why)
+            return 2
+        prepare(args, argv)
+        announce_ble(args, argv)
+        return launch(args)  # the same application under the unix port
+    if args.lib:
+        say("--lib runs a deployed .mpy tree, which only MicroPython loads: add --runtime micropython")
         return 2
     signal.signal(signal.SIGTERM, _terminate)
     os.makedirs(args.state_dir, exist_ok=True)
@@ -250,32 +243,13 @@ def main(argv=None):
     from esp32motor import appslot
 
     trial = appslot.select(args.state_dir, log)
-    from esp32motor import app, console_cmds
+    from simstart import make_board, run
 
-    console_cmds.add("screen", show_screen, "screen", "the simulated OLED's screen (simulator only)")
-    board = _BOARD[0] = make_board(args, argv)
-    if args.radio != "ble" and boot_mode(args) == "ble":
-        say("the state dir %s holds BLE as the boot mode (stored by `ble` or \"Switch to BLE\"; --radio only "
-            "applies when it holds none), so there is no HTTP: type `wi` here to switch back to WiFi, or start "
-            "from factory state with %s"
-            % (args.state_dir, "make sim-reset" if os.environ.get("SIM_VIA") == "make"
-               else started_as(argv, add=("--factory-reset",))))
-    board.console_io = con
-    board.log = log  # the board's own lines (an --stbus port lost and back) go with the app's
+    prepare(args, argv)
+    board = _BOARD[0] = make_board(args)
+    announce_ble(args, argv)
     _restart_on_new_code(board, appslot.plan(args.state_dir), con)
-    rc = 0
-    try:
-        why = appslot.guard(lambda: app.run(board, log=log), board.reset, trial, log)
-        if why == "safe-mode":
-            rc = 3  # nothing runs: a script sees it
-        elif why == "terminated":
-            print("simulator stopped, motors off", file=out, flush=True)
-    except (KeyboardInterrupt, SystemExit):
-        print("simulator stopped, motors off", file=out, flush=True)
-    finally:
-        if con is not None:
-            con.close()
-    return rc
+    return run(board, con, out, trial)
 
 
 if __name__ == "__main__":

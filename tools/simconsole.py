@@ -1,12 +1,37 @@
 # The simulator's serial console: the process's stdin/stdout standing in
-# for UART0 (host only). On a terminal, the terminal stops echoing and
-# buffering lines (the firmware's line editor echoes, as on the board) and
-# is restored on exit; Ctrl-C still interrupts. On a pipe: no echo, no
-# prompt, one answer line per command.
-import os
+# for UART0 (host only), on CPython and on the MicroPython unix port. On a
+# terminal, the terminal stops echoing and buffering lines (the firmware's
+# line editor echoes, as on the board) and is restored on exit; Ctrl-C still
+# interrupts. On a pipe: no echo, no prompt, one answer line per command.
 import select
-import signal
 import sys
+
+try:
+    import os
+    import signal
+
+    def _read(fd):
+        return os.read(fd, 512)
+
+    def _end_of_input():  # the simulator's SIGTERM path: motors off, exit 0
+        os.kill(os.getpid(), signal.SIGTERM)
+except ImportError:  # the unix port: no signal module, no os.read
+    _byte = bytearray(1)
+
+    def _read(fd):
+        return bytes(_byte) if sys.stdin.buffer.readinto(_byte) == 1 else b""
+
+    def _end_of_input():  # what sim_mpy's stop pipe does for SIGTERM
+        raise SystemExit(0)
+
+import termios
+
+_TermError = getattr(termios, "error", OSError)  # the port raises OSError
+# termios lflag bits and cc slots (Linux): the port's termios names none
+_ECHO = 0o10
+_ICANON = 0o2
+_VTIME = 5
+_VMIN = 6
 
 
 class StdioConsole:
@@ -14,18 +39,27 @@ class StdioConsole:
         self.fd = fd_in
         self.exit_at_eof = exit_at_eof
         self.out = out or sys.stdout
-        self.interactive = os.isatty(fd_in)
         self.newline = b"\n"  # a tty turns it into CRLF (ONLCR), like print()
         self._saved = None
         self._data = b""
         self._i = 0
         self._eof = False
-        if self.interactive:
-            import termios
-            import tty
-
+        self._poll = select.poll()
+        self._poll.register(fd_in, select.POLLIN)
+        try:
             self._saved = termios.tcgetattr(fd_in)
-            tty.setcbreak(fd_in)  # no echo, no line buffering; signals kept
+        except (OSError, _TermError):
+            pass  # not a terminal
+        self.interactive = self._saved is not None
+        if self.interactive:
+            # no echo, no line buffering, a byte at a time; signals kept
+            # (what CPython's tty.setcbreak does)
+            mode = list(self._saved)
+            mode[3] &= ~(_ECHO | _ICANON)
+            mode[6] = cc = list(mode[6])
+            cc[_VMIN] = 1
+            cc[_VTIME] = 0
+            termios.tcsetattr(fd_in, 0, mode)  # 0: TCSANOW
 
     def getc(self):
         if self._i < len(self._data):
@@ -34,16 +68,16 @@ class StdioConsole:
             return c
         if self._eof:
             return -1
-        if not select.select([self.fd], [], [], 0)[0]:
+        if not self._poll.poll(0):
             return None
         try:
-            data = os.read(self.fd, 512)
+            data = _read(self.fd)
         except OSError:
             data = b""
         if not data:
             self._eof = True
-            if self.exit_at_eof:  # the simulator's SIGTERM path: motors off, exit 0
-                os.kill(os.getpid(), signal.SIGTERM)
+            if self.exit_at_eof:
+                _end_of_input()
             return -1
         self._data, self._i = data, 0
         return self.getc()
@@ -55,9 +89,7 @@ class StdioConsole:
 
     def close(self):
         if self._saved is not None:
-            import termios
-
-            termios.tcsetattr(self.fd, termios.TCSADRAIN, self._saved)
+            termios.tcsetattr(self.fd, 0, self._saved)
             self._saved = None
 
 

@@ -105,6 +105,15 @@ class App:
         finally:
             for t in self._tasks:
                 t.cancel()
+            if _MICROPYTHON:
+                # Its asyncio.run returns without running cancelled tasks to
+                # their end: wait for them, so the HTTP listener has closed
+                # its socket before an in-process restart listens again.
+                for t in list(self._tasks):
+                    try:
+                        await t
+                    except (asyncio.CancelledError, Exception):  # what ended it
+                        pass
         return self.exit_reason
 
     def spawn(self, fn, *args):
@@ -152,7 +161,13 @@ class App:
     def shutdown(self, reason="shutdown"):
         # Safe state before control returns to the REPL or the app restarts.
         for t in self._tasks:
-            t.cancel()
+            try:
+                t.cancel()
+            except RuntimeError:
+                # MicroPython: Ctrl-C escaped the loop from inside this task,
+                # which stays its current one ("can't cancel self"); the loop
+                # is gone, so the task never runs again anyway.
+                pass
         self._tasks = []
         try:
             self.commands.stop_motors(reason)

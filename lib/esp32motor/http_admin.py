@@ -5,6 +5,7 @@ import json
 
 from microdot import Response
 
+from .compat import in_order, obj
 from .errors import CommandError
 from .http_api import _JSON, arg, reply
 
@@ -29,7 +30,7 @@ def endpoints(ids):
 def index(req):
     if "text/html" in req.headers.get("Accept", ""):
         return page()
-    return {"status": "ok", "message": "ESP32 Motor & Servo Controller", "endpoints": endpoints(req.app.ids)}
+    return obj("status", "ok", "message", "ESP32 Motor & Servo Controller", "endpoints", endpoints(req.app.ids))
 
 
 def ui(req):
@@ -37,7 +38,7 @@ def ui(req):
 
 
 def config(req):
-    return req.app.cmd.config()
+    return in_order(req.app.cmd.config(), ("motor_mode", "motor_count", "motors"))  # the API reference's order
 
 
 def settings(req):
@@ -56,7 +57,7 @@ def settings(req):
 def radio_ble(req):
     cmd = req.app.cmd
     mode = cmd.set_radio_mode("ble", reboot=False)
-    body = json.dumps({"ok": True, "mode": mode, "rebooting": True}).encode()
+    body = json.dumps(obj("ok", True, "mode", mode, "rebooting", True)).encode()
     r = Response(_AfterSend(body, lambda: cmd.reboot("radio mode ble")), 200, {"Content-Type": _JSON})
     r.headers["Content-Length"] = str(len(body))
     return r

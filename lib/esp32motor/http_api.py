@@ -9,7 +9,7 @@ import sys
 
 from microdot import Microdot, Request, Response
 
-from .compat import const, ticks_diff, ticks_ms
+from .compat import const, in_order, obj, ordered, ticks_diff, ticks_ms
 from .errors import CommandError
 
 # Limits, set deliberately: every endpoint is a short GET, so a request
@@ -25,8 +25,11 @@ _MICROPYTHON = sys.implementation.name == "micropython"
 # bodies: streamed in pieces by ota.py, up to an app partition and its head.
 _UPLOADS = ("/ota/bundle", "/ota/firmware")
 _UPLOAD_MAX = const(0x200000)
+_DRAIN_MAX = const(131072)        # bytes a refusal reads and drops, at most
+_DRAIN_IDLE_S = 0.2               # ... until the client has been quiet this long
 _EDROP = const(104)  # a socket errno microdot mutes: it answers 400, no traceback
 _JSON = "application/json"
+_BATTERY = ("voltage", "voltage_mv", "percentage")  # the API reference's order
 # A "|code text|" table: one string costs far less heap than a dict of strings.
 _REASONS = ("|400 Bad Request|401 Unauthorized|403 Forbidden|404 Not Found|405 Method Not Allowed"
             "|408 Request Timeout|409 Conflict|411 Length Required|413 Payload Too Large"
@@ -70,6 +73,22 @@ def who(req):
     return "http %s %s" % (ip, name) if name else "http %s" % (ip,)
 
 
+async def drain(stream):
+    # A refused request's unread bytes, read and dropped: closing a socket
+    # with data still queued sends a reset, and the client can lose the
+    # answer (MicroPython reads only what it is asked for). Bounded in bytes
+    # and by the client's pauses, so no client can keep the task here.
+    left = _DRAIN_MAX
+    try:
+        while left > 0:
+            b = await asyncio.wait_for(stream.read(1024), _DRAIN_IDLE_S)
+            if not b:
+                return
+            left -= len(b)
+    except (asyncio.TimeoutError, OSError):
+        pass
+
+
 async def _run(req, **kw):
     # Every route runs through here (see Server.find_route): the routes every
     # front end uses are answered here, the others by their module's handler
@@ -83,7 +102,7 @@ async def _run(req, **kw):
         elif f == "state":
             r = c.snapshot()
         elif f == "battery":
-            r = c.battery()
+            r = in_order(c.battery(), _BATTERY)
         elif f == "servo":
             r = {"angle": c.set_servo(kw.get("angle") or arg(req, "angle"))}
         elif f == "motors":  # only the given motors change, all at once; the others are null
@@ -92,12 +111,12 @@ async def _run(req, **kw):
                 if m in req.args:
                     values[m] = arg(req, m)
             new = c.set_motors(values, True, who(req))
-            r = {}
+            r = ordered()  # a, b, c, d, as the API reference lists them
             for i, m in enumerate(s.ids):
                 r[m] = new[i] if m in values else None
         elif f == "motor":
             m = kw["mid"]
-            r = {"motor": m, "power": c.set_motor(m, kw.get("power") or arg(req, "power"), who(req))}
+            r = obj("motor", m, "power", c.set_motor(m, kw.get("power") or arg(req, "power"), who(req)))
         elif f == "heartbeat":
             r = c.heartbeat(arg(req, "timeout_ms"), who(req))
         else:
@@ -148,30 +167,38 @@ class _Head:
         # The first call reads and checks the whole head; past the head
         # microdot reads no line; none at all: an empty connection.
         if self.lines is None:
-            data = b""
-            need = -1  # the head's length plus its body's, once the head is in
-            while True:
-                if need < 0:
-                    # the end of the head: just past its first blank line, or -1
-                    a, b = data.find(b"\r\n\r\n"), data.find(b"\n\n")
-                    a, b = a + 4 if a >= 0 else -1, b + 2 if b >= 0 else -1
-                    end = min(a, b) if a >= 0 and b >= 0 else max(a, b)
-                    if end > _HEAD_MAX or end < 0 and len(data) > _HEAD_MAX:
-                        _refuse("Request head too large (max %d bytes)" % _HEAD_MAX)
-                    if end >= 0:
-                        need = end + _check(data[:end])
-                if len(data) >= need >= 0:
-                    break
-                chunk = await self.s.read(512)
-                if not chunk:
-                    if data:  # refused: microdot answers 400 with Server.bad_request
-                        _refuse("Incomplete request")
-                    self.lines = []
-                    return b""
-                data += chunk
-            head, self.rest = data[:end], data[end:]
-            self.lines = [ln + b"\n" for ln in head.split(b"\n")[:-1]]
+            try:
+                await self._read_head()
+            except OSError:
+                await drain(self.s)  # what the refused client still sends
+                raise
         return self.lines.pop(0) if self.lines else b""
+
+    async def _read_head(self):
+        # -> self.lines, or an OSError when the head is refused (_refuse).
+        data = b""
+        need = -1  # the head's length plus its body's, once the head is in
+        while True:
+            if need < 0:
+                # the end of the head: just past its first blank line, or -1
+                a, b = data.find(b"\r\n\r\n"), data.find(b"\n\n")
+                a, b = a + 4 if a >= 0 else -1, b + 2 if b >= 0 else -1
+                end = min(a, b) if a >= 0 and b >= 0 else max(a, b)
+                if end > _HEAD_MAX or end < 0 and len(data) > _HEAD_MAX:
+                    _refuse("Request head too large (max %d bytes)" % _HEAD_MAX)
+                if end >= 0:
+                    need = end + _check(data[:end])
+            if len(data) >= need >= 0:
+                break
+            chunk = await self.s.read(512)
+            if not chunk:
+                if data:  # refused: microdot answers 400 with Server.bad_request
+                    _refuse("Incomplete request")
+                self.lines = []
+                return
+            data += chunk
+        head, self.rest = data[:end], data[end:]
+        self.lines = [ln + b"\n" for ln in head.split(b"\n")[:-1]]
 
     async def read(self, n=-1):
         if self.rest:
@@ -275,6 +302,7 @@ class Server(Microdot):
             await _close(writer)  # every socket is answering a request: this one waits for none
             return
         conns[head] = writer
+        head.task = asyncio.current_task()  # what _end_head cancels
         if self._sweeper is None:
             self._sweeper = asyncio.create_task(self._sweep())
         try:
@@ -304,8 +332,16 @@ class Server(Microdot):
         if victim.client is not None:
             victim.client.kick(1001, "Too many connections: the longest idle one is closed")
         else:
-            asyncio.create_task(_close(self._conns.pop(victim)))
+            self._end_head(victim)
         return True
+
+    def _end_head(self, head):
+        # Ends a connection still in its head: its task is cancelled where it
+        # waits for bytes and closes the socket itself (handle_request). A
+        # close under a waiting read would leave MicroPython's reader polling
+        # a closed socket forever, or failing with EBADF.
+        del self._conns[head]
+        head.task.cancel()
 
     async def _sweep(self):
         # An idle connection (a browser's spare preconnect, a stalled client,
@@ -321,7 +357,7 @@ class Server(Microdot):
                 now = ticks_ms()
                 for head in list(conns):
                     if head.lines is None and ticks_diff(now, head.t0) >= limit:
-                        await _close(conns.pop(head))
+                        self._end_head(head)
         finally:
             self._sweeper = None  # the next request starts another
 
@@ -413,5 +449,7 @@ async def serve(app):
         task.cancel()
         if api.server is not None:
             api.server.close()
+            if _MICROPYTHON:  # its listening socket closes only when its task has run
+                await api.server.wait_closed()
         if api.hub:
             api.hub.close_all()

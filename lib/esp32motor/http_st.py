@@ -1,17 +1,21 @@
 # The REST API's ST3215 bus servo routes, mirroring the console's `st` verbs
 # (http_api loads this on the first /st request). A handler may return the
 # command's coroutine: http_api's _run awaits it.
+from .compat import in_order
 from .http_api import arg
+
+# GET /st/<id>, in the README's order on both runtimes: id first, error last
+_STATE = ("id", "position", "speed", "load", "voltage", "temperature", "moving", "current", "error")
 
 
 def _ids(r):
     return r if isinstance(r, dict) else {"ids": list(r)}
 
 
-def st(req, sid=None):
+async def st(req, sid=None):
     # /st: the discovered ids; /st/<sid>: that servo's state.
     c = req.app.cmd
-    return _ids(c.st_ids()) if sid is None else c.st_state(sid)
+    return _ids(c.st_ids()) if sid is None else in_order(await c.st_state(sid), _STATE)
 
 
 async def st_scan(req):

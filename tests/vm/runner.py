@@ -1,5 +1,6 @@
 # Test runner inside the MicroPython VM: runs unittest.TestCase classes of
 # tests/pure, awaiting coroutine tests (the VM has no asyncio.run).
+import asyncio
 import sys
 import unittest
 
@@ -32,7 +33,10 @@ for modname in MODS.split(","):
                 try:
                     r = getattr(t, tname)()
                     if r is not None and hasattr(r, "send"):
-                        await r
+                        # in a task of its own, as code runs on a board: the
+                        # VM's top-level coroutine cannot be woken by a cancel
+                        # (asyncio.wait_for's timer, the server's timeouts)
+                        await asyncio.create_task(r)
                 finally:
                     if hasattr(t, "tearDown"):
                         t.tearDown()

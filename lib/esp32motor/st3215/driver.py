@@ -42,7 +42,7 @@ def decode_state(buf, o, error):
         "moving": buf[o + 10],
         "current": d(w(buf, o + 13), 15),
     }
-    s["error"] = error  # last, as the body has always listed it
+    s["error"] = error  # (GET /st/<id> writes these in http_st's order)
     return s
 
 

@@ -1,0 +1,62 @@
+# The simulator's second runtime: `tools/sim.py --runtime micropython` (make
+# sim RUNTIME=micropython) runs the same application under the pinned
+# MicroPython unix port; what the port cannot do is refused in one line.
+import os
+import subprocess
+
+import pytest
+
+from http_sim import Sim
+from sim_proc import ROOT, free_port, sim_command
+
+
+@pytest.mark.parametrize("flags, word", [
+    (("--stbus", "/dev/ttyUSB0"), "--stbus"),
+    (("--radio", "ble"), "BLE"),
+    (("--ble", "tcp-client:127.0.0.1:1"), "BLE"),
+])
+def test_what_the_port_cannot_run_is_one_line_and_an_error(tmp_path, flags, word):
+    r = subprocess.run(sim_command("micropython", "--state-dir", str(tmp_path), "--http-port", str(free_port()),
+                                   *flags), capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert r.returncode == 2, r
+    assert r.stdout == "" and len(r.stderr.splitlines()) == 1, r.stderr
+    assert r.stderr.startswith("sim: ") and word in r.stderr and "CPython" in r.stderr
+
+
+def _children(pid):
+    with open("/proc/%d/task/%d/children" % (pid, pid)) as f:
+        return [int(c) for c in f.read().split()]
+
+
+def _cmdline(pid):
+    with open("/proc/%d/cmdline" % pid, "rb") as f:
+        return f.read().split(b"\0")
+
+
+def test_the_unix_port_serves_the_same_app(tmp_path):
+    sim = Sim(tmp_path, "--motors", "two", runtime="micropython")
+    try:
+        # the launcher's one child is the port running tools/sim_mpy.py
+        (child,) = _children(sim.p.pid)
+        cmd = _cmdline(child)
+        assert os.path.basename(cmd[1] if cmd[0].endswith(b"python3") else cmd[0]) == b"micropython", cmd
+        assert cmd[-2].endswith(b"tools/sim_mpy.py"), cmd
+        assert sim.json("/config") == {"motor_mode": "two_motor", "motor_count": 2, "motors": ["a", "b"]}
+        assert sim.json("/motors?a=40") == {"a": 40, "b": None}
+    finally:
+        sim.stop()
+    assert sim.p.returncode == 0
+    assert "motors stopped: terminated" in sim.lines and "simulator stopped, motors off" in sim.lines
+    # microdot is the venv's pinned package, linked, never copied
+    link = os.path.join(ROOT, "build", "unix-path", "microdot")
+    import microdot
+
+    assert os.path.islink(link) and os.path.realpath(link) == os.path.dirname(os.path.realpath(microdot.__file__))
+
+
+def test_make_sim_takes_the_runtime():
+    out = subprocess.run(["make", "-n", "sim", "RUNTIME=micropython", "SIM_ARGS=--motors two"], cwd=ROOT,
+                         capture_output=True, text=True, check=True).stdout
+    assert "tools/sim.py --runtime micropython --motors two" in out, out
+    out = subprocess.run(["make", "-n", "sim"], cwd=ROOT, capture_output=True, text=True, check=True).stdout
+    assert "tools/sim.py --runtime cpython" in out, out

@@ -1,0 +1,76 @@
+# The simulator's start, shared by both runtimes (tools/sim.py on CPython,
+# tools/sim_mpy.py under the MicroPython unix port): the simulated board from
+# the parsed flags, then the firmware's own run loop on it. Imported after
+# appslot.select has chosen which app the package comes from.
+from esp32motor import console_cmds
+from esp32motor.errors import CommandError
+from simboard import SimBoard
+
+
+def show_screen(app, args):
+    # The console's `screen` (simulator only): the OLED as it is now.
+    if args:
+        raise CommandError("too many arguments")
+    oled = app.board.oled
+    if oled is None or app.display is None:
+        return "screen: no display"
+    return _drawn(app, oled)
+
+
+async def _drawn(app, oled):
+    await app.board.sleep_ms(300)  # the display task redraws a change within 250 ms
+    return ["screen:"] + oled.render()
+
+
+def make_board(args, board_class=SimBoard):
+    # The state dir is ready (sim.py's prepare: factory reset, leaving safe mode).
+    board = board_class(
+        args.state_dir,
+        motor_mode=args.motors + "_motor",
+        wifi_fail=args.wifi_fail,
+        battery_mv=args.battery_mv,
+        http_port=args.http_port,
+        servos=tuple(args.servos),
+        stbus=args.stbus,
+    )
+    board.ble_transport = args.ble
+    board.st_fault_rate = args.fault_rate
+    board.boot_held = args.hold_boot
+    board.leave_hint = args.leave_hint
+    board.release_hint = args.release_hint
+    # Factory defaults of the simulated board: boot mode from --radio and a
+    # station that has credentials, so `make sim` serves HTTP right away.
+    board.factory_settings = {"radio_mode": args.radio, "wifi_ssid": "simulated"}
+    board.partition()  # the simulated bootloader picks the app partition at power-on
+    return board
+
+
+def run(board, con, out, trial):
+    # The firmware's loop (as main.py runs it: an update on probation that
+    # crashes resets); Ctrl-C and SIGTERM end it with the motors off.
+    from esp32motor import app, appslot
+
+    board.console_io = con
+    console_cmds.add("screen", show_screen, "screen", "the simulated OLED's screen (simulator only)")
+
+    def log(*a):
+        print(*a, file=out)
+        out.flush()
+
+    board.log = log  # the board's own lines (an --stbus port lost and back) go with the app's
+
+    rc = 0
+    try:
+        why = appslot.guard(lambda: app.run(board, log=log), board.reset, trial, log)
+        if why == "safe-mode":
+            rc = 3  # nothing runs: a script sees it
+        elif why == "terminated":
+            print("simulator stopped, motors off", file=out)
+            out.flush()
+    except (KeyboardInterrupt, SystemExit):
+        print("simulator stopped, motors off", file=out)
+        out.flush()
+    finally:
+        if con is not None:
+            con.close()
+    return rc
