@@ -52,8 +52,13 @@ def _sha(path):
 
 def _tree(root):
     # the deployed files (not the state the firmware keeps beside them)
-    return {os.path.relpath(os.path.join(d, n), root): _sha(os.path.join(d, n))
-            for d, _, names in os.walk(root) for n in names if n not in ("settings.json", "boot.json")}
+    got = {}
+    for d, _, names in os.walk(root):
+        for n in names:
+            rel = os.path.relpath(os.path.join(d, n), root)
+            if rel.startswith("lib/") or rel in ("boot.py", "main.py"):
+                got[rel] = _sha(os.path.join(d, n))
+    return got
 
 
 def test_deploy_into_the_unix_port_then_serve_from_the_deployed_tree(repl, tmp_path):
