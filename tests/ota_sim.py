@@ -67,5 +67,5 @@ def wait_boots(sim, n, timeout=30):
     raise AssertionError("fewer than %d boots:\n%s" % (n, sim.log()))
 
 
-def start(state, *args, http=True):
-    return Sim(state, *args, http=http)
+def start(state, *args, http=True, runtime="cpython"):
+    return Sim(state, *args, http=http, runtime=runtime)

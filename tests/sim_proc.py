@@ -3,6 +3,7 @@
 # are kept, every byte, so a test can search all the simulator printed.
 import json
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -43,6 +44,15 @@ def wait_port(port, timeout=20):
         except OSError:
             time.sleep(0.1)
     raise AssertionError("port %d never opened" % port)
+
+
+def children(pid):
+    # The direct children of a process (Linux), e.g. the unix port under sim.py.
+    try:
+        with open("/proc/%d/task/%d/children" % (pid, pid)) as f:
+            return [int(c) for c in f.read().split()]
+    except OSError:
+        return []
 
 
 def end_process(p, sig=None):
@@ -136,5 +146,12 @@ class Sim:
         return self.log()
 
     def kill(self):
+        # A power cut: SIGKILL, to the unix port under sim.py first (left
+        # alone it would see its parent gone and stop cleanly).
+        for pid in children(self.p.pid):
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except OSError:
+                pass
         self.p.kill()
         self.p.wait()

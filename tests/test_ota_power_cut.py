@@ -24,8 +24,8 @@ def _tool():
     return m
 
 
-def upload_bytes(lib):
-    head, parts, version = _tool().make_bundle(KEY, lib, None, "four_motor")
+def upload_bytes(lib, mpy=None):
+    head, parts, version = _tool().make_bundle(KEY, lib, mpy, "four_motor")
     body = head
     for path, _ in parts:
         with open(path, "rb") as f:
@@ -44,14 +44,15 @@ def slot_is_whole(state, slot):
                     assert hashlib.sha256(g.read()).hexdigest() == w[2], (slot, w[3])
 
 
-def test_sigkill_at_random_points_leaves_a_bootable_board(tmp_path):
+def test_sigkill_at_random_points_leaves_a_bootable_board(tmp_path, runtime):
     rnd = random.Random(17)
     state = state_dir(tmp_path)
-    body, new = upload_bytes(tree(tmp_path, "0.2.0"))
-    request = b"POST /ota/bundle HTTP/1.1\r\nContent-Length: %d\r\n\r\n" % len(body)
     seen = set()
-    sim = Sim(state, "--no-console")
+    sim = Sim(state, "--no-console", runtime=runtime)
     try:
+        # the bundle this board takes: sources on CPython, .mpy files under the unix port
+        body, new = upload_bytes(tree(tmp_path, "0.2.0"), sim.get("/ota")[1]["mpy"])
+        request = b"POST /ota/bundle HTTP/1.1\r\nContent-Length: %d\r\n\r\n" % len(body)
         for i in range(CUTS):
             during = i % 3 != 2  # two of three cuts in the upload, one in the switch or reboot
             cut = rnd.randrange(len(body)) if during else len(body)
@@ -67,7 +68,7 @@ def test_sigkill_at_random_points_leaves_a_bootable_board(tmp_path):
             sim.kill()
             s.close()
             # Power back: it boots and serves, on one of the two versions.
-            sim = Sim(state, "--no-console")
+            sim = Sim(state, "--no-console", runtime=runtime)
             code, st = sim.get("/ota")
             assert code == 200, st
             assert st["version"] in (VERSION, new), st

@@ -16,8 +16,8 @@ def status(sim):
     return s
 
 
-def test_good_bundle_installs_and_reboots_into_it(tmp_path):
-    sim = start(state_dir(tmp_path))
+def test_good_bundle_installs_and_reboots_into_it(tmp_path, runtime):
+    sim = start(state_dir(tmp_path), runtime=runtime)
     try:
         code, out, err = ota_tool(sim.port, "--key", KEY, "--lib", tree(tmp_path, "0.2.0"))
         assert code == 0, out + err
@@ -43,18 +43,19 @@ def test_good_bundle_installs_and_reboots_into_it(tmp_path):
         sim.stop()
 
 
-def test_a_bundle_that_crashes_on_start_rolls_back(tmp_path):
+def test_a_bundle_that_crashes_on_start_rolls_back(tmp_path, runtime):
     def crash(pkg):
         edit(os.path.join(pkg, "app.py"), "    async def run(self):\n",
              "    async def run(self):\n        raise RuntimeError('broken update')\n")
 
-    sim = start(state_dir(tmp_path))
+    sim = start(state_dir(tmp_path), runtime=runtime)
     try:
         code, out, err = ota_tool(sim.port, "--key", KEY, "--lib", tree(tmp_path, "0.3.0", crash))
         assert code == 1, out + err
         assert "rolled back from 0.3.0 to %s" % VERSION in err
         log = sim.log()
-        assert "ota: the update failed on probation (RuntimeError('broken update'))" in log
+        # (MicroPython's repr of an exception keeps the tuple's comma: ('broken update',))
+        assert "ota: the update failed on probation (RuntimeError('broken update'" in log
         s = status(sim)
         assert (s["version"], s["probation"], s["app"]) == (VERSION, False, "deployed")
         assert s["last_result"].startswith("rolled back from 0.3.0")
@@ -63,13 +64,13 @@ def test_a_bundle_that_crashes_on_start_rolls_back(tmp_path):
         sim.stop()
 
 
-def test_a_bundle_that_never_serves_rolls_back(tmp_path):
+def test_a_bundle_that_never_serves_rolls_back(tmp_path, runtime):
     def mute(pkg):
         # HTTP comes up but the app never says it serves, and gives up soon
         edit(os.path.join(pkg, "http_api.py"), "        app.serving()\n", "")
         edit(os.path.join(pkg, "ota_status.py"), "PROBATION_MS = const(60000)", "PROBATION_MS = const(2000)")
 
-    sim = start(state_dir(tmp_path))
+    sim = start(state_dir(tmp_path), runtime=runtime)
     try:
         code, out, err = ota_tool(sim.port, "--key", KEY, "--lib", tree(tmp_path, "0.4.0", mute), "--wait", "40")
         assert code == 1, out + err
@@ -81,9 +82,9 @@ def test_a_bundle_that_never_serves_rolls_back(tmp_path):
         sim.stop()
 
 
-def test_refused_uploads_and_dry_run(tmp_path):
+def test_refused_uploads_and_dry_run(tmp_path, runtime):
     state = state_dir(tmp_path, api_token="tok")
-    sim = start(state)
+    sim = start(state, runtime=runtime)
     before = sorted(os.listdir(state))
     try:
         code, out, err = ota_tool(sim.port, "--key", KEY)
@@ -106,12 +107,12 @@ def test_refused_uploads_and_dry_run(tmp_path):
         sim.stop()
 
 
-def test_firmware_image_on_the_simulated_partitions(tmp_path):
+def test_firmware_image_on_the_simulated_partitions(tmp_path, runtime):
     state = state_dir(tmp_path)
     image = os.path.join(str(tmp_path), "firmware-four.bin")
     with open(image, "wb") as f:
         f.write(make_image("v1.28.0", size=200 * 1024))
-    sim = start(state)
+    sim = start(state, runtime=runtime)
     try:
         assert status(sim)["partition"] == {"running": "ota_0", "boot": "ota_0"}
         code, out, err = ota_tool(sim.port, "--key", KEY, "--firmware", image)

@@ -56,9 +56,11 @@ class UnixSimBoard(SimBoard):
         from esp32motor import appslot
 
         SimBoard.reset(self)
-        if appslot.plan(self.storage) != self.loaded:
-            print("simulator: reset into new code, restarting the process", file=sys.stderr)
-            raise NewCode()
+        app_now, trial = appslot.plan(self.storage)
+        if app_now == self.loaded[0] and not trial:
+            return  # the same code, no update to settle: restart in-process
+        print("simulator: reset into new code, restarting the process", file=sys.stderr)
+        raise NewCode()
 
     def ble(self):
         # A stored BLE boot mode (say /radio/ble) lands here: said once, and

@@ -130,14 +130,14 @@ def percentile(sorted_values, q):
 class Server:
     # A server script as a subprocess on a free loopback port; `started_s` is
     # the time from launch to its "HTTP on" line.
-    def __init__(self, argv, port, timeout=30.0):
+    def __init__(self, argv, port, timeout=30.0, env=None):
         self.port = port
         self.lines = []
         self._up = None  # the time "HTTP on" was read; "exited" at EOF before it
         self._seen = threading.Event()
         t0 = time.perf_counter()
         self.proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                     text=True, cwd=ROOT)
+                                     text=True, cwd=ROOT, env=env)
         # Read on a thread until the end: a full pipe would stall the server.
         threading.Thread(target=self._read, daemon=True).start()
         if not self._seen.wait(timeout) or self._up == "exited":
@@ -173,9 +173,19 @@ class Server:
         self.stop()
 
 
-def sim_server(state_dir, port):
-    return Server([sys.executable, SIM, "--state-dir", state_dir, "--http-port", str(port)], port)
+def sim_server(state_dir, port, runtime="cpython"):
+    # runtime "micropython": the same app under the unix port (sim.py stays
+    # the parent: count its child's CPU too)
+    return Server([sys.executable, SIM, "--state-dir", state_dir, "--http-port", str(port), "--runtime", runtime],
+                  port)
 
 
-def bare_server(port):
-    return Server([sys.executable, BARE, "--http-port", str(port)], port)
+def bare_server(port, runtime="cpython"):
+    # the bare microdot app on the same runtime (the unix port: the same binary)
+    if runtime == "cpython":
+        return Server([sys.executable, BARE, "--http-port", str(port)], port)
+    sys.path.insert(0, os.path.join(ROOT, "tools"))
+    from sim_unix import micropython_command, micropython_path
+
+    env = dict(os.environ, MICROPYPATH=micropython_path(HERE))
+    return Server(micropython_command() + [BARE, "--http-port", str(port)], port, env=env)

@@ -56,6 +56,33 @@ def rom_image(lib):
     return path
 
 
+def unix_app(lib):
+    # The whole app under the MicroPython unix port (64-bit), from the same
+    # .mpy tree, serving real requests over loopback (tools/bench/unix_heap.py).
+    import os
+    import subprocess
+    import sys
+    import tempfile
+
+    from common import HERE, ROOT, free_port
+
+    sys.path.insert(0, os.path.join(ROOT, "tools"))
+    from sim_unix import micropython_command
+
+    tools = os.path.join(ROOT, "tools")
+    env = dict(os.environ, MICROPYPATH=":".join([".frozen", lib, tools]))
+    with tempfile.TemporaryDirectory(prefix="bench-unix-") as state:
+        r = subprocess.run(micropython_command() + [os.path.join(HERE, "unix_heap.py"), str(free_port()), state],
+                           env=env, capture_output=True, text=True, timeout=120)
+    for line in r.stdout.splitlines():
+        if line.startswith("BENCH "):
+            got = json.loads(line[6:])
+            if got.get("failure"):
+                raise RuntimeError("the app failed on the unix port: %s" % got["failure"])
+            return got
+    raise RuntimeError("the unix port printed no result:\n" + r.stdout + r.stderr)
+
+
 def run(quick=False):
     lib = vm.compile_tree("mpy")
     per = per_module(list(vm.MICRODOT_MODULES) + vm.import_order(), [lib])
@@ -79,6 +106,12 @@ def run(quick=False):
                     sum(r["bytes"] for r in loaded) / KIB, "", "whole app running", app["app"] / KIB))
     for r in sorted(mods, key=lambda r: -r["bytes"])[:5]:
         rows.append(Row(SECTION, "  %s, KiB" % r["module"], r["bytes"] / KIB, "", "share of package", pkg / KIB))
+    unix = unix_app(lib)
+    rows.append(Row(SECTION, "whole app after boot, unix port (64-bit), KiB", unix["app"] / KIB, "",
+                    "the VM (32-bit)", app["app"] / KIB))
+    notes.append("heap: unix port = median of 9 samples after boot and 2 requests over loopback, %.1f-%.1f KiB "
+                 "(a 64-bit heap of %d KiB: pointers twice a board's)" % (unix["low"] / KIB, unix["high"] / KIB,
+                                                                         unix["heap"] // 1024))
     rom = rom_image(lib)
     rom_app = vm.run(SCRIPT, {"mode": "app", "run_ms": run_ms, "rom": True}, [rom])[0]
     rom_mods = [r for r in per_module(vm.import_order(), [rom], rom=True) if "bytes" in r]

@@ -64,11 +64,16 @@ async def _load(port, seconds, concurrency):
 
 
 def _cpu_s(pid):
-    # User + system CPU seconds of a process (Linux), or None elsewhere.
+    # User + system CPU seconds of a process and its children (Linux: the
+    # unix-port simulator runs under sim.py), or None elsewhere.
     try:
         with open("/proc/%d/stat" % pid) as f:
             fields = f.read().rsplit(")", 1)[1].split()
-        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        total = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        with open("/proc/%d/task/%d/children" % (pid, pid)) as f:
+            for child in f.read().split():
+                total += _cpu_s(int(child)) or 0.0
+        return total
     except (OSError, ValueError, IndexError):
         return None
 
@@ -198,11 +203,20 @@ async def _ws_echo(port, n):
 
 
 def run(quick=False, seconds=4.0, concurrency=8, ws_count=60):
+    # The same rows on CPython and under the MicroPython unix port (the app
+    # and the bare route each on the one runtime), in the same run.
+    rows = []
+    for runtime in ("cpython", "micropython"):
+        rows += _run(runtime, quick, seconds, concurrency, ws_count)
+    return rows
+
+
+def _run(runtime, quick, seconds, concurrency, ws_count):
     if quick:
         seconds, concurrency, ws_count = 0.3, 2, 3
     state = tempfile.mkdtemp(prefix="bench-sim-")
     try:
-        with sim_server(state, free_port()) as sim, bare_server(free_port()) as bare:
+        with sim_server(state, free_port(), runtime) as sim, bare_server(free_port(), runtime) as bare:
             res = _measure({"sim": sim, "bare": bare}, seconds, concurrency, max(1, int(seconds / 0.25)))
             reply, state_push = asyncio.run(_ws_sim(sim.port, ws_count))
             echo = asyncio.run(_ws_echo(bare.port, ws_count))
@@ -210,16 +224,21 @@ def run(quick=False, seconds=4.0, concurrency=8, ws_count=60):
         shutil.rmtree(state, ignore_errors=True)
     s, b = res["sim"], res["bare"]
     ms = 1000.0
+    on = "" if runtime == "cpython" else ", unix port"
     rows = [
-        Row(SECTION, "GET /motors req/s (c=%d)" % concurrency, s[0], "req/s", "bare microdot route", b[0]).at_least(0.8),
-        Row(SECTION, "GET /motors p50", s[1] * ms, "ms", "bare p50", b[1] * ms),
-        Row(SECTION, "GET /motors p99", s[2] * ms, "ms", "bare p99", b[2] * ms),
-        Row(SECTION, "GET /motors server CPU/req", s[4] and s[4] * ms, "ms", "bare CPU/req", b[4] and b[4] * ms),
-        Row(SECTION, "WS motors cmd -> reply p50", percentile(reply, 0.5) * ms, "ms", "bare WS echo p50",
+        Row(SECTION, "GET /motors req/s (c=%d)%s" % (concurrency, on), s[0], "req/s", "bare microdot route", b[0]),
+        Row(SECTION, "GET /motors p50" + on, s[1] * ms, "ms", "bare p50", b[1] * ms),
+        Row(SECTION, "GET /motors p99" + on, s[2] * ms, "ms", "bare p99", b[2] * ms),
+        Row(SECTION, "GET /motors server CPU/req" + on, s[4] and s[4] * ms, "ms", "bare CPU/req", b[4] and b[4] * ms),
+        Row(SECTION, "WS motors cmd -> reply p50" + on, percentile(reply, 0.5) * ms, "ms", "bare WS echo p50",
             percentile(echo, 0.5) * ms),
-        Row(SECTION, "WS motors cmd -> state push p50", percentile(state_push, 0.5) * ms, "ms", "bare WS echo p50",
-            percentile(echo, 0.5) * ms),
+        Row(SECTION, "WS motors cmd -> state push p50" + on, percentile(state_push, 0.5) * ms, "ms",
+            "bare WS echo p50", percentile(echo, 0.5) * ms),
+        Row(SECTION, "WS motors cmd -> state push p99" + on, percentile(state_push, 0.99) * ms, "ms",
+            "bare WS echo p99", percentile(echo, 0.99) * ms),
     ]
+    if runtime == "cpython":
+        rows[0] = rows[0].at_least(0.8)
     if s[3] or b[3]:
-        rows.append(Row(SECTION, "failed requests", s[3], "", "bare", b[3]))
+        rows.append(Row(SECTION, "failed requests" + on, s[3], "", "bare", b[3]))
     return rows
