@@ -25,7 +25,7 @@ def procs(tmp_path):
 
 
 @pytest.fixture
-def sim(tmp_path):
+def sim(tmp_path, runtime):
     sims = []
 
     def start(servos="1,2,3", **settings):
@@ -35,7 +35,7 @@ def sim(tmp_path):
         settings["bridge_port"] = port
         with open(str(state / "settings.json"), "w") as f:
             json.dump(settings, f)
-        s = Sim(state, "--servos", servos)
+        s = Sim(state, "--servos", servos, runtime=runtime)
         s.bridge_port = port
         s.wait_for("bridge: TCP bridge on port %d" % port)
         sims.append(s)

@@ -12,6 +12,8 @@ import threading
 import time
 import urllib.request
 
+import pytest
+
 from sim_proc import Sim
 
 
@@ -63,9 +65,10 @@ def _measure(port):
     return stops, p99
 
 
-def test_issue20_motor_timeout_and_health_during_scans(tmp_path, stbus):
+@pytest.mark.cpython_only("--stbus opens a pyserial port; the unix port has no pyserial")
+def test_issue20_motor_timeout_and_health_during_scans(tmp_path, stbus, runtime):
     link = stbus("--ids", "1,2")  # 3..60 are absent: every one a full bus timeout
-    sim = Sim(tmp_path, "--stbus", link, "--no-console")
+    sim = Sim(tmp_path, "--stbus", link, "--no-console", runtime=runtime)
     try:
         port = sim.port
         _get(port, "/settings?motor_timeout_ms=300")

@@ -6,6 +6,8 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 from sim_proc import ROOT, Sim
 
 
@@ -22,10 +24,11 @@ def _end(p):
     p.stdout.close()
 
 
-def test_issue20_a_bus_port_that_comes_back_is_reopened(tmp_path):
+@pytest.mark.cpython_only("--stbus opens a pyserial port; the unix port has no pyserial")
+def test_issue20_a_bus_port_that_comes_back_is_reopened(tmp_path, runtime):
     link = str(tmp_path / "stbus")
     bus = _bus(link)
-    sim = Sim(tmp_path / "state", "--stbus", link, "--no-console")
+    sim = Sim(tmp_path / "state", "--stbus", link, "--no-console", runtime=runtime)
     try:
         assert sim.get("/st/1/ping") == (200, {"id": 1, "ok": True, "error": 0})
         _end(bus)  # unplugged

@@ -154,11 +154,21 @@ async def _token_line(reader):
     return None
 
 
+async def _drop_input(reader):
+    # What a refused client already sent, read and dropped: a socket closed
+    # with bytes unread sends a reset, and the client can lose the refusal
+    # (MicroPython reads only what it is asked for). HTTP's refusals do the same.
+    from .http_api import drain
+
+    await drain(reader)
+
+
 async def _client(app, reader, writer, busy):
     c = app.commands
     if busy[0] or app.state.bridge:
         writer.write(BUSY)
         await writer.drain()
+        await _drop_input(reader)
         return
     busy[0] = True
     try:
@@ -174,6 +184,7 @@ async def _client(app, reader, writer, busy):
                 writer.write(b"bridge: wrong or missing token (send it as the first line)\r\n")
                 await writer.drain()
                 app.log("bridge: TCP client refused (token)")
+                await _drop_input(reader)
                 return
         try:
             await c.bridge_begin("tcp")
