@@ -10,8 +10,10 @@ import threading
 import time
 import tracemalloc
 
+from websockets.sync.client import connect
+
 from esp32motor.app import App
-from sim_proc import free_port
+from sim_proc import Sim, free_port
 from simboard import SimBoard
 
 CLIENTS = 4  # with 4 WebSockets: the 8 client sockets the server holds at once
@@ -53,22 +55,9 @@ def _rss_kb():
     return 0
 
 
-def test_mixed_load(tmp_path):
-    from websockets.sync.client import connect
-
-    board = SimBoard(str(tmp_path), http_port=free_port())
-    board.factory_settings = {"radio_mode": "wifi", "wifi_ssid": "simulated"}
-    logs = []
-    app = App(board, log=lambda *a: logs.append(" ".join(str(x) for x in a)))
-    loop = asyncio.new_event_loop()
-    server = threading.Thread(target=lambda: loop.run_until_complete(app.run()), daemon=True)
-    server.start()
-    end = time.time() + 20
-    while not any(line.startswith("HTTP on") for line in logs):
-        assert time.time() < end, logs
-        time.sleep(0.05)
-    port = board.http_port
-    errors = []
+def wave(port, errors):
+    # 2 000 requests on 8 HTTP clients with 4 WebSockets alongside -> seconds;
+    # every failure is appended to errors.
     counter = [0]
     lock = threading.Lock()
 
@@ -115,25 +104,39 @@ def test_mixed_load(tmp_path):
         except Exception as e:
             errors.append(("ws", repr(e)))
 
-    def wave():
-        # 2 000 requests on 4 HTTP clients with 4 WebSockets alongside (the socket cap).
-        counter[0] = 0
-        threads = [threading.Thread(target=http_client) for _ in range(CLIENTS)]
-        threads += [threading.Thread(target=ws_client, args=(k,)) for k in range(WS_CLIENTS)]
-        t0 = time.time()
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join(120)
-        return time.time() - t0
+    # (4 HTTP clients with the 4 WebSockets: the socket cap)
+    threads = [threading.Thread(target=http_client) for _ in range(CLIENTS)]
+    threads += [threading.Thread(target=ws_client, args=(k,)) for k in range(WS_CLIENTS)]
+    t0 = time.time()
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(120)
+    return time.time() - t0
+
+
+def test_mixed_load(tmp_path):
+    board = SimBoard(str(tmp_path), http_port=free_port())
+    board.factory_settings = {"radio_mode": "wifi", "wifi_ssid": "simulated"}
+    logs = []
+    app = App(board, log=lambda *a: logs.append(" ".join(str(x) for x in a)))
+    loop = asyncio.new_event_loop()
+    server = threading.Thread(target=lambda: loop.run_until_complete(app.run()), daemon=True)
+    server.start()
+    end = time.time() + 20
+    while not any(line.startswith("HTTP on") for line in logs):
+        assert time.time() < end, logs
+        time.sleep(0.05)
+    port = board.http_port
+    errors = []
 
     tracemalloc.start(1)
     try:
-        wave()  # warm-up: every path, every buffer, the first sockets
+        wave(port, errors)  # warm-up: every path, every buffer, the first sockets
         _settle()
         snap1 = tracemalloc.take_snapshot()
         base, base_rss = _firmware_bytes(snap1), _rss_kb()
-        took = wave()
+        took = wave(port, errors)
         _settle()
         snap2 = tracemalloc.take_snapshot()
         after, after_rss = _firmware_bytes(snap2), _rss_kb()
@@ -158,3 +161,21 @@ def test_mixed_load(tmp_path):
     # One leaked object per request would be 100 kB or more; what remains is
     # allocator noise (free lists, in-flight buffers at the snapshot).
     assert after - base < 24 * 1024, (base, after)
+
+
+def test_mixed_load_on_the_simulator_process(tmp_path, runtime):
+    # The same wave against tools/sim.py as a process, once per runtime:
+    # zero errors and nothing alarming in its log. (The heap check is the
+    # in-process test's, CPython's tracemalloc; the unix port's heap is
+    # measured by make bench.)
+    sim = Sim(tmp_path, "--no-console", runtime=runtime)
+    errors = []
+    try:
+        took = wave(sim.port, errors)
+        assert sim.get("/health") == (200, {"healthy": True})
+    finally:
+        log = sim.stop()
+    print("load on %s: %d requests + %d WebSockets x %d messages in %.1f s, %d errors"
+          % (runtime, REQUESTS, WS_CLIENTS, WS_MESSAGES, took, len(errors)))
+    assert errors == [], errors[:5]
+    assert not any(bad in log for bad in ("Traceback", "task failed", "Task exception")), log[-3000:]
