@@ -5,6 +5,8 @@
 import json
 import os
 
+import pytest
+
 from esp32motor import VERSION
 from ota_sim import KEY, boots, edit, ota_tool, start, state_dir, tree, wait_boots
 from simflash import SimFlash, make_image
@@ -161,7 +163,8 @@ def test_a_bundle_for_a_micropython_board_holds_mpy_files(tmp_path):
             assert data[:2] == b"M\x06"  # the .mpy header, version 6
 
 
-def test_ble_serving_passes_probation(tmp_path):
+@pytest.mark.cpython_only("BLE on the host is Bumble, a CPython library")
+def test_ble_serving_passes_probation(tmp_path, runtime):
     # An update that boots into BLE (the boot mode, or WiFi's fallback)
     # serves once it advertises: that passes probation too.
     import shutil
@@ -173,7 +176,7 @@ def test_ble_serving_passes_probation(tmp_path):
     shutil.copytree(os.path.join(lib, "esp32motor"), os.path.join(state, "ota", "app1", "esp32motor"))
     appslot.save(state, {"app": "app1", "prev": "", "updated": "bundle",
                          "trial": {"kind": "bundle", "version": "0.6.0", "from": VERSION, "booted": False}})
-    sim = start(state, "--radio", "ble", http=False)
+    sim = start(state, "--radio", "ble", http=False, runtime=runtime)
     try:
         sim.wait_for("ota: version 0.6.0 passed probation")
         rec = appslot.load(state)
