@@ -5,6 +5,7 @@
 # HTTP refuses servo commands, /state and /health answer.
 import time
 
+import pytest
 import scservo_sdk as scs
 import serial
 
@@ -27,9 +28,10 @@ def type_line(link, line, until, timeout=10.0):
     return got.decode("utf-8", "replace")
 
 
-def test_sdk_through_the_usb_bridge(tmp_path):
+@pytest.mark.cpython_only("--console-pty is made with CPython's pty module; the port's console is stdin")
+def test_sdk_through_the_usb_bridge(tmp_path, runtime):
     link = str(tmp_path / "ttySIM")
-    s = Sim(tmp_path / "state", "--console-pty", link, "--servos", ",".join(map(str, SIXTEEN)))
+    s = Sim(tmp_path / "state", "--console-pty", link, "--servos", ",".join(map(str, SIXTEEN)), runtime=runtime)
     try:
         s.wait_for("st: scan 1-20 found")
         assert s.get("/motor/a/60")[0] == 200
