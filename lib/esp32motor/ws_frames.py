@@ -158,8 +158,17 @@ class Conn:
             await self.w.awrite(frame(op, payload))
 
     async def close(self, code, reason=""):
-        # Our close frame, best effort: the socket may be gone already.
+        # Our close frame, best effort (the socket may be gone already), then
+        # what the client still sends until it closes, for a bounded time: a
+        # socket closed with unread bytes is reset, and the reset can discard
+        # our close frame before the client reads it (MicroPython reads only
+        # on demand; CPython's transport has read them already).
         try:
             await asyncio.wait_for(self.send(CLOSE, close_payload(code, reason)), _CLOSE_WAIT_S)
+            await asyncio.wait_for(self._drain(), _CLOSE_WAIT_S)
         except Exception:
+            pass
+
+    async def _drain(self):
+        while await self.r.read(256):
             pass
