@@ -48,6 +48,8 @@ def parse_args(argv=None):
                    help="store the board option st_echo: the ST3215 bus hears its own bytes (one-wire wiring)")
     p.add_argument("--factory-reset", action="store_true",
                    help="start from factory state: erase the state dir's settings and boot record first")
+    p.add_argument("--ws-idle-ms", type=int, default=None,
+                   help="close an idle WebSocket after this many ms instead of 30 000 (tests; pinged at half)")
     p.add_argument("--runtime", choices=("cpython", "micropython"), default="cpython",
                    help="micropython: the same application under the pinned MicroPython unix port")
     p.add_argument("--lib", metavar="DIR", help="with --runtime micropython: run the package from DIR, e.g. "

@@ -35,6 +35,7 @@ def make_board(args, board_class=SimBoard):
     )
     board.ble_transport = args.ble
     board.st_fault_rate = args.fault_rate
+    board.ws_idle_ms = args.ws_idle_ms  # None: the firmware's 30 s
     board.boot_held = args.hold_boot
     board.leave_hint = args.leave_hint
     board.release_hint = args.release_hint

@@ -46,15 +46,17 @@ class Hub:
 
     async def _watch(self):
         board = self.app.board
+        # the simulator's --ws-idle-ms shortens it for tests; a real board has no such attribute
+        limit = getattr(board, "ws_idle_ms", None) or IDLE_MS
         try:
             while self.clients:
-                await board.sleep_ms(_WATCH_MS)
+                await board.sleep_ms(min(_WATCH_MS, limit // 4))
                 now = board.ticks_ms()
                 for c in list(self.clients):
                     idle = ticks_diff(now, c.rx_ms)
-                    if idle >= IDLE_MS:
-                        c.kick(wf.GOING_AWAY, "Idle for %d s" % (IDLE_MS // 1000))
-                    elif idle >= IDLE_MS // 2 and not c.pinged:
+                    if idle >= limit:
+                        c.kick(wf.GOING_AWAY, "Idle for %d s" % (limit // 1000))
+                    elif idle >= limit // 2 and not c.pinged:
                         c.pinged = True
                         try:
                             await c.conn.send(wf.PING, b"idle?")
