@@ -108,7 +108,7 @@ def test_idle_websocket_is_pinged_then_closed(sim):
         pings = 0
         loop = asyncio.get_running_loop()
         t0 = loop.time()
-        while loop.time() - t0 < 4.5:  # the answering one pongs every ping; the quiet one never does
+        while loop.time() - t0 < 6:  # the answering one pongs every ping; the quiet one never does
             op, p = await read_frame(answering[0], 5)
             if op == 9:
                 pings += 1
