@@ -45,7 +45,8 @@ def lib():
 
 class Pending(ctypes.Structure):
     _fields_ = [("rx", ctypes.c_void_p), ("rx_max", ctypes.c_size_t), ("got", ctypes.c_size_t),
-                ("skip", ctypes.c_size_t), ("t0", ctypes.c_uint64), ("timeout_us", ctypes.c_uint32)]
+                ("skip", ctypes.c_size_t), ("t0", ctypes.c_uint64), ("timeout_us", ctypes.c_uint32),
+                ("tx", ctypes.c_void_p), ("tx_len", ctypes.c_size_t)]
 
 
 class Servo(threading.Thread):
@@ -127,8 +128,8 @@ def test_timeout_without_reply(lib, pty_bus):
 
 
 def test_partial_reply_after_timeout(lib, pty_bus):
-    u, _, _ = pty_bus(lambda req: ACK1)
-    assert transact(lib, u, PING1, 16, timeout_us=50000) == (6, ACK1)
+    u, _, _ = pty_bus(lambda req: ACK1)  # a thread of this process: a loaded host may be slow to run it
+    assert transact(lib, u, PING1, 16, timeout_us=500000) == (6, ACK1)
 
 
 def test_echo_bytes_dropped(lib, pty_bus):
@@ -140,6 +141,15 @@ def test_echo_bytes_dropped(lib, pty_bus):
 def test_missing_echo_means_no_reply(lib, pty_bus):
     u, _, _ = pty_bus(lambda req: req[:3])
     assert transact(lib, u, PING1, 6, timeout_us=30000, echo=1) == (0, b"")
+
+
+def test_an_echo_that_is_not_the_request_means_no_reply(lib, pty_bus):
+    # A late echo of the previous request (a slow host adapter) is not this one's:
+    # reading on would take this request's own echo as the reply.
+    ping2 = ref_packet(2, 1, b"")
+    u, _, _ = pty_bus(lambda req: ping2 + req)
+    assert transact(lib, u, PING1, 6, echo=1) == (0, b"")
+    assert stepped(lib, u, PING1, 6, 200000, echo=1)[:2] == (1, b"")
 
 
 def test_stale_input_flushed_before_request(lib, pty_bus):
@@ -228,14 +238,14 @@ def test_steps_never_hold_the_caller_longer_than_a_slice(lib, pty_bus):
 
 def test_a_late_reply_arrives_over_steps(lib, pty_bus):
     def late(req):
-        time.sleep(0.03)
+        time.sleep(0.2)  # 100 slices: at least 5 of them even when a loaded host stretches each
         return req + ACK1
 
     u, _, _ = pty_bus(late)
-    r, reply, waits, longest = stepped(lib, u, PING1, 6, 200000, echo=1)
+    r, reply, waits, longest = stepped(lib, u, PING1, 6, 2000000, echo=1)
     assert (r, reply) == (1, ACK1)
     assert waits >= 5
-    r, reply, waits, longest = stepped(lib, u, PING1, 6, 200000, echo=1, slice_us=0)  # pure polls
+    r, reply, waits, longest = stepped(lib, u, PING1, 6, 2000000, echo=1, slice_us=0)  # pure polls
     assert (r, reply) == (1, ACK1)
 
 

@@ -397,6 +397,36 @@ class BusTwinTest(unittest.TestCase):
         with self.assertRaises(OSError):
             bus.write(tx[:n])
 
+    def test_an_echo_that_is_not_the_request_means_no_reply(self):
+        # A late echo of the previous request (a slow host adapter) comes first:
+        # reading on would take this request's own echo as the reply.
+        tx = bytearray(p.MAX_PACKET)
+        n = p.build_ping(tx, 2)
+        late = bytes(tx[:n])
+        n = p.build_ping(tx, 1)
+
+        class Wire:
+            inbox = b""
+
+            def write(self, buf):
+                self.inbox += late + bytes(buf)
+
+            def any(self):
+                return len(self.inbox)
+
+            def readinto(self, buf):
+                k = min(len(buf), len(self.inbox))
+                buf[:k] = self.inbox[:k]
+                self.inbox = self.inbox[k:]
+                return k
+
+        bus = Bus(Wire(), echo=True, timeout_us=3000)
+        rx = bytearray(16)
+        self.assertEqual(bus.transact(tx[:n], rx, 6), 0)
+        bus.echo = False
+        self.assertEqual(bus.transact(tx[:n], rx, 6), 6)  # the same wire, read as it is
+        self.assertEqual(bytes(rx[:6]), late)
+
     def test_absent_servo_times_out_within_the_bound(self):
         from esp32motor.st3215.bus import ticks_diff, ticks_us
 

@@ -39,7 +39,8 @@ typedef struct {
     bool busy;  // a transaction is in flight (GIL released, or started): refuse re-entry
     bool stepping;  // start() began one that poll() carries on
     stbus_pending_t pending;
-    mp_obj_t rx_obj;  // start()'s rx, kept alive until the transaction ends
+    mp_obj_t rx_obj;  // start()'s rx and tx, kept alive until the transaction ends
+    mp_obj_t tx_obj;
 } stbus_bus_obj_t;
 
 static void bus_wait_begin(void *ctx) {
@@ -102,6 +103,7 @@ static mp_obj_t bus_make_new(const mp_obj_type_t *type, size_t n_args, size_t n_
     self->busy = false;
     self->stepping = false;
     self->rx_obj = MP_OBJ_NULL;
+    self->tx_obj = MP_OBJ_NULL;
     int err = stbus_uart_open(&self->uart, path, uart_num, (uint32_t)a[ARG_baudrate].u_int,
         a[ARG_tx].u_int, a[ARG_rx].u_int);
     if (err != 0) {
@@ -179,6 +181,7 @@ static void bus_end(stbus_bus_obj_t *self) {
     self->busy = false;
     self->stepping = false;
     self->rx_obj = MP_OBJ_NULL;
+    self->tx_obj = MP_OBJ_NULL;
 }
 
 // start(tx, rx, n): flush stale input, write tx (returns once TX is done); poll()
@@ -203,6 +206,7 @@ static mp_obj_t bus_start(size_t n_args, const mp_obj_t *args) {
     }
     self->stepping = true;
     self->rx_obj = args[2];
+    self->tx_obj = args[1];
     return mp_const_none;
 }
 static MP_DEFINE_CONST_FUN_OBJ_VAR_BETWEEN(bus_start_obj, 4, 4, bus_start);

@@ -3,6 +3,7 @@
 
 #include <errno.h>
 #include <limits.h>
+#include <string.h>
 
 static void hook_begin(const stbus_hooks_t *h) {
     if (h != NULL && h->wait_begin != NULL) {
@@ -39,6 +40,8 @@ int stbus_begin(stbus_uart_t *u, const uint8_t *tx, size_t tx_len, uint8_t *rx,
     p->rx_max = rx_max;
     p->got = 0;
     p->skip = echo ? tx_len : 0;
+    p->tx = tx;
+    p->tx_len = tx_len;
     p->timeout_us = timeout_us;
     p->t0 = stbus_ticks_us();
     return 0;
@@ -74,6 +77,9 @@ int stbus_step(stbus_uart_t *u, stbus_pending_t *p, uint32_t slice_us, const stb
             return -err;
         }
         if (p->skip > 0) {
+            if (k > 0 && memcmp(scratch, p->tx + (p->tx_len - p->skip), k) != 0) {
+                return 1;  // not our request (a late echo, a collision): no reply (got stays 0)
+            }
             p->skip -= k;
             if (p->skip == 0) {
                 p->t0 = stbus_ticks_us();  // the reply's timeout counts from the end of the echo

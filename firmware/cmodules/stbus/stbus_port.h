@@ -46,7 +46,8 @@ int stbus_transact(stbus_uart_t *u, const uint8_t *tx, size_t tx_len, uint8_t *r
 // stbus_begin flushes stale input and writes tx (returns once TX is done); each
 // stbus_step then reads what arrived, waiting at most slice_us, and returns 0 while
 // the reply is still due, 1 when the transaction is over (p->got reply bytes stored),
-// or -errno. The state lives in *p; rx must stay valid until the end.
+// or -errno. The state lives in *p; tx and rx must stay valid until the end. An echo
+// that is not tx (a late one, a collision) ends the transaction with no reply.
 typedef struct {
     uint8_t *rx;
     size_t rx_max;
@@ -54,6 +55,8 @@ typedef struct {
     size_t skip;      // echo bytes still to drop
     uint64_t t0;      // the timeout counts from here (end of TX, end of the echo)
     uint32_t timeout_us;
+    const uint8_t *tx; // what was sent: the echo must be these bytes
+    size_t tx_len;
 } stbus_pending_t;
 
 int stbus_begin(stbus_uart_t *u, const uint8_t *tx, size_t tx_len, uint8_t *rx,

@@ -2,7 +2,8 @@
 # when `import stbus` fails. Same API and the same transaction:
 #   Bus(stream, *, echo=False, timeout_us=3000)
 #   transact(tx, rx, n) -> int   flush stale input, write tx, wait for TX done,
-#                                drop len(tx) echo bytes if echo, then read up to
+#                                drop len(tx) echo bytes if echo (bytes that are not
+#                                tx end it: no reply), then read up to
 #                                n bytes into rx until they arrived or timeout_us
 #                                passed; returns the count
 #   write(tx)                    the same with no reply expected
@@ -44,6 +45,8 @@ class Bus:
         self._smv = memoryview(bytearray(32))  # discarded bytes land here
         self._rx = None
         self._rxmv = None
+        self._tx = b""
+        self._ntx = 0
         self._readinto = getattr(stream, "readinto", None)
         self._txdone = getattr(stream, "flush", None)
 
@@ -103,6 +106,8 @@ class Bus:
         self._n = n
         self._got = 0
         self._skip = ntx if self.echo else 0
+        self._tx = tx  # the echo must be these bytes
+        self._ntx = ntx
         self._t0 = ticks_us()
 
     def poll(self, slice_us=_SLICE_US):
@@ -119,7 +124,13 @@ class Bus:
                 k = s.any()
                 if self._skip:  # the echo of what we sent
                     if k:
-                        self._skip -= self._take(self._smv, min(k, self._skip, 32))
+                        at = self._ntx - self._skip
+                        got = self._take(self._smv, min(k, self._skip, 32))
+                        tx, smv = self._tx, self._smv
+                        for i in range(got):
+                            if smv[i] != tx[at + i]:  # not our request (a late echo, a collision): no reply
+                                return self._end(0)
+                        self._skip -= got
                         if not self._skip:
                             self._t0 = ticks_us()  # and the timeout again after it
                         continue
