@@ -81,3 +81,15 @@ def pytest_terminal_summary(terminalreporter):
                                 % (len(ran), len(skipped)))
     for r in skipped:
         terminalreporter.write_line("  skipped on MicroPython: %s (%s)" % (r.nodeid, r.longrepr[2]))
+
+
+@pytest.fixture
+def patient_sdk(monkeypatch):
+    # The Feetech SDK waits 50 ms beyond a reply's wire time (LATENCY_TIMER,
+    # meant for a USB adapter's latency), then takes a late reply for the next
+    # request's. A loaded CI host running the virtual bus in Python can be
+    # slower than that, so the SDK tests allow 200 ms, as a user on a busy
+    # WiFi would (README).
+    import scservo_sdk as scs
+
+    monkeypatch.setattr(scs.port_handler, "LATENCY_TIMER", 200)

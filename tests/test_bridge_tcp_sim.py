@@ -11,7 +11,9 @@ import scservo_sdk as scs
 
 from bridge_rig import Procs, connect, recv_exactly
 from sim_proc import Sim, free_port
-from test_stbus_bridge_sdk import patient_sdk, sdk, sync_read, wait_still  # noqa: F401 (a fixture)
+from test_stbus_bridge_sdk import sdk, sync_read, wait_still
+
+pytestmark = pytest.mark.usefixtures("patient_sdk")  # conftest.py
 
 PING1 = bytes([0xFF, 0xFF, 0x01, 0x02, 0x01, 0xFB])
 ACK1 = bytes([0xFF, 0xFF, 0x01, 0x02, 0x00, 0xFC])

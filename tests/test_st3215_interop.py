@@ -3,7 +3,10 @@
 import asyncio
 import time
 
+import pytest
 import scservo_sdk as scs  # a test dependency: missing means a broken setup, not a skip
+
+pytestmark = pytest.mark.usefixtures("patient_sdk")  # conftest.py
 
 
 def sdk(link):

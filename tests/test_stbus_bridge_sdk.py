@@ -12,6 +12,8 @@ from bridge_rig import Procs, connect, recv_exactly
 from test_st3215_interop import wait_still
 from test_stbus_core_c import make
 
+pytestmark = pytest.mark.usefixtures("patient_sdk")  # conftest.py
+
 SIX = list(range(1, 7))
 SIXTEEN = list(range(1, 17))
 
@@ -40,15 +42,6 @@ def via(request, stbus, procs, tmp_path):
         return procs.socat(procs.c_bridge(bus, tcp=True)), record
 
     return start
-
-
-@pytest.fixture(autouse=True)
-def patient_sdk(monkeypatch):
-    # The SDK waits 50 ms beyond a reply's wire time (LATENCY_TIMER, meant for a
-    # USB adapter's latency), then takes a late reply for the next request's.
-    # A loaded CI host running the virtual bus in Python can be slower than
-    # that, so these tests allow 200 ms, as a user on a busy WiFi would (README).
-    monkeypatch.setattr(scs.port_handler, "LATENCY_TIMER", 200)
 
 
 def sdk(link):
