@@ -87,9 +87,9 @@ def pytest_terminal_summary(terminalreporter):
 def patient_sdk(monkeypatch):
     # The Feetech SDK waits 50 ms beyond a reply's wire time (LATENCY_TIMER,
     # meant for a USB adapter's latency), then takes a late reply for the next
-    # request's. A loaded CI host running the virtual bus in Python can be
-    # slower than that, so the SDK tests allow 200 ms, as a user on a busy
-    # WiFi would (README).
+    # request's. A loaded CI host running the virtual bus in Python (and the
+    # bridge, and socat) can be slower than that, even than 200 ms, so the SDK
+    # tests allow 500 ms, as a user on a busy WiFi would raise it (README).
     import scservo_sdk as scs
 
-    monkeypatch.setattr(scs.port_handler, "LATENCY_TIMER", 200)
+    monkeypatch.setattr(scs.port_handler, "LATENCY_TIMER", 500)

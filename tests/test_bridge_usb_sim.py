@@ -10,8 +10,10 @@ import scservo_sdk as scs
 import serial
 
 from sim_proc import Sim
-from test_stbus_bridge_sdk import patient_sdk, sdk, sync_read  # noqa: F401 (a fixture)
+from test_stbus_bridge_sdk import sdk, sync_read
 from test_st3215_interop import wait_still
+
+pytestmark = pytest.mark.usefixtures("patient_sdk")  # conftest.py
 
 SIXTEEN = list(range(1, 17))
 

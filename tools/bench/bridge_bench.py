@@ -116,12 +116,11 @@ def _wire_hz(n):
 def run(quick=False):
     if shutil.which("socat") is None:
         raise RuntimeError("socat is not installed")
-    lib = os.path.join(ROOT, "build", "c", "libstbus_host.so")
-    if not os.path.exists(lib):
-        r = subprocess.run(["make", "--no-print-directory", "-f", "tests/c/c.mk", "c-lib"], cwd=ROOT,
-                           capture_output=True, text=True)
-        if r.returncode != 0:
-            raise RuntimeError("make c-lib failed")
+    # make rebuilds the library when a C source is newer (a stale one would measure old code)
+    r = subprocess.run(["make", "--no-print-directory", "-f", "tests/c/c.mk", "c-lib"], cwd=ROOT,
+                       capture_output=True, text=True)
+    if r.returncode != 0:
+        raise RuntimeError("make c-lib failed: " + r.stderr.strip())
     reads, syncs = (20, 10) if quick else (300, 100)
     tmp = tempfile.mkdtemp(prefix="bridge-bench-")
     procs = _Procs()
