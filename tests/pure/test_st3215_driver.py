@@ -69,6 +69,8 @@ class DriverTest(AsyncTestCase):
         t = asyncio.create_task(other())
         found = await self.drv.scan(1, 20)
         self.assertEqual(found, [1, 2, 3])
+        s = self.drv.stats  # the 17 silent ids are answers: a fault-free scan counts no fault
+        self.assertEqual((s["timeouts"], s["retries"], s["bad_replies"]), (0, 0, 0))
         end = len(self.vbus.received)
         # it ran before the scan ended (tests/test_st3215_loop.py checks that it
         # runs between every two transactions; the VM's scheduler is not fair)

@@ -119,7 +119,8 @@ class Driver:
         st = self._st
         for retry in (0, 1):
             if retry:
-                stats["retries"] += 1
+                if not quiet:  # a scan's silent ids are answers, not faults (counted below if saved)
+                    stats["retries"] += 1
                 if n and not quiet:
                     await asyncio.sleep(0)
                     try:  # let a late or broken reply die out before retrying
@@ -132,6 +133,8 @@ class Driver:
             if r >= 0 and accept is not None and st[1] not in accept:
                 r = _E_ID
             if r >= 0:
+                if retry and quiet:
+                    stats["retries"] += 1  # the retry found a servo a lost reply would have hidden
                 if st[2] and not self.echoed:  # a status error: rare, unless it is an echo
                     self._echo_check(ntx, n)
                 return st[3]
