@@ -8,10 +8,9 @@ def test_piped_st_commands(sim):  # noqa: F811
     for line, want in (
         ("st list", "st: ids 1 2 3"),
         ("st 1 pos 1000 speed 500", "st 1: moving to 1000 (speed 500, acc 50)"),
-        ("st all 1=100 9=5", "error: ST3215 id 9 is not discovered (scan first) "
-                             "(usage: st all <id>=<pos> ... [speed <s>] [acc <a>])"),
+        ("st all 1=100 9=5", "error: ST3215 id 9 is not discovered (scan first)"),
         ("st 2 ping", "st 2: ok"),
-        ("st 9 ping", "error: ST3215 id 9: no reply (usage: st <id> ping)"),
+        ("st 9 ping", "error: ST3215 id 9: no reply"),
         ("st torque 0", "st: torque off for ids 1 2 3"),
         ("st 3 setid 5", "st 3: id is now 5; ids 1 2 5"),
     ):

@@ -60,7 +60,7 @@ def test_low_battery_cutoff(tmp_path, runtime):
         assert body == {"error": "Battery low (9.40 V, cutoff 9.60 V): motors stay off until it reads 9.90 V"}
         assert sim.get("/motor/a/0")[0] == 200  # stopping is always allowed
         assert sim.get("/battery")[1] == {"voltage": "9.40", "voltage_mv": 9400, "percentage": 1}
-        assert sim.say("ma 10") == "error: Battery low (9.40 V, cutoff 9.60 V): motors stay off until it reads 9.90 V (usage: ma <power>)"
+        assert sim.say("ma 10") == "error: Battery low (9.40 V, cutoff 9.60 V): motors stay off until it reads 9.90 V"
     finally:
         sim.stop()
 

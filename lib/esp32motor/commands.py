@@ -249,6 +249,10 @@ class Commands:
         return {"ms": ms, "ids": list(ids), "hz": self.state.st_hz if ms else 0,
                 "max_hz": self.cfg.st_baud // (10 * wire) if n else 0}
 
+    # True while the console runs a command's synchronous part: the log
+    # lines that only repeat its answer are left out (commands_setup).
+    console_busy = False
+
     # --- ST3215 bus servos: discovery and telemetry -------------------
     # self.st is the driver (st3215.driver.Driver), set by the app; None
     # when the bus could not be opened.

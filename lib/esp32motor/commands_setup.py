@@ -35,9 +35,9 @@ def set_settings(self, texts):
         raise CommandError("No setting given")
     token = self.settings.get("api_token")
     self.settings.update(values)
-    for name in values:
-        shown = "(hidden)" if name in settings_mod.SECRETS else repr(values[name])
-        self.log("settings: %s = %s" % (name, shown))
+    if not self.console_busy:  # the console's answer says the same
+        for name in values:
+            self.log("settings: %s = %s" % (name, settings_mod.shown(name, values[name])))
     self.state.notify("settings")
     if self.settings.get("api_token") != token:
         self.state.notify("api_token")  # open WebSockets close (ws.Hub)
@@ -58,7 +58,8 @@ def set_wifi(self, ssid, password=""):
     if len(password.encode()) > 64:
         raise CommandError("Password must be at most 64 bytes")
     self.settings.update({"wifi_ssid": ssid, "wifi_password": password})
-    self.log("wifi: credentials saved for '%s'" % ssid)
+    if not self.console_busy:  # the console's answer says the same
+        self.log("wifi: credentials saved for '%s'" % ssid)
     self.flash("WiFi Saved!")
     return ssid
 

@@ -144,7 +144,9 @@ async def execute(app, line):
         return ["error: unknown command '%s' (try help)" % name]
     h, usage = e[0], e[1]
     args = words[1:]
+    c = app.commands
     try:
+        c.console_busy = True
         if h == _CORE:
             r = _run(app, name, args)
         elif callable(h):
@@ -161,10 +163,17 @@ async def execute(app, line):
             else:
                 from . import console_help as m  # loaded on first use: the help texts, ~2 KiB
             r = m.run(app, name, args)
+        c.console_busy = False  # what the coroutine does meanwhile, other fronts do too
         if hasattr(r, "send"):
             r = await r
     except CommandError as e:
+        c.console_busy = False
+        # The usage helps only with what was typed (400), not with a state
+        # that refuses (409) or a servo that does not answer (502/504).
+        if e.status != 400:
+            return ["error: " + e.message]
         return ["error: %s (usage: %s)" % (e.message, usage)]
     except Exception as e:  # a fault (flash, bus) must not end the console
-        return ["error: command failed (%s) (usage: %s)" % (e, usage)]
+        c.console_busy = False
+        return ["error: command failed (%s)" % e]
     return [r] if isinstance(r, str) else list(r)

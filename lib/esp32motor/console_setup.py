@@ -5,14 +5,7 @@ from .console_cmds import _n
 from .errors import CommandError
 
 
-def _shown(v):
-    if v is True or v is False:
-        return "1" if v else "0"
-    if isinstance(v, dict) or v is None:
-        import json
-
-        return json.dumps(v)
-    return str(v)
+from .settings_text import shown
 
 
 def run(app, name, args):
@@ -28,14 +21,14 @@ def run(app, name, args):
         pub = c.get_settings(args[0] if args else None)
         out = [] if args else ["settings:"]
         for k in sorted(pub):
-            out.append("%s%s = %s" % ("" if args else "  ", k, _shown(pub[k])))
+            out.append("%s%s = %s" % ("" if args else "  ", k, shown(k, pub[k])))
         return out
     if name == "set":
         # No value sets the empty text (clears api_token, for example).
         _n(args, 1, 2)
         k = args[0]
         pub = c.set_setting(k, args[1] if len(args) > 1 else "")
-        return "settings: %s = %s%s" % (k, _shown(pub[k]), " (takes effect after reboot)" if k in AT_BOOT else "")
+        return "settings: %s = %s%s" % (k, shown(k, pub[k]), " (takes effect after reboot)" if k in AT_BOOT else "")
     if name == "factory-reset":
         _n(args, 0, 1)
         if not args:

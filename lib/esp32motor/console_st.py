@@ -45,6 +45,8 @@ def resolve(words):
             return v, u, [words[0]] + words[2:]
     if not words:
         raise CommandError("missing st command")
+    if words[0].isdigit() and len(words) == 1:  # st 1: the id, and no verb yet
+        raise CommandError("st %s needs what to do: pos <v>, torque <0|1>, setid <new>, ping or state" % words[0])
     raise CommandError("unknown st command '%s'" % " ".join(words[:2]))
 
 

@@ -59,6 +59,18 @@ def from_text(name, text):
     return value
 
 
+def shown(name, v):
+    # A value as the console and the log print it: 0/1, JSON for the board
+    # overrides, secrets masked.
+    if name in SECRETS and v:
+        return _MASK
+    if v is True or v is False:
+        return "1" if v else "0"
+    if isinstance(v, dict) or v is None:
+        return json.dumps(v)
+    return str(v)
+
+
 def public(self):
     # Every setting, secrets masked when set.
     out = {}

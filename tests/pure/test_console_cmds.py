@@ -192,7 +192,7 @@ class FourMotorTest(Base):
         r = await self.say("wifi Net pw")
         self.assertEqual(len(r), 1)
         self.assertTrue(r[0].startswith("error: command failed ("), r)
-        self.assertTrue(r[0].endswith(" (usage: wifi <ssid> [<password>])"), r)
+        self.assertTrue("usage" not in r[0], r)  # a fault, not a typing mistake
 
     async def test_table_can_grow(self):
         def hello(app, args):

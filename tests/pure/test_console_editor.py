@@ -169,12 +169,24 @@ class ConsoleTest(AsyncTestCase):
 
     async def test_log_line_while_a_command_runs_waits_for_the_answer(self):
         con = self.console(True)
-        await con.feed(b"wifi Net pw1234\r")
+        self.app.commands.reboot_hook = None  # the log line, not the reboot
+        await con.feed(b"reboot\r")
         out = self.uart.take()
         # the command's own log line comes first, then its answer, one prompt
-        self.assertEqual(out, "wifi Net ******\r\nwifi: credentials saved for 'Net'\r\n"
-                              "wifi: credentials saved for 'Net'; wi connects\r\n> ")
+        self.assertEqual(out, "reboot\r\nrebooting: console\r\nrebooting\r\n> ")
+
+    async def test_a_console_change_is_not_logged_again(self):
+        # The answer says it; the log line is for changes made elsewhere.
+        con = self.console(True)
+        await con.feed(b"wifi Net pw1234\r")
+        out = self.uart.take()
+        self.assertEqual(out, "wifi Net ******\r\nwifi: credentials saved for 'Net'; wi connects\r\n> ")
         self.assertFalse("pw1234" in out)
+        await con.feed(b"set ble_disconnect_stop 0\r")
+        # (set values are masked while typed)
+        self.assertEqual(self.uart.take(), "set ble_disconnect_stop *\r\nsettings: ble_disconnect_stop = 0\r\n> ")
+        self.app.commands.set_setting("ble_disconnect_stop", "1")  # from HTTP: logged, as the console prints
+        self.assertEqual(self.uart.take(), "\r\x1b[Ksettings: ble_disconnect_stop = 1\r\n> ")
 
     async def test_pipe_log_lines_are_not_redrawn(self):
         con = self.console(False)

@@ -50,7 +50,7 @@ class StConsoleTest(AsyncTestCase):
         self.assertEqual(await self.say("st 1 ping"), ["st 1: ok"])
         self.assertEqual(await self.say("st +2 ping"), ["st 2: ok"])
         self.assertEqual(await self.say("st 003 ping"), ["st 3: ok"])
-        self.assertEqual(await self.say("st 9 ping"), ["error: ST3215 id 9: no reply (usage: st <id> ping)"])
+        self.assertEqual(await self.say("st 9 ping"), ["error: ST3215 id 9: no reply"])
         self.vbus.servo(1).error = 0x20  # overload bit in the status packet
         self.assertEqual(await self.say("st 1 ping"), ["st 1: ok (status error 0x20)"])
         u = " (usage: st <id> ping)"
@@ -75,7 +75,7 @@ class StConsoleTest(AsyncTestCase):
         await self.rejected("st 1 pos 100 fast 5", "error: unexpected 'fast'" + u)
         await self.rejected("st 1 pos 100 speed 1 speed 2", "error: speed given twice" + u)
         await self.rejected("st 300 pos 100", "error: ST3215 id must be between 1 and 253" + u)
-        self.assertEqual(await self.say("st 9 pos 100"), ["error: ST3215 id 9: no reply" + u])
+        self.assertEqual(await self.say("st 9 pos 100"), ["error: ST3215 id 9: no reply"])  # a fault: no usage
 
     async def test_move_all(self):
         await self.say("st list")
@@ -84,7 +84,7 @@ class StConsoleTest(AsyncTestCase):
         self.assertEqual(await self.say("st all 002=+200"), ["st: moving 2=200 (speed 1000, acc 50)"])
         self.assertEqual(self.servos(), [(1, 100, True), (2, 200, True), (3, 300, True)])
         u = " (usage: %s)" % ALL
-        await self.rejected("st all 1=500 9=500", "error: ST3215 id 9 is not discovered (scan first)" + u)
+        await self.rejected("st all 1=500 9=500", "error: ST3215 id 9 is not discovered (scan first)")
         await self.rejected("st all 1=500 2=4096", "error: Position must be between 0 and 4095" + u)
         await self.rejected("st all 1=5 01=6", "error: ST3215 id 1 given twice" + u)
         await self.rejected("st all 1=5 1=6", "error: ST3215 id 1 given twice" + u)
@@ -111,7 +111,7 @@ class StConsoleTest(AsyncTestCase):
 
     async def test_torque_all_needs_a_scan(self):
         await self.say("st scan 10 20")
-        await self.rejected("st torque 1", "error: No ST3215 servos discovered (scan first) (usage: st torque <0|1>)")
+        await self.rejected("st torque 1", "error: No ST3215 servos discovered (scan first)")
 
     async def test_setid_then_rescan(self):
         await self.say("st list")
@@ -131,14 +131,15 @@ class StConsoleTest(AsyncTestCase):
         for part in ("speed ", "load ", "voltage ", " V, temperature 26 C", "moving ", "current ", "error 0x00"):
             self.assertTrue(part in line, line)
         self.assertEqual(self.app.state.st_state[0:2], (1, 0))
-        self.assertEqual(await self.say("st 9 state"), ["error: ST3215 id 9: no reply (usage: st <id> state)"])
+        self.assertEqual(await self.say("st 9 state"), ["error: ST3215 id 9: no reply"])
         self.assertEqual(self.app.state.st_state[0:2], (9, 0xFF))
         await self.rejected("st 1 state now", "error: too many arguments (usage: st <id> state)")
 
     async def test_unknown_st_commands(self):
         await self.rejected("st", "error: missing st command (usage: %s)" % ST)
         await self.rejected("st foo", "error: unknown st command 'foo' (usage: %s)" % ST)
-        await self.rejected("st 1", "error: unknown st command '1' (usage: %s)" % ST)
+        await self.rejected("st 1", "error: st 1 needs what to do: pos <v>, torque <0|1>, setid <new>, ping or state"
+                                    " (usage: %s)" % ST)
         await self.rejected("st 1 fly 2", "error: unknown st command '1 fly' (usage: %s)" % ST)
 
     async def test_status_names_the_bus(self):
