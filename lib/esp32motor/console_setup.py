@@ -55,7 +55,7 @@ def run(app, name, args):
     mode = "wifi" if name == "wi" else "ble"
     note = ""
     if mode == "wifi" and not app.settings.get("wifi_ssid"):
-        note = " (no WiFi credentials stored: BLE fallback after 10 s)"
+        note = " (no WiFi credentials stored: that boot falls back to BLE at once)"
     c.set_radio_mode(mode)
     return "radio: %s boot mode stored, rebooting%s" % (mode, note)
 

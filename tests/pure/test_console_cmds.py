@@ -121,7 +121,7 @@ class FourMotorTest(Base):
 
     async def test_wi_without_credentials_says_so(self):
         self.assertEqual(await self.say("wi"), ["radio: wifi boot mode stored, rebooting "
-                                                "(no WiFi credentials stored: BLE fallback after 10 s)"])
+                                                "(no WiFi credentials stored: that boot falls back to BLE at once)"])
 
     async def test_unknown_and_empty(self):
         await self.rejected("x", "error: unknown command 'x' (try help)")
