@@ -86,6 +86,7 @@ def checkout(tmp_path):
     # .venv (and the build cache) shared, so state (.sim/, sim.log) lands here.
     d = tmp_path / "checkout"
     d.mkdir()
+    os.makedirs(os.path.join(ROOT, "build"), exist_ok=True)  # a fresh clone has none yet
     for name in ("Makefile", "lib", "tools", "tests", "firmware", "boot.py", "main.py", "manifest.py",
                  "package.json", "requirements.txt", "requirements-test.txt", "requirements.lock", ".venv", "build"):
         os.symlink(os.path.join(ROOT, name), d / name)
