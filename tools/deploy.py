@@ -168,6 +168,7 @@ def settings_values(args):
 
         class _Cmd:
             settings = _Store()
+            console_busy = False
             log = staticmethod(lambda line: None)
             flash = staticmethod(lambda text: None)
 
