@@ -35,6 +35,8 @@ RULES = [
     (r"^\.venv/bin/python tools/stbus_sim\.py --link \./stbus ", "stbus"),
     (r"^curl ", "curl"),
     (r"^make test$", "not here: it is what runs this test"),
+    (r"^\.venv/bin/python tools/ota\.py --host ",
+     "needs a board on WiFi and its key (<key>); tests/test_ota_sim.py runs tools/ota.py on the simulator"),
     (r"--leave-safe-mode'?$", "the shape of the safe-mode hint: tests/test_sim_traps.py runs the printed one"),
     (r"^make bench", "tests/test_bench.py runs every benchmark (--quick)"),
     (r"^sudo apt-get install ", "needs root; .ci/run installs valgrind and chromium on CI"),
@@ -60,7 +62,7 @@ def readme_commands():
     text = open(README).read()
     found = []
     for m in re.finditer(r"```sh\n(.*?)```|`((?:curl|make sim SIM_ARGS=)[^`]*)`", text, re.S):
-        lines = m.group(1).splitlines() if m.group(1) is not None else [m.group(2)]
+        lines = m.group(1).replace("\\\n", " ").splitlines() if m.group(1) is not None else [m.group(2)]
         for line in lines:
             line = re.sub(r"\s+#.*$", "", line).strip()  # a comment after the command
             if line and not line.startswith("#"):
@@ -220,6 +222,12 @@ def test_walk_the_readme_simulator_flags_and_tools(checkout):
         bus.stop()
 
 
+# Console examples that are right to refuse on a fresh simulator, and why.
+REFUSED_WHEN_NEW = {
+    "ota rollback": "nothing to roll back to before an update over the air (tests/test_ota_sim.py rolls one back)",
+}
+
+
 def console_examples():
     # The serial console table's example column: (example, its answer text).
     text = open(README).read()
@@ -265,7 +273,8 @@ def test_walk_the_console_examples_in_order(tmp_path):
                             "radio: BLE" in sim.log().rsplit("esp32motor", 1)[1]):
                         assert time.time() < end, (ex, sim.log()[-2000:])
                         time.sleep(0.05)
-                wants_error = answer.startswith("`error") or (motors == "two" and ex.startswith(("mc", "md")))
+                wants_error = (answer.startswith("`error") or ex in REFUSED_WHEN_NEW
+                               or (motors == "two" and ex.startswith(("mc", "md"))))
                 if not got or got[0].startswith("error:") != wants_error:
                     bad.append((ex, got))
         finally:
