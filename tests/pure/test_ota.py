@@ -432,7 +432,7 @@ class KeyAndConsoleTest(Base):
         self.assertEqual(lines[:2], ["ota:", "  version: " + VERSION])
         self.assertTrue("  rollback: nothing to roll back to" in lines)
         self.assertEqual(await execute(self.app, b"ota rollback"), [
-            "error: Nothing to roll back to: no update was installed over the air (usage: ota status|rollback)"])
+            "error: Nothing to roll back to: no update was installed over the air"])  # a refusal: no usage
         await self.post("/ota/bundle", bundle())
         self.app.boot.rec = self.record()
         self.assertTrue("  rollback: bundle" in await execute(self.app, b"ota status"))
