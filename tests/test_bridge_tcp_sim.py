@@ -170,5 +170,5 @@ def test_usb_bridge_refused_while_a_tcp_client_has_the_bus(sim):
     a = connect(s.bridge_port)
     a.sendall(PING1)
     assert recv_exactly(a, 6) == ACK1
-    assert s.say("bridge usb") == "error: the servo bus is already bridged (tcp) (usage: bridge usb [<baud>])"
+    assert s.say("bridge usb") == "error: the servo bus is already bridged (tcp)"  # a refusal: no usage
     a.close()

@@ -35,6 +35,8 @@ RULES = [
     (r"^\.venv/bin/python tools/stbus_sim\.py --link \./stbus ", "stbus"),
     (r"^curl ", "curl"),
     (r"^make test$", "not here: it is what runs this test"),
+    (r"^socat PTY,link=\$HOME/ttyBUS,rawer .*192\.168\.1\.100\\?:3333",
+     "a board's TCP bridge on the LAN; tests/test_bridge_tcp_sim.py runs socat on the simulator's"),
     (r"^\.venv/bin/python tools/ota\.py --host ",
      "needs a board on WiFi and its key (<key>); tests/test_ota_sim.py runs tools/ota.py on the simulator"),
     (r"--leave-safe-mode'?$", "the shape of the safe-mode hint: tests/test_sim_traps.py runs the printed one"),

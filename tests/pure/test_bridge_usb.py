@@ -148,5 +148,5 @@ class BridgeUsbTest(AsyncTestCase):
         app.commands.st = None
         self.uart.feed(b"bridge usb 115200\n")
         self.assertEqual((await self.wait_out(10)).decode(),
-                         "error: ST3215 bus is not available (usage: bridge usb [<baud>])\n")
+                         "error: ST3215 bus is not available\n")  # a refusal: no usage
         self.assertIsNone(app.state.bridge)
