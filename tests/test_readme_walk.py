@@ -35,6 +35,8 @@ RULES = [
     (r"^\.venv/bin/python tools/stbus_sim\.py --link \./stbus ", "stbus"),
     (r"^curl ", "curl"),
     (r"^make test$", "not here: it is what runs this test"),
+    (r"^mosquitto_(sub|pub) -h 192\.168\.1\.10 ",
+     "a broker on the LAN; the MQTT tests run the same topics against a local mosquitto"),
     (r"^socat PTY,link=\$HOME/ttyBUS,rawer .*192\.168\.1\.100\\?:3333",
      "a board's TCP bridge on the LAN; tests/test_bridge_tcp_sim.py runs socat on the simulator's"),
     (r"^\.venv/bin/python tools/ota\.py --host ",
