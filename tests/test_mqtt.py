@@ -516,7 +516,7 @@ def test_turning_discovery_off_removes_the_device(online, broker):
     time.sleep(0.3)
     assert len(retained(broker, "homeassistant/#")) == 10  # 2 motors, servo, stop, 2 battery, 4 diagnostics
     sim.get("/settings?mqtt_discovery=0")
-    sim.wait_for("settings: mqtt_discovery = False")
+    sim.wait_for("settings: mqtt_discovery = 0")
     w.wait(base + "/status", lambda p: p == "online", timeout=20)
     time.sleep(0.5)
     assert retained(broker, "homeassistant/#") == {}  # empty retained messages deleted them
