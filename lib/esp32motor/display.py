@@ -49,6 +49,8 @@ async def run(app):
 
     def changed(topic):
         nonlocal dirty, flash_at
+        if topic == "st_telemetry":  # not on the screen: no redraw (and I2C frame) per servo read
+            return
         dirty = True
         if topic == "flash":
             flash_at = board.ticks_ms()

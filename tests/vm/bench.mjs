@@ -13,12 +13,18 @@ import { fileURLToPath } from "node:url";
 
 const root = path.resolve(path.dirname(fileURLToPath(import.meta.url)), "../..");
 const [script, config, ...libs] = process.argv.slice(2);
+// The soak (tools/bench/soak.py) starts the heap at the board's 56 KiB and
+// hands its ROM filesystem image to the VM itself, outside the GC heap (the
+// VM mounts it at /rom), as a board's ROMFS partition is flash.
+const { heapsize, romfs } = JSON.parse(config || "{}");
 if (!script || !config) {
   console.error("usage: node tests/vm/bench.mjs SCRIPT CONFIG_JSON LIB_DIR...");
   process.exit(2);
 }
 
 const mp = await loadMicroPython({
+  ...(heapsize ? { heapsize } : {}),
+  ...(romfs ? { romfs: fs.readFileSync(romfs) } : {}),
   stdout: (l) => process.stdout.write(l + "\n"),
   stderr: (l) => process.stderr.write(l + "\n"),
   linebuffer: true,
@@ -36,7 +42,7 @@ function copyTree(src, dst) {
   for (const e of fs.readdirSync(src, { withFileTypes: true })) {
     const s = path.join(src, e.name), d = dst + "/" + e.name;
     if (e.isDirectory()) { if (e.name !== "__pycache__") copyTree(s, d); }
-    else if (/\.(py|mpy)$/.test(e.name)) mp.FS.writeFile(d, fs.readFileSync(s));
+    else if (/\.(py|mpy|html)$/.test(e.name)) mp.FS.writeFile(d, fs.readFileSync(s));  // ui.html: the page
   }
 }
 

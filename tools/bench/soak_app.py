@@ -1,0 +1,691 @@
+# The soak, run inside MicroPython (the WebAssembly VM through
+# tests/vm/bench.mjs, or the unix port): the whole application on the
+# simulated board with 16 virtual servos, driven by clients the way a robot
+# uses it, at the board's heap size. tools/bench/soak.py starts it and reads
+# its "SOAK <json>" lines.
+#   CONFIG = {"ops": n, "paths": [...], "gc_js_ms": n, "mem_info_ms": n, "state": dir}
+# The clients talk to the application's own entry points, as the board's
+# network stack and radios would: HTTP and the WebSocket through the server's
+# handle_request (microdot's per-connection call) on in-memory streams, the
+# console through its UART, BLE through the stack-independent GATT service.
+# Phases: boot, warm-up (every kind of operation once, so every module loaded
+# on first use is in), the first half, a reboot (as the console's `reboot`),
+# the second half, idle. Heap: the GC heap's total (it grows on demand) and
+# free space are sampled every few ms; the live heap after collecting is
+# taken after warm-up and after the workload (a leak shows as the difference).
+import asyncio
+import gc
+import json
+import sys
+
+try:
+    import js  # the WebAssembly VM: JavaScript's collector frees the timers' proxies
+
+    _JS_GC = getattr(js, "gc", None)
+except ImportError:
+    js = None
+    _JS_GC = None
+
+try:
+    from time import ticks_diff, ticks_ms
+except ImportError:  # CPython (a quick run of the harness itself)
+    import time
+
+    def ticks_ms():
+        return int(time.monotonic() * 1000)
+
+    def ticks_diff(a, b):
+        return a - b
+
+cfg = {}  # main's configuration
+
+SERVOS = tuple(range(1, 17))
+WS_MS = 20  # the WebSocket client drives at 50 Hz
+HTTP_MS = 10  # between one HTTP client's requests
+
+
+def emit(**kw):
+    print("SOAK " + json.dumps(kw))
+
+
+# --- heap ---------------------------------------------------------------------
+# With MICROPY_GC_SPLIT_HEAP_AUTO gc.mem_free() adds what the heap could
+# still grow by: the webassembly port's gc_get_max_new_split(), 128 MiB
+# (soak.py checks the total against mem_info's "GC: total" at the end). The
+# unix port's heap is one fixed area.
+_SPLIT = 128 * 1024 * 1024 if js is not None else 0
+
+
+class Heap:
+    # Peak total (what the heap grew to), minimum free and the phase that
+    # held each; on the unix port mem_info's largest free block too (the
+    # host reads those lines).
+    def __init__(self):
+        self.phase = "boot"
+        self.peak = 0
+        self.peak_phase = None
+        self.min_free = None
+        self.min_free_phase = None
+        self.by_phase = {}
+        self.samples = 0
+        self.growth = []
+        self.used = self.low = gc.mem_alloc()
+        self.collections = self.burst = 0
+        self.burst_at = ()
+        self.last = {}  # client -> the operation it ran last
+        self.running = True
+        self.progress = None  # a function printing progress (config "progress": True)
+        self.board = None
+
+    def set(self, phase):
+        self.phase = phase
+        print("SOAKPHASE " + phase)
+
+    def sample(self):
+        free = gc.mem_free() - _SPLIT
+        used = gc.mem_alloc()
+        total = used + free
+        if used < self.used:  # collected since the last sample
+            self.collections += 1
+            self.low = used
+        elif used - self.low > self.burst:
+            self.burst = used - self.low  # the most allocated between two collections
+            self.burst_at = (self.phase,) + tuple(self.last.values())
+        self.used = used
+        self.samples += 1
+        if total > self.peak:
+            if len(self.growth) < 10:  # when it grew, how much was in use, what ran last
+                self.growth.append((self.phase, total, total - free, tuple(self.last.values())))
+            self.peak = total
+            self.peak_phase = self.phase
+        if self.min_free is None or free < self.min_free:
+            self.min_free = free
+            self.min_free_phase = self.phase
+        p = self.by_phase.get(self.phase)
+        if p is None or total > p:
+            self.by_phase[self.phase] = total
+
+    async def run(self):
+        t_js = t_info = t_prog = ticks_ms()
+        while self.running:
+            if ticks_diff(ticks_ms(), t_prog) >= 1000:
+                if self.progress:
+                    self.progress()
+                if self.board is not None:
+                    # the simulator's record of packets, kept for the tests, is not the app's
+                    del self.board.stbus.received[:]
+                t_prog = ticks_ms()
+            self.sample()
+            now = ticks_ms()
+            if _JS_GC is not None and ticks_diff(now, t_js) >= cfg.get("gc_js_ms", 250):
+                _JS_GC()  # as the heap bench: a board's asyncio holds no such objects
+                t_js = now
+            if cfg.get("mem_info_ms") and ticks_diff(now, t_info) >= cfg["mem_info_ms"]:
+                import micropython
+
+                print("SOAKPHASE " + self.phase)
+                micropython.mem_info()  # the host parses "max free sz"
+                t_info = now
+            await asyncio.sleep_ms(5)
+
+
+async def settled(board, n=5):
+    # The least of n readings 100 ms apart: what a request or a push holds in
+    # flight, and what the VM's conservative scan of its stack happens to
+    # keep, come and go; what the app keeps stays in every reading.
+    low = None
+    for _ in range(n):
+        await asyncio.sleep_ms(100)
+        v = await live(board)
+        low = v if low is None else min(low, v)
+    return low
+
+
+async def live(board=None):
+    # The heap in use once both collectors ran (see vm_heap.used); the
+    # simulator's records (packets, replayed replies) dropped first.
+    if board is not None:
+        del board.stbus.received[:]
+        if board.stbus_stream is not None:
+            board.stbus_stream.replies = {}
+    for _ in range(3):
+        gc.collect()
+        if _JS_GC is not None:
+            _JS_GC()
+        await asyncio.sleep_ms(10)
+    gc.collect()
+    gc.collect()
+    return gc.mem_alloc()
+
+
+# The WebSocket client always sends RFC 6455's sample key; its handshake
+# hashes that key with the GUID, whose SHA-1 the RFC gives.
+_WS_KEY = b"dGhlIHNhbXBsZSBub25jZQ=="
+_WS_DIGEST = b"\xb3\x7a\x4f\x2c\xc0\x62\x4f\x16\x90\xf6\x46\x06\xcf\x38\x59\x45\xb2\xbe\xc4\xea"
+
+
+class _Sha1:
+    # hashlib.sha1 for a runtime built without it (the WebAssembly VM), for
+    # the one input the handshake gives it here (a board's firmware has
+    # hashlib.sha1; a pure-Python SHA-1 would allocate ~100 KB of big ints
+    # per handshake on a 32-bit runtime)
+    def __init__(self, data=b""):
+        self.data = bytes(data)
+
+    def update(self, data):
+        self.data += data
+
+    def digest(self):
+        if self.data != _WS_KEY + b"258EAFA5-E914-47DA-95CA-C5AB0DC85B11":
+            raise ValueError("only the sample key's digest is known")
+        return _WS_DIGEST
+
+
+def _websocket_hash():
+    # microdot.websocket's handshake needs hashlib.sha1
+    import hashlib
+
+    if not hasattr(hashlib, "sha1"):
+        import microdot.websocket as mws
+
+        class _Hashlib:
+            sha1 = _Sha1
+
+        mws.hashlib = _Hashlib
+
+
+# --- in-memory connections ---------------------------------------------------------
+class Pipe:
+    # The server's side of a client connection: what the client sent, read
+    # as an asyncio stream is.
+    def __init__(self, data=b""):
+        self.buf = bytearray(data)
+        self.eof = False
+        self.ev = asyncio.Event()
+
+    def feed(self, data):
+        self.buf += data
+        self.ev.set()
+
+    def close(self):
+        self.eof = True
+        self.ev.set()
+
+    async def _wait(self, n):
+        # MicroPython's Stream waits on the poller before every read, so a
+        # request's handling suspends at each read and write as on a board
+        await asyncio.sleep_ms(0)
+        while len(self.buf) < n and not self.eof:
+            self.ev.clear()
+            await self.ev.wait()
+
+    async def read(self, n=-1):
+        await self._wait(1)
+        if n < 0 or n > len(self.buf):
+            n = len(self.buf)
+        b = bytes(self.buf[:n])
+        self.buf = self.buf[n:]
+        return b
+
+    async def readexactly(self, n):
+        await self._wait(n)
+        if len(self.buf) < n:
+            raise EOFError
+        return await self.read(n)
+
+    async def readline(self):
+        await asyncio.sleep_ms(0)
+        while b"\n" not in self.buf and not self.eof:
+            self.ev.clear()
+            await self.ev.wait()
+        i = self.buf.find(b"\n")
+        return await self.read(i + 1 if i >= 0 else -1)
+
+
+class Sink:
+    # The server's writer: keeps the status code, counts the bytes; with ws
+    # set, splits what follows the 101 head into WebSocket messages.
+    def __init__(self, ws=None):
+        self.status = None
+        self.n = 0
+        self.ws = ws
+        self.rest = b""
+        self.closed = False
+
+    def get_extra_info(self, name):
+        return ("127.0.0.1", 40000)
+
+    async def awrite(self, data):
+        if isinstance(data, str):
+            data = data.encode()
+        self.n += len(data)
+        await asyncio.sleep_ms(0)  # as Stream.drain() does after every write
+        if self.status is None:
+            self.status = int(data[9:12])
+            self.head = data[-4:] != b"\r\n\r\n"  # the head's lines follow in later writes
+            return
+        if self.head:
+            self.head = not data.endswith(b"\r\n\r\n")
+            return
+        if self.ws is not None and self.status == 101:
+            self.rest += data
+            while len(self.rest) >= 2:
+                n = self.rest[1] & 0x7F
+                h = 2
+                if n == 126:
+                    if len(self.rest) < 4:
+                        return
+                    n = self.rest[2] << 8 | self.rest[3]
+                    h = 4
+                if len(self.rest) < h + n:
+                    return
+                self.ws(self.rest[0] & 0x0F, self.rest[h:h + n])
+                self.rest = self.rest[h + n:]
+
+    def close(self):
+        self.closed = True
+
+    async def aclose(self):
+        self.closed = True
+
+
+def ws_frame(text, opcode=0x81):
+    # A client's frame: masked (zero key, so the payload reads as sent)
+    b = text.encode()
+    n = len(b)
+    head = bytes((opcode, 0x80 | n)) if n < 126 else bytes((opcode, 0xFE, n >> 8, n & 0xFF))
+    return head + b"\x00\x00\x00\x00" + b
+
+
+class ConsoleIO:
+    # UART0 for the console: lines in, the firmware's output scanned for
+    # faults and dropped.
+    interactive = True
+
+    def __init__(self, stats):
+        self.inb = bytearray()
+        self.i = 0
+        self.stats = stats
+
+    def feed(self, line):
+        if self.i >= len(self.inb):
+            self.inb = bytearray()
+            self.i = 0
+        self.inb += line
+
+    def getc(self):
+        if self.i < len(self.inb):
+            c = self.inb[self.i]
+            self.i += 1
+            return c
+        return None
+
+    def write(self, data):
+        if b"MemoryError" in data or b"command failed" in data:
+            self.stats.fault("console: " + bytes(data).decode())
+        self.stats.console_bytes += len(data)
+
+
+def replaying_stream(base):
+    # The servo bus's UART for the soak: the virtual servos (stbus_model)
+    # answer each distinct request once and their answer is replayed after
+    # (a SYNC_READ's is refreshed every 20th read, so telemetry follows the
+    # moves). The model computes in Python with floats on the runtime's own
+    # core, 12-15 KB of garbage per request in the VM, where a real servo
+    # answers on its own CPU; the driver's work is the same either way (as
+    # the bus benchmark's replay, tools/bench/cases.py).
+    class Stream(base):
+        def __init__(self, bus, echo=False):
+            base.__init__(self, bus, echo)
+            self.replies = {}
+            self.reads = 0
+
+        def write(self, buf):
+            if self.echo:
+                return base.write(self, buf)
+            key = bytes(buf)
+            r = self.replies.get(key)
+            if key[4:5] == b"\x82":
+                self.reads += 1
+                if self.reads % 20 == 0:
+                    r = None
+            if r is None:
+                if len(self.replies) > 64:  # bounded: moves to ever new positions
+                    self.replies = {}
+                r = self.replies[key] = self.bus.feed(key)
+            self._rx += r
+            return len(buf)
+
+    return Stream
+
+
+# --- the workload ---------------------------------------------------------------------
+_HTTP = (
+    # (request path, expected status); every endpoint family, refusals, the page
+    ("/health", 200), ("/config", 200), ("/battery", 200), ("/state", 200),
+    ("/motors?a=20&b=-20", 200), ("/motor/a/30", 200), ("/motor/b?power=-30", 200),
+    ("/servo/90", 200), ("/servo?angle=45", 200), ("/heartbeat", 200),
+    ("/st", 200), ("/st/3", 200), ("/st/2/pos/1500?speed=500", 200),
+    ("/st/all?1=1000&2=3000&speed=800", 200), ("/st/1/torque/1", 200), ("/st/torque/1", 200),
+    ("/st/4/ping", 200), ("/st/telemetry", 200), ("/settings", 200), ("/", 200),
+    ("/motor/x/5", 400), ("/motors?a=500", 400), ("/servo/999", 400), ("/nope", 404),
+    ("/st/99", 504), ("/motors?a=1&a=2", 400), ("/st/1/pos/9999", 400),
+)
+_HTTP_RARE = (
+    ("PAGE /", 200), ("PAGE /ui", 200), ("POST /motors?a=5", 405), ("HEAD /health", 405),
+    ("RAW GET /%zz?x=%zz HTTP/1.1", 400), ("RAW GET /\r\n", 400), ("BIG /health", 400),
+    ("/st/scan?from=1&to=18", 200), ("/settings?motor_timeout_ms=", 200, (0, 2000, 5000)),
+    ("/st/telemetry?hz=", 200, (20, 10, 25)), ("/settings?low_battery_mv=", 200, (9600, 9000)),
+)
+_CONSOLE = (
+    b"help", b"status", b"st list", b"st 3 state", b"st 5 pos 2100", b"st all 1=100 2=200 speed 900",
+    b"st telemetry", b"battery", b"config", b"m 0", b"ma 10", b"servo 30", b"get",
+    b"set motor_timeout_ms 0", b"st 6 ping", b"st torque 1", b"foo", b"m 500", b"help st",
+)
+_BLE = (
+    ("w", "motors", b"\x0a\xf6\x00\x00"), ("r", "motors", None), ("r", "battery", None),
+    ("w", "st_cmd", b"\x05\x01\x00\x00\x00\x00"), ("r", "st_state", None), ("r", "st_list", None),
+    ("w", "st_cmd", b"\x01\x02\xd0\x07\xe8\x03"), ("w", "st_cmd", b"\x04\x03\x00\x00\x00\x00"),
+    ("w", "motors", b"\x01"), ("w", "battery", b"\x00"), ("w", "st_cmd", b"\x01\x02"),
+)
+
+
+class Stats:
+    def __init__(self):
+        self.ops = {"http": 0, "ws": 0, "console": 0, "ble": 0}
+        self.unexpected = []  # (what, got, wanted): a refusal where none was due, or none where one was
+        self.faults = []
+        self.pushes = 0
+        self.replies = 0
+        self.console_bytes = 0
+        self.statuses = {}
+
+    def fault(self, what):
+        if len(self.faults) < 20:
+            self.faults.append(what)
+
+    def total(self):
+        n = 0
+        for v in self.ops.values():
+            n += v
+        return n
+
+
+class Workload:
+    def __init__(self, board, stats, heap):
+        self.board = board
+        self.stats = stats
+        self.heap = heap
+        self.n = 0  # operation counter (drives the rotation)
+
+    def attach(self, app):
+        from esp32motor import ble_gatt, http_api
+
+        self.app = app
+        self.api = http_api.create_app(app)
+        app.api = self.api
+        self.gatt = ble_gatt.Gatt(app)
+        self.notified = 0
+
+        def update(key, frame, notify):
+            self.notified += 1
+
+        self.gatt.update = update
+
+    def detach(self):
+        self.gatt.close()
+
+    async def http(self, spec, want, values=None):
+        s = self.stats
+        if values:  # a settings change: the next value in turn
+            spec += str(values[self.n % len(values)])
+        path = spec
+        method = "GET"
+        extra = b""
+        raw = None
+        if spec.startswith("PAGE "):
+            path = spec[5:]
+            extra = b"Accept: text/html,application/xhtml+xml,*/*;q=0.8\r\n"
+        elif spec.startswith("RAW "):
+            raw = spec[4:].encode() + b"\r\n"
+        elif spec.startswith("BIG "):
+            path = spec[4:]
+            extra = b"X-Pad: " + b"x" * 2100 + b"\r\n"
+        elif " " in spec:
+            method, path = spec.split(" ", 1)
+        if raw is None:
+            raw = (method + " " + path + " HTTP/1.1\r\nHost: 192.168.4.1\r\n").encode() + extra + b"\r\n"
+        conn = Pipe(raw)
+        conn.close()
+        sink = Sink()
+        await self.api.handle_request(conn, sink)
+        s.ops["http"] += 1
+        st = sink.status
+        s.statuses[st] = s.statuses.get(st, 0) + 1
+        if st != want:
+            s.unexpected.append((spec, st, want))
+        if st == 500 or st == 503:  # a fault or a refusal for lack of resources
+            s.fault("http %s -> %d" % (spec, st))
+
+    async def http_client(self, until):
+        k = 0
+        while self.stats.total() < until:
+            if k % 9 == 8:
+                t = _HTTP_RARE[k // 9 % len(_HTTP_RARE)]
+            else:
+                t = _HTTP[k % len(_HTTP)]
+            k += 1
+            self.n += 1
+            self.heap.last["http"] = t[0]
+            await self.http(*t)
+            # paced, so the runtime has idle time: the VM collects only when
+            # control goes back to JavaScript, which it does only when no
+            # task is due (a board collects whenever an allocation needs it)
+            await asyncio.sleep_ms(HTTP_MS)
+
+    async def ws_client(self, until):
+        s = self.stats
+        conn = Pipe(b"GET /ws HTTP/1.1\r\nHost: 192.168.4.1\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                    b"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n")
+
+        def got(opcode, payload):
+            if b'"type": "state"' in payload:
+                s.pushes += 1
+            elif b'"type": "reply"' in payload or b'"type": "error"' in payload:
+                s.replies += 1
+
+        sink = Sink(got)
+        server = asyncio.create_task(self.api.handle_request(conn, sink))
+        k = 0
+        t_next = ticks_ms()
+        try:
+            while s.total() < until:
+                if k % 50 == 49:
+                    msg = '{"cmd": "state"}'
+                elif k % 10 == 9:
+                    msg = '{"cmd": "heartbeat"}'
+                elif k % 97 == 96:
+                    msg = '{"cmd": "fly"}'
+                elif k % 61 == 60:
+                    msg = '{"cmd": "servo", "angle": %d}' % (k % 180)
+                elif k % 251 == 250:
+                    msg = '{"cmd": "st_telemetry", "hz": %d}' % (10 + k % 3 * 5)
+                else:
+                    v = k % 201 - 100
+                    msg = '{"cmd": "motors", "a": %d, "b": %d, "id": %d}' % (v, -v, k)
+                k += 1
+                self.heap.last["ws"] = msg
+                conn.feed(ws_frame(msg))
+                s.ops["ws"] += 1
+                t_next += WS_MS
+                wait = ticks_diff(t_next, ticks_ms())
+                if wait < -200:  # fell behind (a slow runtime): do not burst to catch up
+                    t_next = ticks_ms()
+                await asyncio.sleep_ms(max(0, wait))
+        finally:
+            conn.feed(ws_frame("", 0x88))  # close
+            conn.close()
+            try:
+                await asyncio.wait_for(server, 2)
+            except Exception:
+                server.cancel()
+        if sink.status != 101:
+            s.fault("ws handshake -> %r" % sink.status)
+
+    async def console_client(self, io, until):
+        k = 0
+        while self.stats.total() < until:
+            self.heap.last["console"] = _CONSOLE[k % len(_CONSOLE)]
+            io.feed(_CONSOLE[k % len(_CONSOLE)] + b"\r")
+            k += 1
+            self.stats.ops["console"] += 1
+            await asyncio.sleep_ms(25)
+
+    async def ble_client(self, until):
+        k = 0
+        g = self.gatt
+        while self.stats.total() < until:
+            how, key, data = _BLE[k % len(_BLE)]
+            self.heap.last["ble"] = key
+            k += 1
+            if how == "w":
+                await g.write(key, data)
+            else:
+                g.read(key)
+            self.stats.ops["ble"] += 1
+            await asyncio.sleep_ms(20)
+
+    async def round(self, io, until):
+        on = cfg.get("clients", ("http", "ws", "console", "ble"))
+        run = []
+        if "http" in on:
+            run.append(self.http_client(until))
+        if "ws" in on:
+            run.append(self.ws_client(until))
+        if "console" in on:
+            run.append(self.console_client(io, until))
+        if "ble" in on:
+            run.append(self.ble_client(until))
+        await asyncio.gather(*run)
+
+
+def _collectable_yields():
+    # The VM collects only when control returns to JavaScript, which its
+    # asyncio does only when no task is due; a task yielding with sleep(0)
+    # is always due, so a board's "collect when an allocation needs it"
+    # never happens there and the heap grows instead (the boot scan alone
+    # doubled it twice). Here a zero sleep waits 1 ms, which gives the VM
+    # its turn; a board's sleep(0) needs none.
+    sleep_ms = asyncio.sleep_ms
+
+    def sleep(t):
+        return sleep_ms(max(1, int(t * 1000)))
+
+    asyncio.sleep = sleep
+    asyncio.sleep_ms = lambda t: sleep_ms(max(1, t))
+
+
+async def main(config):
+    cfg.update(config)
+    sys.path[:0] = cfg.get("paths", ())
+    if js is not None and cfg.get("yield_ms", 1):
+        _collectable_yields()
+    import simboard
+    import stbus_model
+
+    heap = Heap()
+    stats = Stats()
+    base = await live()  # the harness and the runtime, before the app exists
+    sampler = asyncio.create_task(heap.run())
+    board = simboard.SimBoard(cfg.get("state", "/proj/state"), servos=SERVOS)
+    # telemetry of the 16 servos at 20 Hz: the virtual servos answer in
+    # Python on the runtime's own core (a real servo computes on its own), so
+    # faster would leave the VM no idle time, and the VM collects only then
+    board.factory_settings = {"radio_mode": "wifi", "wifi_ssid": "simulated", "st_telemetry_ms": 50}
+    io = board.console_io = ConsoleIO(stats)
+    heap.board = board
+    board.stbus = stbus_model.VirtualBus(SERVOS, clock=board.clock.ticks_ms)
+    stbus_model.VirtualStream = replaying_stream(stbus_model.VirtualStream)  # SimBoard.st_bus makes one
+
+    def log(*a):
+        line = " ".join([str(x) for x in a])
+        if "MemoryError" in line or "task failed" in line:
+            stats.fault(line)
+
+    from esp32motor import app as app_mod
+    from esp32motor.safemode import Boot
+
+    boot = Boot(board.storage, log)
+    load = Workload(board, stats, heap)
+    if cfg.get("progress"):
+        heap.progress = lambda: print("SOAKPROGRESS %s %s peak %d" % (heap.phase, stats.ops, heap.peak))
+    t0 = ticks_ms()
+    total = cfg["ops"]
+    boots = [0]
+
+    async def start():
+        boot.start(board.reset_cause(), board.boot_button())
+        a = app_mod.App(board, log=log)
+        a.boot = boot
+        a.start_http = lambda: a.booted("radio")  # the clients call the server's handle_request themselves
+        boots[0] += 1
+        task = asyncio.create_task(a.run())
+        for _ in range(500):
+            await asyncio.sleep_ms(10)
+            if a.state.st_ids and a.state.st_telemetry:
+                break
+        load.attach(a)
+        return a, task
+
+    a, task = await start()
+    after_start = await live(board)
+    _websocket_hash()
+    heap.set("warm-up")
+    await load.round(io, stats.total() + 2 * (len(_HTTP) + len(_HTTP_RARE) * 9 + len(_CONSOLE) + len(_BLE)))
+    await asyncio.sleep_ms(300)
+    after_boot = await settled(board)
+    warm_ops = stats.total()
+    heap.set("first half")
+    await load.round(io, warm_ops + total // 2)
+    heap.set("reboot")
+    io.feed(b"reboot\r")
+    stats.ops["console"] += 1
+    reason = await task
+    load.detach()
+    a.shutdown(reason or "shutdown")
+    boot.exited(False, 1000, None)
+    board.reset()
+    a, task = await start()
+    heap.set("second half")
+    await load.round(io, warm_ops + total)
+    heap.set("idle")
+    await asyncio.sleep_ms(2000)  # the last connections' ends, the VM's timers
+    after = await settled(board)
+    heap.sample()
+    heap.running = False
+    await sampler
+    import micropython
+
+    print("SOAKTOTAL %d" % (gc.mem_alloc() + gc.mem_free() - _SPLIT))
+    micropython.mem_info()  # soak.py compares its "GC: total"
+    secs = ticks_diff(ticks_ms(), t0) / 1000
+    done = stats.total() - warm_ops
+    emit(ops=done, by_kind=stats.ops, seconds=secs, ops_per_s=done / secs if secs else 0,
+         base=base, after_boot=after_boot, after=after, leak=after - after_boot,
+         peak_total=heap.peak, peak_phase=heap.peak_phase, peak_by_phase=heap.by_phase,
+         collections=heap.collections, burst=heap.burst, burst_at=" | ".join([str(x) for x in heap.burst_at]),
+         min_free=heap.min_free, min_free_phase=heap.min_free_phase, samples=heap.samples,
+         growth=[(g[0], g[1], g[2], " | ".join([str(x) for x in g[3]])) for g in heap.growth],
+         after_start=after_start,
+         pushes=stats.pushes, ws_replies=stats.replies, ble_notifies=load.notified,
+         telemetry_hz=a.state.st_hz, statuses=stats.statuses,
+         unexpected=stats.unexpected[:10], n_unexpected=len(stats.unexpected),
+         faults=stats.faults, failure=repr(a.failure) if a.failure else None,
+         reboot=reason, boots=boots[0], st_errors=dict(a.state.st_errors))
+    a.stop("shutdown")
+    await task
+    a.shutdown()
+
+
+if __name__ == "__main__":  # the unix port: micropython -X heapsize=N soak_app.py CONFIG
+    asyncio.run(main(json.loads(sys.argv[1])))
