@@ -23,6 +23,7 @@ EXPECT = {
     "codec": (4, "parse SYNC_READ, 16 replies"),
     "bus": (6, "16-servo telemetry loop"),
     "bridge": (11, "SDK sync-read 16 servos"),
+    "telemetry": (5, "driver CPU per 16-servo cycle, CPython"),
     "heap": (7, "whole app running"),
     "startup": (2, "sim launch -> HTTP on"),
     "mqtt": (2, "set/motor -> PWM p50"),

@@ -9,6 +9,7 @@ from .parse import id_list, parse_int
 
 _ST_SCAN_FROM = const(1)
 _ST_SCAN_TO = const(20)
+_TELEMETRY_GAP_MS = const(2)  # the least idle time after each telemetry cycle
 # Settings read only at boot; the rest (motor_timeout_ms, low_battery_mv,
 # ble_disconnect_stop, api_token, ...) apply at once.
 AT_BOOT = ("wifi_ssid", "wifi_password", "radio_mode", "motor_mode", "hostname", "watchdog_s", "bridge_port")
@@ -284,8 +285,9 @@ class Commands:
         # polled servos every st_telemetry_ms (0 = off; both settings read
         # live, a change applies at the next cycle). Each chunk of 16 servos
         # is one transaction and the bus lock is released between them, so a
-        # command waits at most one; asked faster than the wire allows, cycles
-        # run back to back, yielding to every other task after each.
+        # command waits at most one; asked faster than the wire allows, a
+        # cycle still leaves _TELEMETRY_GAP_MS to every other task (a
+        # transaction holds the event loop while the bytes are on the wire).
         if self.st is None:
             return
         try:
@@ -317,7 +319,7 @@ class Commands:
                 st.st_hz = cycles * 1000 // dt if dt > 0 and period else 0
                 cycles = 0
                 t_rate = t0
-            await sleep_ms(max(0, period - ticks_diff(ticks(), t0)) if period else 1000)
+            await sleep_ms(max(_TELEMETRY_GAP_MS, period - ticks_diff(ticks(), t0)) if period else 1000)
 
     def _polled(self):
         # The ids telemetry reads: those of st_telemetry_ids that were

@@ -150,3 +150,36 @@ async def bus_times(p, Driver, Bus, VirtualBus, VirtualStream, seconds):
         if d.stats["timeouts"] or d.stats["bad_replies"]:
             raise RuntimeError("virtual bus errors: %r" % d.stats)
     return {"ops": ops, "loop": loop}
+
+
+class RecordedBus:
+    # A bus (the stbus.Bus interface) answering each request with the reply
+    # the live one gave it the first time, copied into rx: what is timed on
+    # it is the driver and its codec alone.
+    def __init__(self, live):
+        self.live = live
+        self.rec = {}
+
+    def transact(self, tx, rx, n):
+        key = bytes(tx)
+        r = self.rec.get(key)
+        if r is None:
+            got = self.live.transact(tx, rx, n)
+            r = self.rec[key] = bytes(rx[:got])
+        rx[:len(r)] = r
+        return len(r)
+
+    def write(self, tx):
+        pass
+
+
+async def cycle_time(Driver, Bus, VirtualBus, VirtualStream, codec, seconds):
+    # Seconds per 16-servo telemetry cycle (sync_state) of the driver and its
+    # codec on recorded replies.
+    vbus = VirtualBus(range(1, N_SERVOS + 1))
+    drv = Driver(RecordedBus(Bus(VirtualStream(vbus))), log=lambda *a: None, codec=codec)
+    ids = list(range(1, N_SERVOS + 1))
+    r = await drv.sync_state(ids)
+    if sum(1 for v in r.values() if v) != N_SERVOS:
+        raise RuntimeError("virtual servos did not all answer: %r" % r)
+    return await per_call(drv, lambda d, i: d.sync_state(ids), seconds)

@@ -14,7 +14,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from common import machine, table  # noqa: E402
 
-BENCHES = ("http", "codec", "bus", "bridge", "heap", "startup", "mqtt")
+BENCHES = ("http", "codec", "bus", "bridge", "telemetry", "heap", "startup", "mqtt")
 
 
 def main(argv=None):

@@ -39,6 +39,12 @@ except ImportError:  # CPython (a quick run of the harness itself)
 
 cfg = {}  # main's configuration
 
+
+def _pause():
+    # a zero sleep as MicroPython's streams take one (CPython: the bench
+    # imports the connections from here)
+    return asyncio.sleep_ms(0) if hasattr(asyncio, "sleep_ms") else asyncio.sleep(0)
+
 SERVOS = tuple(range(1, 17))
 WS_MS = 20  # the WebSocket client drives at 50 Hz
 HTTP_MS = 10  # between one HTTP client's requests
@@ -214,7 +220,7 @@ class Pipe:
     async def _wait(self, n):
         # MicroPython's Stream waits on the poller before every read, so a
         # request's handling suspends at each read and write as on a board
-        await asyncio.sleep_ms(0)
+        await _pause()
         while len(self.buf) < n and not self.eof:
             self.ev.clear()
             await self.ev.wait()
@@ -234,7 +240,7 @@ class Pipe:
         return await self.read(n)
 
     async def readline(self):
-        await asyncio.sleep_ms(0)
+        await _pause()
         while b"\n" not in self.buf and not self.eof:
             self.ev.clear()
             await self.ev.wait()
@@ -259,7 +265,7 @@ class Sink:
         if isinstance(data, str):
             data = data.encode()
         self.n += len(data)
-        await asyncio.sleep_ms(0)  # as Stream.drain() does after every write
+        await _pause()  # as Stream.drain() does after every write
         if self.status is None:
             self.status = int(data[9:12])
             self.head = data[-4:] != b"\r\n\r\n"  # the head's lines follow in later writes

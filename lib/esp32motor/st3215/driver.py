@@ -30,17 +30,21 @@ _SLICE_US = const(2000)   # longest the bus holds the event loop at once
 
 
 def decode_state(buf, o, error):
-    # The 15 bytes from address 56, decoded (register units, sign applied).
-    d = p.sm_decode
-    w = p.get_u16
+    # The 15 bytes from address 56, decoded (register units, sign applied as
+    # protocol.sm_decode does: only the sign bit cleared), inline: this runs
+    # for every servo of every telemetry cycle.
+    pos = buf[o] | buf[o + 1] << 8
+    spd = buf[o + 2] | buf[o + 3] << 8
+    load = buf[o + 4] | buf[o + 5] << 8
+    cur = buf[o + 13] | buf[o + 14] << 8
     s = {
-        "position": d(w(buf, o), 15),
-        "speed": d(w(buf, o + 2), 15),
-        "load": d(w(buf, o + 4), 10),
+        "position": -(pos & 0x7FFF) if pos & 0x8000 else pos,
+        "speed": -(spd & 0x7FFF) if spd & 0x8000 else spd,
+        "load": -(load & 0xFBFF) if load & 0x400 else load,
         "voltage": buf[o + 6],
         "temperature": buf[o + 7],
         "moving": buf[o + 10],
-        "current": d(w(buf, o + 13), 15),
+        "current": -(cur & 0x7FFF) if cur & 0x8000 else cur,
     }
     s["error"] = error  # (GET /st/<id> writes these in http_st's order)
     return s
