@@ -3,8 +3,8 @@
 # a few thousand mixed operations (HTTP incl. refusals and the page, the
 # WebSocket at 50 Hz, console lines, BLE GATT writes and reads, telemetry of
 # 16 servos, settings changes, a reboot). A functional check: it fails on a
-# MemoryError or any fault, an answer that is not the expected one, or a
-# leak; never on a time or the heap's peak (`make soak` reports those).
+# MemoryError or any fault, or an answer that is not the expected one; never
+# on a time or the heap's peak (`make soak` reports those and the leak).
 import os
 import subprocess
 import sys

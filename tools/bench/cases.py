@@ -172,6 +172,12 @@ class RecordedBus:
     def write(self, tx):
         pass
 
+    def start(self, tx, rx, n):  # the stepped transaction (bus.py): done at once
+        self._got = self.transact(tx, rx, n) if n else 0
+
+    def poll(self, slice_us=0):
+        return self._got
+
 
 async def cycle_time(Driver, Bus, VirtualBus, VirtualStream, codec, seconds):
     # Seconds per 16-servo telemetry cycle (sync_state) of the driver and its

@@ -135,7 +135,7 @@ class Heap:
             await asyncio.sleep_ms(5)
 
 
-async def settled(board, n=5):
+async def settled(board, n=10):
     # The least of n readings 100 ms apart: what a request or a push holds in
     # flight, and what the VM's conservative scan of its stack happens to
     # keep, come and go; what the app keeps stays in every reading.
@@ -164,40 +164,28 @@ async def live(board=None):
     return gc.mem_alloc()
 
 
-# The WebSocket client always sends RFC 6455's sample key; its handshake
-# hashes that key with the GUID, whose SHA-1 the RFC gives.
-_WS_KEY = b"dGhlIHNhbXBsZSBub25jZQ=="
-_WS_DIGEST = b"\xb3\x7a\x4f\x2c\xc0\x62\x4f\x16\x90\xf6\x46\x06\xcf\x38\x59\x45\xb2\xbe\xc4\xea"
-
-
-class _Sha1:
-    # hashlib.sha1 for a runtime built without it (the WebAssembly VM), for
-    # the one input the handshake gives it here (a board's firmware has
-    # hashlib.sha1; a pure-Python SHA-1 would allocate ~100 KB of big ints
-    # per handshake on a 32-bit runtime)
-    def __init__(self, data=b""):
-        self.data = bytes(data)
-
-    def update(self, data):
-        self.data += data
-
-    def digest(self):
-        if self.data != _WS_KEY + b"258EAFA5-E914-47DA-95CA-C5AB0DC85B11":
-            raise ValueError("only the sample key's digest is known")
-        return _WS_DIGEST
+# The WebSocket client always sends RFC 6455's sample key, whose accept
+# value the RFC gives (section 1.3).
+_WS_KEY = "dGhlIHNhbXBsZSBub25jZQ=="
+_WS_ACCEPT = b"s3pPLMBiTxaQ9kYGzzhZRbK+xOo="
 
 
 def _websocket_hash():
-    # microdot.websocket's handshake needs hashlib.sha1
+    # The handshake hashes the key with hashlib.sha1, which a board's firmware
+    # has and the WebAssembly VM lacks: there, the RFC's answer for the RFC's
+    # key stands in (a pure-Python SHA-1 would allocate ~100 KB of big ints
+    # per handshake on a 32-bit runtime).
     import hashlib
 
     if not hasattr(hashlib, "sha1"):
-        import microdot.websocket as mws
+        from esp32motor import ws_frames
 
-        class _Hashlib:
-            sha1 = _Sha1
+        real = ws_frames.accept
 
-        mws.hashlib = _Hashlib
+        def accept(key):
+            return _WS_ACCEPT if key == _WS_KEY else real(key)
+
+        ws_frames.accept = accept
 
 
 # --- in-memory connections ---------------------------------------------------------
@@ -370,7 +358,7 @@ _HTTP = (
     # (request path, expected status); every endpoint family, refusals, the page
     ("/health", 200), ("/config", 200), ("/battery", 200), ("/state", 200),
     ("/motors?a=20&b=-20", 200), ("/motor/a/30", 200), ("/motor/b?power=-30", 200),
-    ("/servo/90", 200), ("/servo?angle=45", 200), ("/heartbeat", 200),
+    ("/servo/90", 200), ("/servo?angle=45", 200), ("/heartbeat", (200, 409)),  # 409: the WebSocket holds control
     ("/st", 200), ("/st/3", 200), ("/st/2/pos/1500?speed=500", 200),
     ("/st/all?1=1000&2=3000&speed=800", 200), ("/st/1/torque/1", 200), ("/st/torque/1", 200),
     ("/st/4/ping", 200), ("/st/telemetry", 200), ("/settings", 200), ("/", 200),
@@ -468,7 +456,7 @@ class Workload:
         s.ops["http"] += 1
         st = sink.status
         s.statuses[st] = s.statuses.get(st, 0) + 1
-        if st != want:
+        if st != want and not (isinstance(want, tuple) and st in want):
             s.unexpected.append((spec, st, want))
         if st == 500 or st == 503:  # a fault or a refusal for lack of resources
             s.fault("http %s -> %d" % (spec, st))
@@ -665,7 +653,7 @@ async def main(config):
     heap.set("second half")
     await load.round(io, warm_ops + total)
     heap.set("idle")
-    await asyncio.sleep_ms(2000)  # the last connections' ends, the VM's timers
+    await asyncio.sleep_ms(4000)  # the last connections' ends, the VM's timers
     after = await settled(board)
     heap.sample()
     heap.running = False
@@ -674,6 +662,9 @@ async def main(config):
 
     print("SOAKTOTAL %d" % (gc.mem_alloc() + gc.mem_free() - _SPLIT))
     micropython.mem_info()  # soak.py compares its "GC: total"
+    hub = load.api.hub
+    held = {"tasks": len(a._tasks), "ws_clients": len(hub.clients) if hub else 0,
+            "conns": len(getattr(load.api, "conns", ())), "observers": len(a.state._observers)}
     secs = ticks_diff(ticks_ms(), t0) / 1000
     done = stats.total() - warm_ops
     emit(ops=done, by_kind=stats.ops, seconds=secs, ops_per_s=done / secs if secs else 0,
@@ -687,7 +678,7 @@ async def main(config):
          telemetry_hz=a.state.st_hz, statuses=stats.statuses,
          unexpected=stats.unexpected[:10], n_unexpected=len(stats.unexpected),
          faults=stats.faults, failure=repr(a.failure) if a.failure else None,
-         reboot=reason, boots=boots[0], st_errors=dict(a.state.st_errors))
+         reboot=reason, boots=boots[0], held=held, st_errors=dict(a.state.st_errors))
     a.stop("shutdown")
     await task
     a.shutdown()
