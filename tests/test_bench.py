@@ -1,6 +1,8 @@
 # Smoke test of `make bench` (tools/bench/): each benchmark runs in its tiny
 # configuration through the same driver and prints well-formed table rows
 # and the machine. Speed is never asserted: benchmarks report, CI does not judge.
+# A difference row (the bridge's added latency) may read below zero on a
+# noisy host, so its ratio may be negative.
 import os
 import re
 import shutil
@@ -13,7 +15,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RUN = os.path.join(ROOT, "tools", "bench", "run.py")
 NUM = r"-?\d+(\.\d+)?[kM]?"
 ROW = re.compile(r"^\| (?P<section>\w+) +\| (?P<name>.+?) +\| (?P<value>%s)(?: (?P<unit>[\w/]+))? +\| "
-                 r"(?P<base_name>.+?) +\| (?P<base>%s|-)(?: [\w/]+)? +\| (?P<ratio>\d+\.\d\dx|-) +\| "
+                 r"(?P<base_name>.+?) +\| (?P<base>%s|-)(?: [\w/]+)? +\| (?P<ratio>-?\d+\.\d\dx|-) +\| "
                  r"(?P<target>.*?) *\|$" % (NUM, NUM))
 HAVE_VM = os.path.isdir(os.path.join(ROOT, "tests", "vm", "node_modules")) and shutil.which("node")
 
