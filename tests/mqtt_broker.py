@@ -103,15 +103,16 @@ class Watcher:
     def send(self, topic, payload, retain=False):
         self.c.publish(topic, payload, 0, retain).wait_for_publish(10)
 
-    def ask(self, base, verb, payload, timeout=10):
-        # One command -> its reply object (replies come in order).
+    def ask(self, base, verb, payload, timeout=10, **load):
+        # One command -> its reply object (replies come in order); `load`
+        # goes to json.loads (object_pairs_hook=list: the keys in order).
         n = sum(1 for t, _, _ in self.all() if t == base + "/reply")
         self.send(base + "/set/" + verb, payload)
         end = time.time() + timeout
         while time.time() < end:
             replies = [p for t, p, _ in self.all() if t == base + "/reply"]
             if len(replies) > n:
-                return json.loads(replies[n])
+                return json.loads(replies[n], **load)
             time.sleep(0.01)
         raise AssertionError("no reply to %s %r" % (verb, payload))
 

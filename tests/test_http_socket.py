@@ -125,6 +125,18 @@ def test_websocket(sim):
     assert sim.json("/state")["last_stop"] == "websocket disconnect"
 
 
+def test_websocket_replies_keep_the_api_reference_order(sim):
+    # a motors reply's result in the order of /motors (a, b, c, d) on both runtimes
+    with connect("ws://127.0.0.1:%d/ws" % sim.port, open_timeout=10) as ws:
+        ws.recv(timeout=5)
+        ws.send(json.dumps({"cmd": "motors", "d": 0, "a": 0, "id": 2}))
+        for _ in range(3):  # the reply, and maybe a state push
+            m = dict(json.loads(ws.recv(timeout=5), object_pairs_hook=list))
+            if m["type"] == "reply":
+                break
+        assert [k for k, _ in m["result"]] == ["a", "b", "c", "d"]
+
+
 def test_websocket_oversize_message_closes_only_that_socket(sim):
     with connect("ws://127.0.0.1:%d/ws" % sim.port, open_timeout=10) as ws:
         ws.recv(timeout=5)

@@ -49,13 +49,13 @@ def broker(tmp_path):
 
 
 @pytest.fixture
-def online(tmp_path, broker):
+def online(tmp_path, broker, runtime):
     # online(*sim_args, **settings) -> (sim, watcher, base): a simulator that
     # reported online on the broker, and a client watching everything.
     made = []
 
     def start(*args, **settings):
-        sim = Sim(tmp_path / ("sim%d" % len(made)), *args)
+        sim = Sim(tmp_path / ("sim%d" % len(made)), *args, runtime=runtime)
         w = Watcher(broker)
         made.append((sim, w))
         base = connect_sim(sim, broker, **settings)
@@ -265,10 +265,14 @@ def test_a_wifi_drop_ends_the_session_and_the_board_comes_back(inproc, broker):
 
 
 # --- the simulator as a subprocess ---------------------------------------------
-def test_discovery_state_and_stable_ids(tmp_path, broker):
-    sim = Sim(tmp_path / "sim", "--motors", "two")
+def test_discovery_state_and_stable_ids(tmp_path, broker, runtime):
+    sim = Sim(tmp_path / "sim", "--motors", "two", runtime=runtime)
+    w = Watcher(broker)
     try:
         base = connect_sim(sim, broker)
+        # "connected" is logged before the board publishes: read what the
+        # broker holds once the state (the last of them) has arrived
+        w.wait(base + "/state")
         held = retained(broker)
         assert held[base + "/status"] == "online"
         state = json.loads(held[base + "/state"])
@@ -308,13 +312,15 @@ def test_discovery_state_and_stable_ids(tmp_path, broker):
         # a reboot: the same ids (the chip id, not a random one)
         sim.stop()
         for t in list(configs):
-            Watcher(broker).send(t, "", retain=True)  # forget them, so the next are new
-        sim = Sim(tmp_path / "sim", "--motors", "two")
+            w.send(t, "", retain=True)  # forget them, so the next are new
+        w.clear()
+        sim = Sim(tmp_path / "sim", "--motors", "two", runtime=runtime)
         sim.wait_for("mqtt: connected to 127.0.0.1:%d" % broker.port)
-        time.sleep(0.5)
+        w.wait(base + "/state")
         again = {t: json.loads(p) for t, p in retained(broker, "homeassistant/#").items()}
         assert sorted(c["unique_id"] for c in again.values()) == ids
     finally:
+        w.close()
         sim.stop()
 
 
@@ -370,13 +376,13 @@ def test_the_last_will_marks_a_killed_board_offline(online, broker):
     assert retained(broker)[base + "/status"] == "offline"
 
 
-def test_the_password_is_never_shown(tmp_path):
+def test_the_password_is_never_shown(tmp_path, runtime):
     secret = "pw-" + uuid.uuid4().hex
     broker = Broker(tmp_path / "broker", users={"robot": secret, "reader": "r"})
     sim = None
     seen = []
     try:
-        sim = Sim(tmp_path / "sim")
+        sim = Sim(tmp_path / "sim", runtime=runtime)
         # a wrong password is refused (so the right one below is really sent)
         sim.get(mqtt_settings(broker, mqtt_user="robot", mqtt_password="wrong"))
         sim.wait_for("broker refused: not authorized")  # mosquitto 2 answers a wrong password so
@@ -400,17 +406,16 @@ def test_the_password_is_never_shown(tmp_path):
         broker.stop()
 
 
-def test_three_boards_on_one_broker_are_found_and_driven_apart(tmp_path, broker):
+def test_three_boards_on_one_broker_are_found_and_driven_apart(tmp_path, broker, runtime):
     sims = []
     w = Watcher(broker)
     try:
         for i in range(3):
-            sims.append(Sim(tmp_path / ("sim%d" % i)))
+            sims.append(Sim(tmp_path / ("sim%d" % i), runtime=runtime))
         bases = [connect_sim(s, broker) for s in sims]
         assert len(set(bases)) == 3
         for base in bases:
-            w.wait(base + "/status", lambda p: p == "online")
-        time.sleep(0.5)
+            w.wait(base + "/state")  # published after its status and configs
         configs = [json.loads(p) for t, p in retained(broker, "homeassistant/#").items()]
         per_device = {}
         for c in configs:
@@ -467,12 +472,12 @@ def test_a_command_flood_starves_neither_http_nor_the_safety_check(online):
     assert sim.get("/state")[1]["motors"]["a"] == 0
 
 
-def test_a_broker_that_hangs_or_refuses_leaves_http_console_and_safety_working(tmp_path):
+def test_a_broker_that_hangs_or_refuses_leaves_http_console_and_safety_working(tmp_path, runtime):
     silent = socket.socket()
     silent.bind(("127.0.0.1", 0))
     silent.listen(8)  # accepts (the kernel does) and never answers CONNECT
     refused = free_port()
-    sim = Sim(tmp_path / "sim")
+    sim = Sim(tmp_path / "sim", runtime=runtime)
     try:
         for n, port in enumerate((silent.getsockname()[1], refused)):
             sim.get("/settings?motor_timeout_ms=500&mqtt_host=127.0.0.1&mqtt_port=%d" % port)
@@ -511,12 +516,26 @@ def test_mqtt_holds_control_like_any_other_client(online, broker):
     assert "motors stopped" not in sim.log()
 
 
+def test_replies_keep_the_api_reference_order(online):
+    # MicroPython's dicts keep no order: a reply's keys are written in the
+    # order the API reference shows for the same HTTP answer, on both runtimes.
+    sim, w, base = online(mqtt_discovery="0")
+
+    def keys(verb, payload):
+        return [k for k, _ in w.ask(base, verb, payload, object_pairs_hook=list)]
+
+    assert keys("motors", '{"d": 0, "a": 0}') == ["a", "b", "c", "d"]
+    assert keys("motor/c", "0") == ["motor", "power"]
+    assert keys("stop", "") == ["a", "b", "c", "d"]
+
+
 def test_turning_discovery_off_removes_the_device(online, broker):
     sim, w, base = online("--motors", "two")
-    time.sleep(0.3)
+    w.wait(base + "/state")  # published after the configs
     assert len(retained(broker, "homeassistant/#")) == 10  # 2 motors, servo, stop, 2 battery, 4 diagnostics
+    w.clear()
     sim.get("/settings?mqtt_discovery=0")
     sim.wait_for("settings: mqtt_discovery = 0")
-    w.wait(base + "/status", lambda p: p == "online", timeout=20)
-    time.sleep(0.5)
+    w.wait(base + "/status", lambda p: p == "offline", timeout=20)  # after the empty configs
+    w.wait(base + "/status", lambda p: p == "online", timeout=20)  # and back
     assert retained(broker, "homeassistant/#") == {}  # empty retained messages deleted them

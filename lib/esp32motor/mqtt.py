@@ -6,7 +6,7 @@
 import asyncio
 import json
 
-from .compat import const, ticks_diff
+from .compat import const, in_order, obj, ticks_diff
 from .errors import CommandError
 from .mqtt_client import Client, MQTTError, parse_publish
 
@@ -138,6 +138,9 @@ class Mqtt:
                             await c.publish(topic, b"", True)
                     await c.publish(status, "offline", True)  # a clean DISCONNECT drops the will
                     await c.disconnect()
+                    t0 = board.ticks_ms()
+                    while self.lost is None and ticks_diff(board.ticks_ms(), t0) < _TIMEOUT_MS:
+                        await board.sleep_ms(10)  # until the broker closes: it has read everything
                     return
                 now = board.ticks_ms()
                 period = app.settings.get("mqtt_telemetry_ms")
@@ -184,8 +187,10 @@ class Mqtt:
     # --- commands ----------------------------------------------------------
     def command(self, topic, payload, retained):
         # One message -> the reply object: the result HTTP would answer, or
-        # {"error": ...} with HTTP's message (nothing changed).
+        # {"error": ...} with HTTP's message (nothing changed). Keys in the
+        # API reference's order, as HTTP writes them (compat.in_order).
         cmd = self.cmd
+        ids = self.app.state.motor_ids
         verb = topic[len(self.base) + 5:]  # after "<base>/set/"
         try:
             if retained:  # a stored command would move a motor at every reconnect
@@ -195,15 +200,16 @@ class Mqtt:
             except UnicodeError:
                 raise CommandError("Payload must be UTF-8")
             if verb == "motors":
-                r = cmd.set_named_motors(_object(text, 'set/motors takes a JSON object of powers, e.g. {"a": 50}'), WHO)
+                r = in_order(cmd.set_named_motors(_object(text, 'set/motors takes a JSON object of powers, e.g. {"a": 50}'),
+                                                  WHO), ids)
             elif verb[:6] == "motor/":
                 m = verb[6:]
-                r = {"motor": m, "power": cmd.set_motor(m, text, WHO)}
+                r = obj("motor", m, "power", cmd.set_motor(m, text, WHO))
             elif verb == "servo":
                 r = {"angle": cmd.set_servo(text)}
             elif verb == "stop":
                 cmd.set_all_motors(0, WHO)
-                r = self.app.state.motor_dict()
+                r = in_order(self.app.state.motor_dict(), ids)
             elif verb == "heartbeat":
                 t = None
                 if text:

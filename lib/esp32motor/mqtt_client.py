@@ -124,11 +124,12 @@ class Client:
         return head[0], (await r.readexactly(n) if n else b"")
 
     async def disconnect(self):
-        # A clean DISCONNECT: the broker drops the will (publish "offline" first).
-        try:
-            await self._send(b"\xe0\x00")
-        finally:
-            await self.close()
+        # A clean DISCONNECT: the broker drops the will (publish "offline"
+        # first) and then closes the connection; the caller waits for that
+        # (the reader sees it) before it connects again, as a broker that
+        # sees the next CONNECT with this client id first drops what it had
+        # not read of this one (found with mosquitto on the unix port).
+        await self._send(b"\xe0\x00")
 
     async def close(self):
         w = self._w

@@ -6,7 +6,7 @@ import asyncio
 import json
 
 from . import ws_frames as wf
-from .compat import const, ticks_diff
+from .compat import const, in_order, ticks_diff
 from .errors import CommandError
 
 PUSH_MS = const(50)                  # at most 20 state messages a second
@@ -128,7 +128,7 @@ class Client:
         cmd = self.cmd
         try:
             if name == "motors":  # only the given motors, as /motors
-                r = cmd.set_named_motors(msg, self)
+                r = in_order(cmd.set_named_motors(msg, self), self.app.state.motor_ids)  # a, b, c, d as /motors
             elif name == "servo":
                 r = {"angle": cmd.set_servo(msg.get("angle"))}
             elif name == "heartbeat":

@@ -11,6 +11,10 @@ ANGLE_ERROR = "Angle must be between 0 and 180"
 POWER_ERROR = "Power must be between -100 and 100"
 
 
+def wire(obj):
+    return json.loads(json.dumps(obj))
+
+
 async def spin(n=20):
     for _ in range(n):
         await asyncio.sleep(0)
@@ -35,10 +39,13 @@ class WsTest(AsyncTestCase):
         return c
 
     async def test_motors_servo_state(self):
-        r = await self.client.handle('{"cmd": "motors", "a": 40, "b": "-40", "id": 7}')
-        self.assertEqual(r, {"type": "reply", "cmd": "motors", "id": 7, "result": {"a": 40, "b": -40}})
+        r = await self.client.handle('{"cmd": "motors", "b": "-40", "a": 40, "id": 7}')
+        # as it goes out (json.loads: plain dicts, an OrderedDict equals none
+        # on MicroPython), its motors in the order of /motors
+        self.assertEqual(wire(r), {"type": "reply", "cmd": "motors", "id": 7, "result": {"a": 40, "b": -40}})
+        self.assertEqual(list(r["result"]), ["a", "b"])
         r = await self.client.handle('{"cmd": "motors", "b": 5, "c": 9}')  # c unknown here, ignored
-        self.assertEqual(r["result"], {"a": None, "b": 5})
+        self.assertEqual(wire(r["result"]), {"a": None, "b": 5})
         self.assertEqual(self.st.motors, [40, 5])
         self.assertEqual(self.app.board.bank.reading(0), (26214, 1, 0))
         r = await self.client.handle('{"cmd": "servo", "angle": 120}')
