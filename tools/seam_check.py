@@ -19,7 +19,7 @@ from importlib import metadata
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SEAM = ("machine", "network", "bluetooth", "esp32", "time", "select")
 # what those stubs need besides themselves
-HELPERS = ("micropython.pyi", "_mpy_shed")
+HELPERS = ("micropython.pyi", "_mpy_shed", "vfs.pyi")
 
 
 def _dist_root(name, marker):
@@ -79,6 +79,26 @@ def cpython_lines(path):
     return lines
 
 
+# Where the stubs are wrong about the port, checked against its source: the
+# error, the source line it is excused on, and why.
+STUB_MISTAKES = (
+    # esp32.pyi types Partition(id) as a label only; ports/esp32/esp32_partition.c
+    # takes Partition.BOOT and Partition.RUNNING too (the stub's own docstring
+    # shows Partition(Partition.RUNNING)).
+    ('Argument 1 to "Partition" has incompatible type "int"; expected "str"',
+     re.compile(r"\bPartition\(Partition\.(BOOT|RUNNING)\)")),
+)
+
+
+def _stub_mistake(path, lineno, msg):
+    for said, line in STUB_MISTAKES:
+        if msg == said:
+            with open(path) as f:
+                if line.search(f.read().splitlines()[lineno - 1]):
+                    return True
+    return False
+
+
 _ERROR = re.compile(r"^(?P<path>[^:]+):(?P<line>\d+): error: (?P<msg>.*?)(  \[(?P<code>[a-z-]+)\])?$")
 
 
@@ -106,7 +126,8 @@ def check(package_dir, build):
     if r.returncode not in (0, 1) or "INTERNAL ERROR" in r.stdout + r.stderr:
         raise SystemExit("seam check: mypy failed:\n" + r.stdout + r.stderr)
     names = seam_names(stubs)
-    mentions = re.compile(r'"(%s)(\.[A-Za-z_]\w*)*"' % "|".join(sorted(map(re.escape, names))))
+    # "X", "X.y" or "type[X]" (a class attribute)
+    mentions = re.compile(r'"(type\[)?(%s)(\.[A-Za-z_]\w*)*\]?"' % "|".join(sorted(map(re.escape, names))))
     fallbacks = {}
     found = []
     root = os.path.realpath(package_dir) + os.sep
@@ -117,7 +138,7 @@ def check(package_dir, build):
         path = m.group("path")
         if path not in fallbacks:
             fallbacks[path] = cpython_lines(path)
-        if int(m.group("line")) in fallbacks[path]:
+        if int(m.group("line")) in fallbacks[path] or _stub_mistake(path, int(m.group("line")), m.group("msg")):
             continue
         if mentions.search(m.group("msg")) or _seam_attribute(path, int(m.group("line")), m.group("msg")):
             found.append("%s:%s: %s" % (os.path.relpath(path, os.path.dirname(package_dir)), m.group("line"),

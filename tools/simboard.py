@@ -411,15 +411,38 @@ class SimBoard:
     on_reset = None
     flash = None  # simflash.SimFlash, made on first use
 
-    def partition(self):
-        # Two simulated OTA partitions with esp32.Partition's API (simflash.py).
+    def app_flash(self):
+        # The simulated app partitions (simflash.py); made at the first call,
+        # when the simulated bootloader picks the partition that runs.
         if self.flash is None:
             from esp32motor import VERSION
             from simflash import SimFlash
 
             self.flash = SimFlash(self.storage, VERSION)  # ota_0 holds this app's image
             self.flash.boot()
-        return self.flash.Partition
+        return self.flash
+
+    # The app partitions, as hw/device.Board makes them of esp32.Partition:
+    # the same calls on simflash's Partition, which follows that API.
+    def app_partitions(self):
+        P = self.app_flash().Partition
+        run = P(P.RUNNING)
+        return run.info()[4], P(P.BOOT).info()[4], run.get_next_update().info()[4]
+
+    def partition_size(self, label):
+        return self.app_flash().Partition(label).info()[3]
+
+    def write_block(self, label, block, buf):
+        self.app_flash().Partition(label).writeblocks(block, buf)
+
+    def read_block(self, label, block, buf):
+        self.app_flash().Partition(label).readblocks(block, buf)
+
+    def set_boot(self, label):
+        self.app_flash().Partition(label).set_boot()
+
+    def confirm_firmware(self):
+        self.app_flash().Partition.mark_app_valid_cancel_rollback()
 
     cause = "power"  # what reset_cause() reports for the next boot
     leave_hint = "tools/sim.py --leave-safe-mode ..."

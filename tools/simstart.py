@@ -42,7 +42,7 @@ def make_board(args, board_class=SimBoard):
     # Factory defaults of the simulated board: boot mode from --radio and a
     # station that has credentials, so `make sim` serves HTTP right away.
     board.factory_settings = {"radio_mode": args.radio, "wifi_ssid": "simulated"}
-    board.partition()  # the simulated bootloader picks the app partition at power-on
+    board.app_flash()  # the simulated bootloader picks the app partition at power-on
     return board
 
 

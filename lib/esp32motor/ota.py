@@ -5,9 +5,9 @@
 #   bundle    files staged in <storage>/ota/new, each hashed as written and
 #             again read back; the folder is renamed to its slot and the
 #             boot record (appslot.py) replaced to point at it
-#   firmware  4 KiB blocks into the next OTA partition (the board's
-#             Partition class, esp32.Partition's API), hashed, read back,
-#             then set_boot()
+#   firmware  4 KiB blocks into the next OTA partition through the board's
+#             partition calls (hw/device.py wraps esp32.Partition), hashed,
+#             read back, then set as the boot partition
 # The update then boots on probation (appslot.py): confirm() once the app
 # serves; anything else rolls back. Refusals raise CommandError and leave the
 # running app, the boot record and the boot partition as they were.
@@ -22,7 +22,7 @@ from .ota_format import MAGIC, LINE_MAX, LINES_MAX, Hmac, hexlify, parse_line, s
 from .ota_status import MPY, note, switch
 
 CHUNK = const(1024)        # bytes read from the socket at a time
-_BLOCK = const(4096)       # a flash erase block (Partition.ioctl(5))
+_BLOCK = const(4096)       # a flash erase block
 _STALL_S = const(10)       # an upload that sends nothing this long is dropped
 _STAGE = "new"
 _MANIFEST = "MANIFEST"

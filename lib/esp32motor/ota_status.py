@@ -29,16 +29,14 @@ def switch(a, **kw):
 
 
 def partitions(app):
-    # -> (running, next) Partition objects; CommandError on a board without the
-    # OTA partition layout (stock images have one app partition).
-    P = app.board.partition()
-    if P is None:
+    # -> (running, next update) partition labels; CommandError on a board
+    # without the OTA partition layout (stock images have one app partition).
+    p = app.board.app_partitions()
+    if p is None:
         raise CommandError("This board has no OTA partitions (flash an OTA image by cable once)", 409)
-    cur = P(P.RUNNING)
-    try:
-        return P, cur, cur.get_next_update()
-    except OSError:
+    if p[2] is None:
         raise CommandError("This firmware has no second app partition (flash an OTA image by cable once)", 409)
+    return p[0], p[2]
 
 
 def status(app):
@@ -51,12 +49,9 @@ def status(app):
         r["probation_from"] = t.get("from")
     if app.ota_busy is not None:
         r["progress"] = dict(app.ota_busy)
-    P = app.board.partition()
-    if P is not None:
-        try:
-            r["partition"] = {"running": P(P.RUNNING).info()[4], "boot": P(P.BOOT).info()[4]}
-        except OSError:
-            pass
+    p = app.board.app_partitions()
+    if p is not None:
+        r["partition"] = {"running": p[0], "boot": p[1]}
     return r
 
 
@@ -78,16 +73,15 @@ def rollback(app):
     if app.ota_busy is not None:
         raise CommandError("An update is being received", 409)
     if what == "firmware":
-        P, cur, nxt = partitions(app)
+        cur, to = partitions(app)
         try:
-            nxt.set_boot()
+            app.board.set_boot(to)
         except OSError as e:
-            raise CommandError("Partition %s holds no bootable firmware (%s)" % (nxt.info()[4], e), 409)
-        to = nxt.info()[4]
+            raise CommandError("Partition %s holds no bootable firmware (%s)" % (to, e), 409)
         # set_boot makes it a new image again: it boots on probation
         switch(app, updated=None, trial={
             "kind": "firmware", "version": "rollback", "from": VERSION, "booted": False,
-            "part": to, "was": cur.info()[4]})
+            "part": to, "was": cur})
     else:
         prev = rec["prev"]
         switch(app, app=prev or None, prev=None, trial=None, updated=None)
@@ -100,12 +94,10 @@ def confirm(app):
     # The app serves: the running firmware is marked valid (harmless on
     # every boot, ESP-IDF says; needed after a rollback too) and an update
     # on probation is kept.
-    P = app.board.partition()
-    if P is not None:
-        try:
-            P.mark_app_valid_cancel_rollback()
-        except OSError as e:  # -261: a bootloader built without rollback
-            app.log("ota: mark_app_valid_cancel_rollback: %s" % e)
+    try:
+        app.board.confirm_firmware()
+    except OSError as e:  # -261: a bootloader built without rollback
+        app.log("ota: mark_app_valid_cancel_rollback: %s" % e)
     boot = app.boot
     t = boot.rec.get("trial") if boot else None
     if not t or not t.get("booted"):
@@ -138,13 +130,14 @@ def firmware_rollback(app):
     # partition here. -> True when the board must reset into it.
     fr = app.boot.rec.get("fw_rollback")
     app.boot.update(fw_rollback=None)
-    P = app.board.partition()
-    if not fr or P is None:
+    board = app.board
+    p = board.app_partitions() if fr else None
+    if p is None:
         return False
     try:
-        if P(P.RUNNING).info()[4] != fr[0]:
+        if p[0] != fr[0]:
             return False  # the bootloader went back by itself
-        P(fr[1]).set_boot()
+        board.set_boot(fr[1])
     except OSError as e:
         app.log("ota: cannot return to partition %s (%s)" % (fr[1], e))
         return False

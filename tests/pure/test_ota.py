@@ -331,8 +331,7 @@ class BundleTest(Base):
 
 class FirmwareTest(Base):
     def flash(self):
-        self.board.partition()
-        return self.board.flash
+        return self.board.app_flash()
 
     async def test_image_into_the_next_partition_then_probation(self):
         f = self.flash()

@@ -227,7 +227,7 @@ async def upload():
     a.settings.update({"ota_key": "bench"})
     a.commands.reboot_hook = lambda why: None
     api = http_api.create_app(a)
-    board.partition()
+    board.app_flash()
     piece = bytes(range(256)) * 4
     n = cfg.get("kib", 256)
     h = hashlib.sha256()

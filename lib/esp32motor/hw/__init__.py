@@ -23,6 +23,11 @@
 #   .console()               -> the serial console: .interactive, .getc(), .write(b); None if none
 #   .reset()                 reboot (the simulator restarts the app in-process,
 #                            or its process when an update changed the code)
-#   .partition()             esp32.Partition-like class (ota.py), or None
+#   .app_partitions()        -> (running, boot, next update) partition labels, next None
+#                            with one app partition; None without partitions (ota_*.py)
+#   .partition_size(label)   -> bytes
+#   .write_block(label, n, buf) / .read_block(label, n, buf)   4 KiB block n (a write erases first)
+#   .set_boot(label)         the partition the next reset boots (OSError: not a valid image)
+#   .confirm_firmware()      the running firmware is kept (cancels the bootloader's rollback)
 #   .reset_cause()           "power", "hard", "watchdog", "soft", "deepsleep" or "other"
 #   .ticks_ms()              the clock every timeout uses

@@ -10,6 +10,11 @@ try:
 except ImportError:
     _c = None
 
+try:
+    from esp32 import Partition  # the app partitions (firmware updates)
+except ImportError:
+    Partition = None
+
 
 class _PwmBank:
     # machine.PWM fallback for stock MicroPython.
@@ -210,14 +215,41 @@ class Board:
     def reset(self):
         machine.reset()
 
-    def partition(self):
-        # The app partitions for firmware updates (ota.py calls esp32.Partition's
-        # API on it), or None off the esp32 port.
-        try:
-            from esp32 import Partition
-        except ImportError:
+    # The app partitions, for firmware updates (ota_firmware.py, ota_status.py):
+    # the only calls into esp32.Partition, each partition named by its label
+    # ("ota_0", "ota_1"). OSError is the port's (ESP-IDF's error, negated).
+    def app_partitions(self):
+        # -> (running, boot, next update) labels; next is None when the flash
+        # has one app partition (a stock image); None off the esp32 port.
+        if Partition is None:
             return None
-        return Partition
+        run = Partition(Partition.RUNNING)
+        try:
+            nxt = run.get_next_update().info()[4]
+        except OSError:
+            nxt = None
+        return run.info()[4], Partition(Partition.BOOT).info()[4], nxt
+
+    def partition_size(self, label):
+        return Partition(label).info()[3]
+
+    def write_block(self, label, block, buf):
+        # 4 KiB block number `block` of the partition: erased, then written.
+        Partition(label).writeblocks(block, buf)
+
+    def read_block(self, label, block, buf):
+        Partition(label).readblocks(block, buf)
+
+    def set_boot(self, label):
+        # The partition the next reset boots, on probation (ESP-IDF validates
+        # the image first: OSError when it is not a bootable app).
+        Partition(label).set_boot()
+
+    def confirm_firmware(self):
+        # The running firmware is kept: cancels the bootloader's rollback.
+        # OSError(-261) from a bootloader built without rollback.
+        if Partition is not None:
+            Partition.mark_app_valid_cancel_rollback()
 
     def console(self):
         return _Uart0()
