@@ -193,30 +193,30 @@ def test_disconnect_stops_motors_and_advertising_restarts():
 
 
 def test_console_and_ble_see_each_other():
-    from esp32motor import console_cmds
+    from esp32motor.console.table import execute
 
     async def main():
         async with Rig() as rig:
             c = await rig.client()
             got = await c.subscribe("motors")
             # console -> BLE: the read and a notification follow
-            assert await console_cmds.execute(rig.app, b"m 40") == ["motors: a=40 b=40 c=40 d=40"]
+            assert await execute(rig.app, b"m 40") == ["motors: a=40 b=40 c=40 d=40"]
             assert await c.read("motors") == bytes([40] * 4)
             assert await rig.until(lambda: got[-1:] == [bytes([40] * 4)])
-            await console_cmds.execute(rig.app, b"mb -3")
+            await execute(rig.app, b"mb -3")
             assert await c.read("motors") == bytes([40, 253, 40, 40])
             # BLE -> console
             await c.write("motors", [1, 2, 3, 4])
-            lines = await console_cmds.execute(rig.app, b"status")
+            lines = await execute(rig.app, b"status")
             assert "  motors: a=1 b=2 c=3 d=4" in lines, lines
             assert any("boot mode ble, active ble" in x for x in lines), lines
             # a console value BLE would reject is rejected there too, and nothing changes
-            assert (await console_cmds.execute(rig.app, b"m 101"))[0].startswith("error:")
+            assert (await execute(rig.app, b"m 101"))[0].startswith("error:")
             assert await c.read("motors") == bytes([1, 2, 3, 4])
             # WiFi credentials stored over BLE: the console's `wi` finds them
             await c.write("wifi", b"Lab Net\x00pw 1")
             assert rig.app.settings.get("wifi_ssid") == "Lab Net"
-            assert await console_cmds.execute(rig.app, b"wi") == ["radio: wifi boot mode stored, rebooting"]
+            assert await execute(rig.app, b"wi") == ["radio: wifi boot mode stored, rebooting"]
             assert rig.app.settings.get("radio_mode") == "wifi"
 
     run(main())

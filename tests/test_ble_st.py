@@ -53,7 +53,7 @@ def test_st_commands_over_ble():
 
 
 def test_rescan_from_another_interface_notifies_st_list():
-    from esp32motor import console_cmds
+    from esp32motor.console.table import execute
 
     async def main():
         async with Rig(servos=(4, 5)) as rig:
@@ -61,11 +61,11 @@ def test_rescan_from_another_interface_notifies_st_list():
             ids = await c.subscribe("st_list")
             await rig.until(lambda: rig.app.state.st_ids == [4, 5])
             n = len(ids)
-            await console_cmds.execute(rig.app, b"st scan 5 9")
+            await execute(rig.app, b"st scan 5 9")
             assert await rig.until(lambda: len(ids) == n + 1)
             assert ids[-1] == bytes([5] + [0] * 15)
             # the same list again is still a rescan: notified again
-            await console_cmds.execute(rig.app, b"st scan 5 9")
+            await execute(rig.app, b"st scan 5 9")
             assert await rig.until(lambda: len(ids) == n + 2)
 
     run(main())

@@ -12,7 +12,7 @@ from hypothesis import given, strategies as st
 from microdot import AsyncBytesIO
 
 from esp32motor import ble_gatt, http_api
-from esp32motor.console import Console
+from esp32motor.console.session import Console
 from esp32motor.errors import CommandError
 from esp32motor.st3215.driver import Driver
 from simboard import SimUart0

@@ -2,7 +2,7 @@
 # tools/sim_mpy.py under the MicroPython unix port): the simulated board from
 # the parsed flags, then the firmware's own run loop on it. Imported after
 # appslot.select has chosen which app the package comes from.
-from esp32motor import console_cmds
+from esp32motor.console import table
 from esp32motor.errors import CommandError
 from simboard import SimBoard
 
@@ -52,7 +52,7 @@ def run(board, con, out, trial):
     from esp32motor import app, appslot
 
     board.console_io = con
-    console_cmds.add("screen", show_screen, "screen", "the simulated OLED's screen (simulator only)")
+    table.add("screen", show_screen, "screen", "the simulated OLED's screen (simulator only)")
 
     def log(*a):
         print(*a, file=out)

@@ -19,7 +19,7 @@ BUSY = b"bridge: busy, one client at a time\r\n"
 
 
 class _ConsoleHost:
-    # The console's io (getc/write, see line_editor.Console) as the bridge's host.
+    # The console's io (getc/write, see console/session.py) as the bridge's host.
     def __init__(self, io, sleep_ms):
         self.io = io
         self.sleep = sleep_ms

@@ -2,8 +2,9 @@
 # for errors, no change to motors, servo, pins or settings.
 import unittest
 
-from esp32motor import VERSION, console_cmds
-from esp32motor.console_cmds import execute
+from esp32motor import VERSION
+from esp32motor.console import session, table
+from esp32motor.console.table import execute
 from support import AsyncTestCase, make_app
 
 POWER = "Power must be between -100 and 100"
@@ -151,16 +152,16 @@ class FourMotorTest(Base):
         await self.rejected("help m m", "error: too many arguments (usage: help [<command>])")
 
     def test_help_texts_match_the_table(self):
-        # console_help repeats the st usages (console_st.USAGE) and lists every built-in.
-        from esp32motor import console_help, console_st
+        # console/help.py repeats the st usages (console/st.py USAGE) and lists every built-in.
+        from esp32motor.console import help, st
 
-        rows = [r.rsplit("|", 1)[0] for r in console_help._TEXT.split("\n")]
-        self.assertEqual([r for r in rows if " " in r], console_st.USAGE.split("\n"))
+        rows = [r.rsplit("|", 1)[0] for r in help._TEXT.split("\n")]
+        self.assertEqual([r for r in rows if " " in r], st.USAGE.split("\n"))
         listed = []
         for r in rows:
             if r.split()[0] not in listed:
                 listed.append(r.split()[0])
-        self.assertEqual(listed, [line.split()[0] for line in console_cmds._BUILTIN.strip().split("\n")])
+        self.assertEqual(listed, [line.split()[0] for line in table._BUILTIN.strip().split("\n")])
 
     async def test_status(self):
         await self.say("ma 20")
@@ -196,19 +197,19 @@ class FourMotorTest(Base):
 
     async def test_table_can_grow(self):
         def hello(app, args):
-            console_cmds._n(args, 1)
+            table._n(args, 1)
             return "hello " + args[0]
 
-        console_cmds.add("hello", hello, "hello <name>", "say hello", secret=2)
+        table.add("hello", hello, "hello <name>", "say hello", secret=2)
         try:
             self.assertEqual(await self.say("hello you"), ["hello you"])
             self.assertEqual(await self.say("hello"), ["error: missing argument (usage: hello <name>)"])
             self.assertTrue("  hello <name>" in "\n".join(await self.say("help")))
-            self.assertEqual(console_cmds.secret_from(b"hello a b"), 8)
+            self.assertEqual(session.secret_from(b"hello a b"), 8)
         finally:
-            del console_cmds.TABLE["hello"]
-            console_cmds.ORDER.remove("hello")
-            del console_cmds.SECRET["hello"]
+            del table.TABLE["hello"]
+            table.ORDER.remove("hello")
+            del session.SECRET["hello"]
 
 
 class TwoMotorTest(Base):

@@ -3,9 +3,8 @@
 import unittest
 
 from esp32motor import console
-from esp32motor.console import MAX_LINE, TOO_LONG, Console
-from esp32motor.line_editor import LineEditor
-from esp32motor.console_cmds import secret_from
+from esp32motor.console import MAX_LINE, TOO_LONG
+from esp32motor.console.session import Console, LineEditor, secret_from
 from support import AsyncTestCase, make_app
 from simboard import SimUart0
 

@@ -1,6 +1,6 @@
 # Console `get` and `set`: the command layer's validation and messages,
 # secrets masked, nothing changed by a rejected line.
-from esp32motor import console_cmds
+from esp32motor.console.session import secret_from
 from test_console_cmds import Base
 
 
@@ -41,5 +41,5 @@ class SettingsConsoleTest(Base):
         await self.rejected("get nope", "error: Unknown setting 'nope' (usage: get [<name>])")
 
     def test_set_values_are_typed_masked(self):
-        self.assertEqual(console_cmds.secret_from(b"set api_token abc"), 14)
-        self.assertEqual(console_cmds.secret_from(b"get api_token"), -1)
+        self.assertEqual(secret_from(b"set api_token abc"), 14)
+        self.assertEqual(secret_from(b"get api_token"), -1)

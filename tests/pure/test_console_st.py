@@ -1,6 +1,6 @@
 # The console's `st` commands against virtual ST3215 servos on the simulated
 # bus: exact answers, and errors that leave every servo as it was.
-from esp32motor.console_cmds import execute
+from esp32motor.console.table import execute
 from esp32motor.st3215.driver import Driver
 from support import AsyncTestCase, make_app
 

@@ -6,7 +6,7 @@ import json
 from microdot.test_client import TestClient
 
 from esp32motor import ble_gatt, http_api, ws
-from esp32motor.console_cmds import execute
+from esp32motor.console.table import execute
 from support import AsyncTestCase, make_app
 
 

@@ -412,7 +412,7 @@ class FirmwareTest(Base):
 
 class KeyAndConsoleTest(Base):
     async def test_the_key_is_secret_and_not_settable_over_http(self):
-        from esp32motor.console_cmds import execute
+        from esp32motor.console.table import execute
 
         status, body = await self.get("/settings?ota_key=new")
         self.assertEqual(status, 403)
@@ -425,7 +425,7 @@ class KeyAndConsoleTest(Base):
         self.assertFalse(any("other" in line for line in self.app.logs))
 
     async def test_console_status_and_rollback(self):
-        from esp32motor.console_cmds import execute
+        from esp32motor.console.table import execute
 
         lines = await execute(self.app, b"ota status")
         self.assertEqual(lines[:2], ["ota:", "  version: " + VERSION])

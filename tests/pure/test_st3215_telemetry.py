@@ -7,7 +7,8 @@ import json
 
 from microdot.test_client import TestClient
 
-from esp32motor import console_cmds, http_api, ws
+from esp32motor import http_api, ws
+from esp32motor.console.table import execute
 from esp32motor.errors import CommandError
 from simboard import yield_now
 from support import AsyncTestCase, make_app
@@ -109,15 +110,15 @@ class TelemetryTest(AsyncTestCase):
 
     async def test_console_http_and_websocket_set_it(self):
         await self.ready()
-        out = await console_cmds.execute(self.app, b"st telemetry 100 ids 2")
+        out = await execute(self.app, b"st telemetry 100 ids 2")
         self.assertEqual(out, ["st: telemetry every 10 ms (%d Hz now, the wire allows %d) for ids 2" % (
             self.st.st_hz, 1000000 // (10 * 29))])
         self.assertEqual(self.app.settings.get("st_telemetry_ids"), "2")
-        self.assertEqual(await console_cmds.execute(self.app, b"st telemetry off"), ["st: telemetry off"])
-        out = await console_cmds.execute(self.app, b"st telemetry 10 ids")
+        self.assertEqual(await execute(self.app, b"st telemetry off"), ["st: telemetry off"])
+        out = await execute(self.app, b"st telemetry 10 ids")
         self.assertTrue(out[0].startswith("error: usage: st telemetry"), out)
         self.assertEqual(self.app.settings.get("st_telemetry_ms"), 0)
-        out = await console_cmds.execute(self.app, b"st telemetry ids all")
+        out = await execute(self.app, b"st telemetry ids all")
         self.assertEqual(out, ["st: telemetry off"])
         self.assertEqual(self.app.settings.get("st_telemetry_ids"), "")
         client = TestClient(http_api.create_app(self.app))

@@ -1,20 +1,20 @@
 # The console's command table: each name's usage and who runs it. The
 # common verbs run here; `st`, the setup verbs, `ota` and `help` live in
-# console_st, console_setup, console_ota and console_help, loaded on first
+# st.py, setup.py, ota.py and help.py, loaded on first
 # use. A handler turns words into command-layer calls and the result into one line (or a short block);
 # values are validated only by the command layer. Extend with add().
-from .compat import const
-from .errors import CommandError
+from ..compat import const
+from ..errors import CommandError
 
-# Secret words live in line_editor (the editor needs them before this module
+# Secret words live in session.py (the editor needs them before this module
 # loads); the same dict and function, here for add() and old callers.
-from .line_editor import SECRET, secret_from  # noqa: F401
+from .session import SECRET, secret_from  # noqa: F401
 
 _CORE = const(0)   # _run below
-_ST = const(1)     # console_st
-_SETUP = const(2)  # console_setup
-_HELP = const(3)   # console_help
-_OTA = const(4)    # console_ota
+_ST = const(1)     # st.py
+_SETUP = const(2)  # setup.py
+_HELP = const(3)   # help.py
+_OTA = const(4)    # ota.py
 
 # The built-in commands, one a line: name, who runs it (the digit of _CORE..
 # _HELP above), the usage's words after the name. One text, not a dict of
@@ -153,15 +153,15 @@ async def execute(app, line):
             r = h(app, args)
         else:
             if h == _ST:
-                from . import console_st as m  # loaded on first use: the st verbs, ~3 KiB of heap
+                from . import st as m  # loaded on first use: the st verbs, ~3 KiB of heap
 
                 name, usage, args = m.resolve(args)  # the sub-command picks the usage
             elif h == _SETUP:
-                from . import console_setup as m  # loaded on first use: settings, WiFi, radio, ~2 KiB
+                from . import setup as m  # loaded on first use: settings, WiFi, radio, ~2 KiB
             elif h == _OTA:
-                from . import console_ota as m  # loaded on first use: over-the-air updates
+                from . import ota as m  # loaded on first use: over-the-air updates
             else:
-                from . import console_help as m  # loaded on first use: the help texts, ~2 KiB
+                from . import help as m  # loaded on first use: the help texts, ~2 KiB
             r = m.run(app, name, args)
         c.console_busy = False  # what the coroutine does meanwhile, other fronts do too
         if hasattr(r, "send"):

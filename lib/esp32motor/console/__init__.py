@@ -1,10 +1,12 @@
-# Serial console: the app's log and the console task. The task only polls
-# until the first byte typed; the session that feeds the line editor one
-# byte at a time (line_editor.Console) loads then, the command table
-# (console_cmds) with the first line: a console nobody uses costs little
-# heap. The board gives the byte stream: UART0 on the ESP32, stdin/stdout
-# in the simulator.
-from .compat import const
+# The serial console. This face: the app's log and the console task, which
+# only polls until the first byte typed. Its parts load on first use:
+#   session.py  the line editor and the session feeding it, with the first byte
+#   table.py    the verb table and the common verbs, with the first line
+#   st.py, setup.py, help.py, ota.py  the `st`, setup, `help` and `ota` verbs,
+#               with the first of them typed
+# A console nobody uses costs little heap. The board gives the byte stream:
+# UART0 on the ESP32, stdin/stdout in the simulator.
+from ..compat import const
 
 MAX_LINE = const(256)   # bytes; longer lines are rejected whole
 _POLL_MS = const(20)
@@ -32,14 +34,6 @@ class Log:
                 g.draw(True)
 
 
-def __getattr__(name):
-    # Console lives with the editor (line_editor), loaded with the first byte
-    # typed; tests and tools still import it from here
-    from . import line_editor
-
-    return getattr(line_editor, name)
-
-
 class _Prompt:
     # The Log guard until the first byte typed: the empty editor's drawing.
     def __init__(self, io):
@@ -52,7 +46,7 @@ class _Prompt:
 
 async def run(app):
     # The app's console task; ends when the board has none or input closes.
-    # It only polls until the first byte: the session (line_editor.Console)
+    # It only polls until the first byte: the session (session.Console)
     # loads then.
     make = getattr(app.board, "console", None)
     io = make() if make else None
@@ -73,7 +67,7 @@ async def run(app):
             await app.board.sleep_ms(_POLL_MS)
             c = io.getc()
         if c >= 0:
-            from .line_editor import Console  # loaded with the first byte typed
+            from .session import Console  # loaded with the first byte typed
 
             con = Console(app, io)
             if guarded and log.guard is guard:

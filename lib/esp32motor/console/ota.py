@@ -1,10 +1,10 @@
-# The console's `ota` verbs (console_cmds loads this on first use): the
+# The console's `ota` verbs (table.py loads this on first use): the
 # update status and a forced rollback, through the same calls as HTTP.
-from .errors import CommandError
+from ..errors import CommandError
 
 
 def run(app, name, args):
-    from . import ota_status as ota
+    from .. import ota_status as ota
 
     if len(args) != 1 or args[0] not in ("status", "rollback"):
         raise CommandError("say status or rollback")

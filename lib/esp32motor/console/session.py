@@ -3,8 +3,8 @@
 # feeds it and runs each line. Loaded with the first byte typed on the console.
 import asyncio
 
-from .compat import const
-from .console import ERASE, MAX_LINE, PROMPT, TOO_LONG
+from ..compat import const
+from . import ERASE, MAX_LINE, PROMPT, TOO_LONG
 
 _HISTORY = const(8)
 _POLL_MS = const(20)
@@ -243,9 +243,9 @@ class Console:
             if result == TOO_LONG:
                 lines = ["error: line longer than %d bytes, discarded" % MAX_LINE]
             else:
-                from . import console_cmds  # loaded by the first line typed
+                from . import table  # loaded by the first line typed
 
-                lines = await console_cmds.execute(self.app, result)
+                lines = await table.execute(self.app, result)
             for s in lines:
                 self.io.write(s.encode() + self.nl)
         finally:

@@ -1,8 +1,8 @@
 # The console's `help` and its texts, loaded with the first `help` typed.
-from .console_cmds import ORDER, _n, entry
-from .errors import CommandError
+from ..errors import CommandError
+from .table import ORDER, _n, entry
 
-# "name|help" in the order help lists them; for "st", its usages (console_st.USAGE) line by line.
+# "name|help" in the order help lists them; for "st", its usages (st.USAGE) line by line.
 # One text, not a tuple of pairs: each object costs heap.
 _TEXT = """help|list the commands
 status|radio, IP, motors, servo, battery, ST

@@ -1,9 +1,9 @@
 # The console's `st` verbs (ST3215 bus servos), loaded with the first `st`
 # line: resolve() picks the verb and its usage, run() does it.
-from .commands import st_id
-from .compat import const
-from .console_cmds import _n
-from .errors import CommandError
+from ..commands import st_id
+from ..compat import const
+from ..errors import CommandError
+from .table import _n
 
 _LIST = const(0)
 _SCAN = const(1)
@@ -17,7 +17,7 @@ _PING = const(8)
 _STATE = const(9)
 
 # st <word> ... (_LIST.._TELEMETRY), then st <id> <verb> ... (_POS.._STATE),
-# one line each; console_help lists the same usages.
+# one line each; help.py lists the same usages.
 USAGE = """st list
 st scan [<from> <to>]
 st all <id>=<pos> ... [speed <s>] [acc <a>]

@@ -1,11 +1,9 @@
 # The console's setup verbs (wifi, wifi-forget, wi, ble, get, set, reboot,
 # factory-reset, bridge), loaded with the first of them typed.
-from .commands import AT_BOOT
-from .console_cmds import _n
-from .errors import CommandError
-
-
-from .settings_text import shown
+from ..commands import AT_BOOT
+from ..errors import CommandError
+from ..settings_text import shown
+from .table import _n
 
 
 def run(app, name, args):
@@ -62,12 +60,12 @@ def run(app, name, args):
 
 async def _bridge(app, args):
     # bridge usb [<baud>]: the confirmation line, then the console task hands
-    # its byte stream to the bridge (app.takeover, see line_editor) until it ends.
+    # its byte stream to the bridge (app.takeover, see session.py) until it ends.
     _n(args, 1, 2)
     if args[0] != "usb":
         raise CommandError("unknown bridge '%s' (the TCP bridge is the setting bridge_port)" % args[0])
     baud = await app.commands.bridge_begin("usb", args[1] if len(args) > 1 else None)
-    from . import bridge
+    from .. import bridge
 
     app.takeover = lambda io: bridge.usb(app, io, baud)
     return ("bridge: servo bus on USB at %d baud, motors stopped; the console is gone until a reset, "
