@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from esp32motor import ble_gatt
+from esp32motor import ble as service
 from esp32motor.app import App
 from simboard import Clock, SimBoard
 from support import tempdir
@@ -18,7 +18,7 @@ FAKES = os.path.join(os.path.dirname(os.path.abspath(__file__)), "fakes")
 @pytest.fixture
 def stack():
     sys.path.insert(0, FAKES)
-    for m in ("aioble", "bluetooth", "esp32motor.ble_aioble"):
+    for m in ("aioble", "bluetooth", "esp32motor.ble.aioble_binding"):
         sys.modules.pop(m, None)
     import aioble
     import bluetooth
@@ -26,18 +26,17 @@ def stack():
     yield aioble, bluetooth.BLE()
     aioble._reset()
     sys.path.remove(FAKES)
-    for m in ("aioble", "bluetooth", "esp32motor.ble_aioble"):
+    for m in ("aioble", "bluetooth", "esp32motor.ble.aioble_binding"):
         sys.modules.pop(m, None)
 
 
 class AiobleBoard(SimBoard):
-    # The simulated board with the device's BLE binding (hw.device.Board.ble).
-    def ble(self):
+    # The simulated board with the device's BLE binding: the body of
+    # hw.device.Board.ble (the ble face hands in the aioble binding).
+    def ble(self, binding):
         import bluetooth
 
-        from esp32motor.ble_aioble import Binding
-
-        return Binding(bluetooth.UUID)
+        return binding(bluetooth.UUID)
 
 
 class Rig:
@@ -81,14 +80,14 @@ def test_registration_flags_buffers_and_advertising(stack):
         async with Rig() as rig:
             assert await rig.until(lambda: ble.advertising is not None)
             (svc_uuid, chars), = ble.services
-            assert svc_uuid == __import__("bluetooth").UUID(ble_gatt.SERVICE_UUID)
+            assert svc_uuid == __import__("bluetooth").UUID(service.SERVICE_UUID)
             flags = {"R": 0x02, "W": 0x08, "N": 0x10}
             expect = []
-            for key, label, uuid, props, length, buf in ble_gatt.CHARACTERISTICS:
+            for key, label, uuid, props, length, buf in service.CHARACTERISTICS:
                 expect.append((uuid, sum(flags[p] for p in props)))
             assert [(u.text, f) for u, f in chars] == expect
             h = handles(ble)
-            for key, label, uuid, props, length, buf in ble_gatt.CHARACTERISTICS:
+            for key, label, uuid, props, length, buf in service.CHARACTERISTICS:
                 if "W" in props:
                     assert ble.buffers[h[uuid]] == buf > length  # no valid write is truncated
                 if "R" in props:
@@ -96,7 +95,7 @@ def test_registration_flags_buffers_and_advertising(stack):
             assert ble.buffers[h["E3910004-4567-4321-ABCD-ABCDEF012345"]] >= 98
             assert ble.cfg["gap_name"] == "ESP32 Motor"
             interval, adv, resp, connectable = ble.advertising
-            assert (adv, resp, connectable) == (ble_gatt.adv_payload(), ble_gatt.scan_response(), True)
+            assert (adv, resp, connectable) == (service.adv_payload(), service.scan_response(), True)
 
     run(main())
 

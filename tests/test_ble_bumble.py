@@ -9,7 +9,7 @@ from bumble.core import UUID
 from bumble.gatt import Characteristic
 
 from ble_rig import Rig, run
-from esp32motor import ble_gatt
+from esp32motor import ble
 
 SEED = {
     # key: (UUID, properties) as the API reference's characteristic table
@@ -27,13 +27,13 @@ def test_scan_finds_the_name_in_connectable_advertising():
         async with Rig() as rig:
             adv = await rig.central.scan()
             assert adv.is_connectable and not adv.is_directed
-            assert adv.data_bytes == ble_gatt.adv_payload()
+            assert adv.data_bytes == ble.adv_payload()
             assert adv.data.get(0x01) == 0x06  # LE General Discoverable, BR/EDR not supported
             # the virtual controller reports every PDU as connectable, so
             # check what the board asked its controller for
             props = rig.app.board.ble_binding.device.legacy_advertising_set.advertising_parameters.advertising_event_properties
             assert props.is_connectable and props.is_scannable and props.is_legacy and not props.is_directed
-            assert rig.app.board.ble_binding.device.scan_response_data == ble_gatt.scan_response()
+            assert rig.app.board.ble_binding.device.scan_response_data == ble.scan_response()
 
     run(main())
 
@@ -227,7 +227,7 @@ def test_wifi_failure_falls_back_to_ble_after_10_s():
         settings = {"radio_mode": "wifi", "wifi_ssid": "Home", "wifi_password": "pw"}
         async with Rig(settings=settings, manual=True, wifi_fail=True) as rig:
             adv = await rig.central.scan()
-            assert adv.data_bytes == ble_gatt.adv_payload()
+            assert adv.data_bytes == ble.adv_payload()
             assert rig.app.state.radio_active == "ble-fallback"
             logs = rig.app.logs
             assert logs.index("wifi: no IP after 10 s") < logs.index("radio: BLE advertising for this boot (boot mode stays wifi)")

@@ -1,7 +1,7 @@
 # ST3215 bus servos over BLE (Bumble, in-process link) on the simulated bus:
 # every ST Cmd opcode, ST List notifications and the ST State frame.
 from ble_rig import Rig, goal, run
-from esp32motor import ble_gatt
+from esp32motor import ble
 
 
 def test_st_commands_over_ble():
@@ -28,7 +28,7 @@ def test_st_commands_over_ble():
             frame = await c.read("st_state")
             assert frame[0] == 2 and frame[1] == 0
             sid, err, pos, load, volt, temp = rig.app.state.st_state
-            assert frame == ble_gatt.frame(ble_gatt.ST_STATE, (sid, err, pos, load, volt, temp))
+            assert frame == ble.frame(ble.ST_STATE, (sid, err, pos, load, volt, temp))
             # no answer: error byte 0xFF
             await c.write("st_cmd", [0x05, 9, 0, 0, 0, 0])
             assert (await c.read("st_state"))[:2] == bytes([9, 0xFF])

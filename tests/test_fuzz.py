@@ -11,7 +11,7 @@ import re
 from hypothesis import given, strategies as st
 from microdot import AsyncBytesIO
 
-from esp32motor import ble_gatt, http_api
+from esp32motor import ble, http_api
 from esp32motor.console.session import Console
 from esp32motor.errors import CommandError
 from esp32motor.st3215.driver import Driver
@@ -194,19 +194,19 @@ def _ble(mode):
     if mode not in _BLE:
         app = fresh(mode, bus=True)
         app.commands.set_wifi("net", "hunter2-ble")
-        _BLE[mode] = (app, ble_gatt.Gatt(app))
+        _BLE[mode] = (app, ble.Gatt(app))
     return _BLE[mode]
 
 
-_KEYS = tuple(c[0] for c in ble_gatt.CHARACTERISTICS)
+_KEYS = tuple(c[0] for c in ble.CHARACTERISTICS)
 
 
 def _ble_bytes(key):
-    if key == ble_gatt.ST_CMD:
+    if key == ble.ST_CMD:
         # Mostly well-formed frames, so the opcodes are really exercised.
         return st.one_of(st.binary(max_size=120),
                          st.builds(lambda op, rest: bytes([op]) + rest, st.integers(0, 9), st.binary(min_size=5, max_size=5)))
-    if key == ble_gatt.MOTORS:
+    if key == ble.MOTORS:
         return st.one_of(st.binary(max_size=120), st.lists(st.integers(-128, 127), min_size=2, max_size=5)
                          .map(lambda v: bytes(x & 0xFF for x in v)))
     return st.binary(max_size=120)
@@ -227,7 +227,7 @@ def test_ble_writes(data):
     if not applied:
         assert len([l for l in new if "write rejected" in l or "write refused" in l or "write failed" in l]) == 1, new
         assert fingerprint(app) == before, (key, payload)
-    for c in ble_gatt.CHARACTERISTICS:
+    for c in ble.CHARACTERISTICS:
         frame = gatt.read(c[0])
         assert isinstance(frame, bytes) and len(frame) == c[4]  # the table's value length
 

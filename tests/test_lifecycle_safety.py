@@ -3,7 +3,7 @@
 # fed by the event loop. (asyncio.run is CPython-only, hence not tests/pure.)
 import pytest
 from esp32motor import app as app_mod
-from esp32motor import safemode
+from esp32motor import safety
 from simboard import Clock, SimBoard
 
 
@@ -59,7 +59,7 @@ def on_new_app(monkeypatch):
 
 
 def boot_record(path):
-    return safemode.Boot(str(path)).rec
+    return safety.Boot(str(path)).rec
 
 
 def test_three_early_crashes_then_safe_mode(tmp_path):
@@ -75,7 +75,7 @@ def test_three_early_crashes_then_safe_mode(tmp_path):
     assert any(board.leave_hint in line for line in logs)
     assert board.bank.reading(0) == (0, 0, 0)  # pins driven low, no app
     # Leaving clears the count; with the cause fixed the app runs again.
-    safemode.Boot(str(tmp_path)).leave()
+    safety.Boot(str(tmp_path)).leave()
     board.crash = False
     stop = StopAt(str(tmp_path), at_ms=500)
     with pytest.raises(KeyboardInterrupt):
@@ -96,7 +96,7 @@ def test_ctrl_c_stops_motors_and_is_not_a_crash(tmp_path, on_new_app):
 
 
 def test_sixty_seconds_clear_the_count(tmp_path):
-    b = safemode.Boot(str(tmp_path))
+    b = safety.Boot(str(tmp_path))
     b.start("soft", False)
     b.exited(True, 10, ValueError())
     b.start("soft", False)

@@ -138,7 +138,7 @@ def test_every_named_file_exists_and_nothing_is_frozen_twice(build, inputs):
 @pytest.mark.parametrize("build", sorted(BUILDS))
 def test_frozen_paths_give_distinct_c_names(build, inputs):
     # mpy-tool names each frozen module's C symbols after its path with "/"
-    # made "_" (esp32motor/board.py and esp32motor_board.py would clash).
+    # made "_" (esp32motor/board/__init__.py and esp32motor_board/__init__.py would clash).
     r = evaluate(build)
     names = {}
     for name, src in r.modules.items():

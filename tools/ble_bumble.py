@@ -1,5 +1,5 @@
 # Host BLE binding: serves the firmware's own GATT table and handlers
-# (esp32motor.ble_gatt) through Bumble, a complete BLE host stack. Without
+# (esp32motor.ble) through Bumble, a complete BLE host stack. Without
 # a transport it runs on a private in-process virtual controller; with one
 # (tools/sim.py --ble tcp-client:HOST:PORT, usb:0, ...) any BLE central
 # reaches it over that controller.
@@ -15,7 +15,7 @@ from bumble.link import LocalLink
 from bumble.transport import open_transport
 from bumble.transport.common import AsyncPipeSink
 
-from esp32motor import ble_gatt
+from esp32motor import ble
 
 ADDRESS = "F0:E3:91:00:40:01"  # random static address of the simulated board
 _PROPS = {"R": Characteristic.Properties.READ, "W": Characteristic.Properties.WRITE,
@@ -26,7 +26,7 @@ _PERMS = {"R": Characteristic.READABLE, "W": Characteristic.WRITEABLE}
 def build_service(gatt):
     # The seed's table as Bumble attributes; values come from `gatt`.
     chars = {}
-    for key, label, uuid, props, length, buf in ble_gatt.CHARACTERISTICS:
+    for key, label, uuid, props, length, buf in ble.CHARACTERISTICS:
         p = Characteristic.Properties(0)
         perms = Characteristic.Permissions(0)
         for flag in props:
@@ -38,7 +38,7 @@ def build_service(gatt):
             write=_writer(gatt, key, ch) if "W" in props else _refuse(ATT_WRITE_NOT_PERMITTED_ERROR),
         )
         chars[key] = ch
-    return Service(ble_gatt.SERVICE_UUID, list(chars.values())), chars
+    return Service(ble.SERVICE_UUID, list(chars.values())), chars
 
 
 def _refuse(code):
@@ -73,7 +73,7 @@ def _writer(gatt, key, ch):
 
 
 class Binding:
-    # board.ble() returns one; ble_gatt.serve awaits run(gatt).
+    # board.ble(binding) returns one; esp32motor.ble.serve awaits run(gatt).
     def __init__(self, transport=None, link=None):
         self.transport_name = transport
         self.link = link          # in-process: the LocalLink a test central joins
@@ -87,11 +87,11 @@ class Binding:
     async def _open_device(self):
         if self.transport_name:
             self._transport = await open_transport(self.transport_name)
-            return Device.with_hci(ble_gatt.NAME, Address(ADDRESS), self._transport.source, self._transport.sink)
+            return Device.with_hci(ble.NAME, Address(ADDRESS), self._transport.source, self._transport.sink)
         if self.link is None:
             self.link = LocalLink()
         ctl = self._controller = Controller("esp32-motor", link=self.link)
-        return Device(name=ble_gatt.NAME, address=Address(ADDRESS), host=Host(ctl, AsyncPipeSink(ctl)))
+        return Device(name=ble.NAME, address=Address(ADDRESS), host=Host(ctl, AsyncPipeSink(ctl)))
 
     async def run(self, gatt):
         try:
@@ -110,8 +110,8 @@ class Binding:
                 device.once(device.EVENT_CONNECTION, _settle(connected))
                 await device.start_advertising(
                     advertising_type=AdvertisingType.UNDIRECTED_CONNECTABLE_SCANNABLE,
-                    advertising_data=ble_gatt.adv_payload(),
-                    scan_response_data=ble_gatt.scan_response(),
+                    advertising_data=ble.adv_payload(),
+                    scan_response_data=ble.scan_response(),
                     advertising_interval_min=20.0,
                     advertising_interval_max=20.0,
                 )

@@ -16,10 +16,10 @@ from bumble.core import UUID, AdvertisingData  # noqa: E402
 from bumble.device import Device, Peer  # noqa: E402
 from bumble.hci import Address  # noqa: E402
 
-from esp32motor import ble_gatt  # noqa: E402
+from esp32motor import ble  # noqa: E402
 
-KEYS = dict((c[2], c[0]) for c in ble_gatt.CHARACTERISTICS)  # UUID -> key ("motors", "st_list", ...)
-LABELS = dict((c[0], c[1]) for c in ble_gatt.CHARACTERISTICS)
+KEYS = dict((c[2], c[0]) for c in ble.CHARACTERISTICS)  # UUID -> key ("motors", "st_list", ...)
+LABELS = dict((c[0], c[1]) for c in ble.CHARACTERISTICS)
 
 
 class Central:
@@ -43,7 +43,7 @@ class Central:
         await self.device.power_on()
         return self
 
-    async def scan(self, name=ble_gatt.NAME, timeout=10, response=False):
+    async def scan(self, name=ble.NAME, timeout=10, response=False):
         # The first advertisement (not a scan response) naming the board;
         # response=True: (advertisement, its scan response or None).
         found = asyncio.get_running_loop().create_future()
@@ -74,7 +74,7 @@ class Central:
             self.device.remove_listener("advertisement", on_adv)
             await self.device.stop_scanning()
 
-    async def connect(self, mtu=None, name=ble_gatt.NAME):
+    async def connect(self, mtu=None, name=ble.NAME):
         adv = await self.scan(name)
         conn = self.connection = await self.device.connect(adv.address)
         peer = Peer(conn)
@@ -97,10 +97,10 @@ class Client:
         self.notified = {}
 
     async def discover(self):
-        await self.peer.discover_services([UUID(ble_gatt.SERVICE_UUID)])
-        services = self.peer.get_services_by_uuid(UUID(ble_gatt.SERVICE_UUID))
+        await self.peer.discover_services([UUID(ble.SERVICE_UUID)])
+        services = self.peer.get_services_by_uuid(UUID(ble.SERVICE_UUID))
         if len(services) != 1:
-            raise RuntimeError("the board's service %s not found" % ble_gatt.SERVICE_UUID)
+            raise RuntimeError("the board's service %s not found" % ble.SERVICE_UUID)
         self.service = services[0]
         await self.service.discover_characteristics()
         for c in self.service.characteristics:
@@ -179,7 +179,7 @@ default) then stops its motors, so --hold keeps the connection that many seconds
     p.add_argument("transport", help="Bumble HCI transport, e.g. tcp-client:127.0.0.1:9001 or usb:0")
     p.add_argument("action", choices=("scan", "dump", "read", "motors", "wifi", "st", "watch"))
     p.add_argument("args", nargs="*", help="the action's arguments")
-    p.add_argument("--name", default=ble_gatt.NAME, help="the advertised name to look for (default %(default)r)")
+    p.add_argument("--name", default=ble.NAME, help="the advertised name to look for (default %(default)r)")
     p.add_argument("--timeout", type=float, default=10.0, help="seconds to find the board (default 10)")
     p.add_argument("--hold", type=float, default=0.0, help="seconds to stay connected after the action")
     return p.parse_args(argv)

@@ -123,7 +123,7 @@ def parse_args(argv=None):
     p.add_argument("--radio", choices=("ble", "wifi"), help="store the boot radio mode (default: leave it)")
     p.add_argument("--ota-key", metavar="KEY", help="store the key that signs updates over WiFi (tools/ota.py)")
     p.add_argument("--board", metavar="FILE",
-                   help="JSON object of pin/address overrides for the settings key 'board' (see board.py)")
+                   help="JSON object of pin/address overrides for the settings key 'board' (see esp32motor/board/)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="store a setting, checked as the console's `set` checks it (repeatable; e.g. mqtt_host=...)")
     p.add_argument("--dry-run", action="store_true",

@@ -3,7 +3,7 @@
 #   deps  the pinned microdot release from PyPI (pip download), unpacked into
 #         build/deps/microdot/ (what manifest.py and tools/deploy.py read)
 #   gen   build/gen/esp32motor_ui.py (the controller page as bytes, so a frozen
-#         image serves it from flash) and build/gen/two_motor/esp32motor_board/
+#         image serves it from flash) and build/gen/two_motor/esp32motor_board.py
 import argparse
 import os
 import re
@@ -77,11 +77,11 @@ def generate(build=BUILD, ui_html=UI_HTML):
     if os.path.exists(ui_html):
         with open(ui_html, "rb") as f:
             _write(os.path.join(gen, UI_MODULE + ".py"), ui_module_text(f.read()))
-    # A package, not esp32motor_board.py: mpy-tool names a frozen module's C
-    # symbols after its path with "/" turned into "_", and that file would
-    # clash with esp32motor/board.py.
-    os.makedirs(os.path.join(gen, "two_motor", BOARD_MODULE), exist_ok=True)
-    _write(os.path.join(gen, "two_motor", BOARD_MODULE, "__init__.py"), board_module_text("two_motor"))
+    # A module, not a package: mpy-tool names a frozen module's C symbols
+    # after its path with "/" turned into "_", and esp32motor_board/__init__.py
+    # would clash with esp32motor/board/__init__.py.
+    shutil.rmtree(os.path.join(gen, "two_motor", BOARD_MODULE), ignore_errors=True)  # an older build's package
+    _write(os.path.join(gen, "two_motor", BOARD_MODULE + ".py"), board_module_text("two_motor"))
     return gen
 
 

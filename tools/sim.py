@@ -42,7 +42,7 @@ def parse_args(argv=None):
     p.add_argument("--hold-boot", action="store_true", help="the BOOT button is held at reset: safe mode")
     p.add_argument("--leave-safe-mode", action="store_true", help="clear the crash count before booting")
     p.add_argument("--board", metavar="FILE|JSON",
-                   help="pin/address overrides (board.py names), a JSON file or text, stored as the setting 'board' "
+                   help="pin/address overrides (BoardConfig names), a JSON file or text, stored as the setting 'board' "
                         "as tools/deploy.py --board does")
     p.add_argument("--st-echo", action=argparse.BooleanOptionalAction, default=None,
                    help="store the board option st_echo: the ST3215 bus hears its own bytes (one-wire wiring)")
@@ -125,7 +125,7 @@ def prepare(args, argv):
     os.makedirs(args.state_dir, exist_ok=True)
     args.leave_hint = started_as(argv, drop=("--hold-boot",), add=("--leave-safe-mode",))
     args.release_hint = started_as(argv, drop=("--hold-boot",))
-    from esp32motor.safemode import Boot
+    from esp32motor.safety import Boot
 
     if args.factory_reset:
         from esp32motor.factory import reset

@@ -62,7 +62,7 @@ class UnixSimBoard(SimBoard):
         print("simulator: reset into new code, restarting the process", file=sys.stderr)
         raise NewCode()
 
-    def ble(self):
+    def ble(self, binding):
         # A stored BLE boot mode (say /radio/ble) lands here: said once, and
         # the console keeps working (`wi` goes back to WiFi).
         return _NoBle()

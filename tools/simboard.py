@@ -380,8 +380,9 @@ class SimBoard:
     st_fault_rate = 0.0  # fraction of its replies dropped or corrupted
     stbus_stream = None
 
-    def ble(self):
-        # Bumble serves the same GATT handlers on the host (tools/ble_bumble.py).
+    def ble(self, binding):
+        # Bumble serves the same GATT handlers on the host (tools/ble_bumble.py)
+        # instead of the device's aioble binding, which is not called here.
         from ble_bumble import Binding
 
         self.ble_binding = Binding(self.ble_transport, self.ble_link)

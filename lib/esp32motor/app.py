@@ -17,7 +17,7 @@ _SAFETY_MS = const(100)  # resolution of the motor timeout
 
 
 class App:
-    boot = None  # safemode.Boot when run() started this app
+    boot = None  # safety.Boot when run() started this app
     up = None    # asyncio.Event made by run(): every boot step done (booted())
     ota_last = None  # the last update's outcome this boot (ota.py)
     ota_peak = 0     # the largest piece of the last upload held at once (ota.py)
@@ -27,7 +27,7 @@ class App:
     i2c = display = st_bus = _done = exit_reason = failure = None
     watchdog_s = 0
     low_since = None  # when the battery went below the cutoff
-    _cutoff = None    # battery_watch.check, on boards with a battery sensor
+    _cutoff = None    # battery.monitor.check, on boards with a battery sensor
     _active = False   # a motor runs: the driver is enabled
 
     def __init__(self, board, log=print):
@@ -37,7 +37,7 @@ class App:
         try:
             cfg = from_settings(s, board.motor_mode)
         except (ValueError, TypeError) as e:  # e.g. a hand-edited "board" of the wrong shape
-            from .board_overrides import fallback  # loaded on first use: rare
+            from .board.overrides import fallback  # loaded on first use: rare
 
             cfg = fallback(s, board.motor_mode, log, e)
         self.cfg = cfg
@@ -54,7 +54,7 @@ class App:
         c.guard = self.guard
         if cfg.has_battery:
             # loaded on first use: only boards with a battery sensor cut off
-            from .battery_watch import check
+            from .battery.monitor import check
 
             self._cutoff = check
         self._tasks = []
@@ -90,7 +90,7 @@ class App:
         s = self.settings.get("watchdog_s")
         if s:
             # loaded on first use: the watchdog is off unless set
-            from .watchdog import arm
+            from .safety.watchdog import arm
 
             arm(self, s)
         if self.display is not None:
@@ -183,7 +183,7 @@ class App:
 
     async def _boot_ok(self):
         # Polled so a simulated clock that jumps per sleep stays in order.
-        from .safemode import CRASH_WINDOW_MS
+        from .safety import CRASH_WINDOW_MS
 
         board = self.board
         t0 = board.ticks_ms()
@@ -221,7 +221,7 @@ class App:
     def guard(self, new):
         # Called by the command layer before any non-forced motor change.
         if self.state.low_battery and any(new):
-            from .battery_watch import refuse  # loaded: the cutoff is on
+            from .battery.monitor import refuse  # loaded: the cutoff is on
 
             refuse(self)
 
@@ -275,7 +275,7 @@ class App:
 
     def start_mqtt(self):
         # With WiFi up: MQTT runs once a broker is set, now or later (no
-        # reboot); mqtt.py loads only then (a board without a broker pays nothing).
+        # reboot); mqtt/ loads only then (a board without a broker pays nothing).
         if self.settings.get("mqtt_host"):
             from . import mqtt
 
@@ -293,9 +293,9 @@ class App:
             self.start_mqtt()
 
     def start_ble(self):
-        from . import ble_gatt
+        from . import ble
 
-        self.spawn(ble_gatt.serve, self)
+        self.spawn(ble.serve, self)
 
     # --- board parts ----------------------------------------------------
     def _init_i2c(self):
@@ -333,7 +333,7 @@ class App:
         if self.cfg.has_battery and self.i2c is not None:
             # loaded on first use: only two_motor boards have the INA219;
             # four_motor builds report zeroes, as the seed says
-            from .battery_watch import poll
+            from .battery.monitor import poll
 
             await poll(self)
 
@@ -341,8 +341,8 @@ class App:
 def run(board, log=print):
     # The loop main.py and the simulator share: run, always leave outputs
     # safe, and restart on a requested reboot. Early crashes count towards
-    # safe mode (safemode.py); Ctrl-C and reboots do not.
-    from .safemode import Boot
+    # safe mode (safety/); Ctrl-C and reboots do not.
+    from .safety import Boot
 
     boot = Boot(board.storage, log)
     while True:
@@ -350,7 +350,7 @@ def run(board, log=print):
         why = boot.start(board.reset_cause(), button)
         if why:
             # loaded on first use: safe mode's outputs off and explanation
-            from .safemode_enter import enter
+            from .safety.enter import enter
 
             return enter(board, log, why, button)
         t0 = board.ticks_ms()
@@ -367,7 +367,7 @@ def run(board, log=print):
                 if app is not None:
                     app.shutdown("ctrl-c" if isinstance(e, KeyboardInterrupt) else "terminated" if stopped else "error")
                     if app.watchdog_s:
-                        from .watchdog import warn  # loaded: it armed the watchdog
+                        from .safety.watchdog import warn  # loaded: it armed the watchdog
 
                         warn(app, log)
             finally:
@@ -380,7 +380,7 @@ def run(board, log=print):
             boot.exited(crashed, ticks_diff(board.ticks_ms(), t0), app.failure)
         if crashed:
             if app.watchdog_s:
-                from .watchdog import warn  # loaded: it armed the watchdog
+                from .safety.watchdog import warn  # loaded: it armed the watchdog
 
                 warn(app, log)
             raise app.failure

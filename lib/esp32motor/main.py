@@ -13,7 +13,7 @@ def leave_safe_mode(reset=True):
     # Typed at the REPL (see the safe-mode message): clear the crash count
     # and start the firmware again with a reset.
     from .hw.device import Board
-    from .safemode import Boot
+    from .safety import Boot
 
     board = Board()
     Boot(board.storage).leave()

@@ -22,7 +22,7 @@ def switch(a, **kw):
     # The boot record's update keys, in one atomic replace (appslot.save).
     boot = a.boot
     if boot is None:  # an app started without run(): the record all the same
-        from .safemode import Boot
+        from .safety import Boot
 
         boot = a.boot = Boot(a.board.storage, a.log)
     boot.update(result=None, fw_rollback=None, **kw)

@@ -1,7 +1,8 @@
 # BLE GATT frames, advertising payloads and write handlers (CPython and VM).
 import unittest
 
-from esp32motor import ble_admin as a, ble_gatt as g
+from esp32motor import ble as g
+from esp32motor.ble import admin as a
 from esp32motor.errors import CommandError
 from support import AsyncTestCase, make_app
 

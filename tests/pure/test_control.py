@@ -5,7 +5,7 @@ import json
 
 from microdot.test_client import TestClient
 
-from esp32motor import ble_gatt, http_api, ws
+from esp32motor import ble, http_api, ws
 from esp32motor.console.table import execute
 from support import AsyncTestCase, make_app
 
@@ -84,10 +84,10 @@ class Ble:
         p = list(self.app.state.motors)
         for mid, v in m.items():
             p[self.app.state.motor_ids.index(mid)] = v
-        return await self.g.write(ble_gatt.MOTORS, bytes(x & 0xFF for x in p))
+        return await self.g.write(ble.MOTORS, bytes(x & 0xFF for x in p))
 
     async def read(self):
-        self.g.read(ble_gatt.MOTORS)
+        self.g.read(ble.MOTORS)
 
 
 TRANSPORTS = (Http, Ws, Console, Ble)
@@ -101,7 +101,7 @@ class ControlTest(AsyncTestCase):
         self.st = self.app.state
         self.http = TestClient(http_api.create_app(self.app))
         self.hub = ws.Hub(self.app)
-        self.gatt = ble_gatt.Gatt(self.app)
+        self.gatt = ble.Gatt(self.app)
         self.gatt.update = lambda key, frame, notify: None
 
     def tearDown(self):

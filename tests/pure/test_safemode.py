@@ -1,8 +1,9 @@
 # Safe-mode decisions and the boot record file.
 import unittest
 
-from esp32motor import safemode, safemode_enter
-from esp32motor.safemode import Boot
+from esp32motor import safety
+from esp32motor.safety import Boot
+from esp32motor.safety import enter
 from support import tempdir
 
 
@@ -68,9 +69,9 @@ class DecisionTest(unittest.TestCase):
         self.assertIsNone(self.boot().start("power", False))
 
     def test_message_says_how_to_leave(self):
-        lines = safemode_enter.explain("because")
+        lines = enter.explain("because")
         self.assertEqual(lines[0], "SAFE MODE: because.")
-        self.assertTrue(safemode_enter.LEAVE_HINT in lines[-1])
+        self.assertTrue(enter.LEAVE_HINT in lines[-1])
 
 
 class BootFileTest(unittest.TestCase):
@@ -88,7 +89,7 @@ class BootFileTest(unittest.TestCase):
     def test_corrupt_record_is_a_fresh_start(self):
         d = tempdir()
         for junk in ("{", "[]", ""):
-            with open(d + "/" + safemode.FILE, "w") as f:
+            with open(d + "/" + safety.FILE, "w") as f:
                 f.write(junk)
             self.assertIsNone(Boot(d).start("power", False))
 
@@ -101,10 +102,10 @@ class BootFileTest(unittest.TestCase):
         b.exited(False, 10)
         os.remove(b.path)
         b.exited(False, 10)  # same record: flash is not touched
-        self.assertFalse(safemode.FILE in os.listdir(d))
+        self.assertFalse(safety.FILE in os.listdir(d))
         b.healthy()
         b.start("soft", False)
-        self.assertTrue(safemode.FILE in os.listdir(d))
+        self.assertTrue(safety.FILE in os.listdir(d))
 
 
 class BadBoardSettingTest(unittest.TestCase):

@@ -211,7 +211,7 @@ class SettingsCommandTest(unittest.TestCase):
 
 class WatchdogFeedTest(AsyncTestCase):
     async def test_fed_four_times_per_timeout_at_most_every_second(self):
-        from esp32motor.watchdog import feed_watchdog
+        from esp32motor.safety.watchdog import feed_watchdog
         from simboard import Clock, SimBoard, yield_now
 
         for seconds, period in ((1, 250), (2, 500), (60, 1000)):
@@ -230,7 +230,7 @@ class WatchdogFeedTest(AsyncTestCase):
 
 class BleDisconnectTest(unittest.TestCase):
     def test_setting_decides_live(self):
-        from esp32motor.ble_gatt import Gatt
+        from esp32motor.ble import Gatt
 
         app = make_app("two_motor")
         gatt = Gatt(app)

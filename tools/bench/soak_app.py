@@ -413,12 +413,12 @@ class Workload:
         self.n = 0  # operation counter (drives the rotation)
 
     def attach(self, app):
-        from esp32motor import ble_gatt, http_api
+        from esp32motor import ble, http_api
 
         self.app = app
         self.api = http_api.create_app(app)
         app.api = self.api
-        self.gatt = ble_gatt.Gatt(app)
+        self.gatt = ble.Gatt(app)
         self.notified = 0
 
         def update(key, frame, notify):
@@ -607,7 +607,7 @@ async def main(config):
             stats.fault(line)
 
     from esp32motor import app as app_mod
-    from esp32motor.safemode import Boot
+    from esp32motor.safety import Boot
 
     boot = Boot(board.storage, log)
     load = Workload(board, stats, heap)

@@ -134,7 +134,7 @@ async def whole_app():
     logs = []
     before = await used()
     from esp32motor import app as app_mod
-    from esp32motor.safemode import Boot
+    from esp32motor.safety import Boot
 
     boot = Boot(board.storage, logs.append)
     boot.start(board.reset_cause(), board.boot_button())

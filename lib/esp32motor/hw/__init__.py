@@ -17,7 +17,7 @@
 #   .wlan()                  -> network.WLAN(STA_IF)-like
 #   .set_hostname(name)
 #   .unique_id()             -> bytes that no other board has, the same every boot (MQTT client id)
-#   .ble()                   -> the BLE binding factory (see ble_gatt)
+#   .ble(binding)            -> the BLE binding: binding(bluetooth.UUID) (see ble/)
 #   .boot_button()           -> True while the BOOT button is held
 #   .watchdog(seconds)       -> .feed()
 #   .console()               -> the serial console: .interactive, .getc(), .write(b); None if none

@@ -191,12 +191,12 @@ class Board:
     def unique_id(self):
         return machine.unique_id()  # the ESP32's base MAC: 6 bytes, fixed
 
-    def ble(self):
+    def ble(self, binding):
+        # binding: the front end's constructor (esp32motor.ble.board_binding),
+        # handed in so that this layer imports nothing above it.
         import bluetooth
 
-        from ..ble_aioble import Binding
-
-        return Binding(bluetooth.UUID)
+        return binding(bluetooth.UUID)
 
     def boot_button(self):
         return machine.Pin(0, machine.Pin.IN, machine.Pin.PULL_UP).value() == 0

@@ -1,5 +1,5 @@
 # Entering safe mode: why, every motor input driven low, the explanation.
-# Loaded on first use (safemode.on_boot, app.run).
+# Loaded on first use (safety.Boot.start, app.run).
 LEAVE_HINT = "import esp32motor.main as m; m.leave_safe_mode()"
 RELEASE_HINT = "press reset (EN) without holding BOOT, or: " + LEAVE_HINT
 
@@ -26,8 +26,8 @@ def explain(why, hint=LEAVE_HINT, button=False):
 def enter(board, log, why, button=False):
     # Safe mode starts no app, but still drives every motor input low.
     try:
-        from .board import from_settings
-        from .settings import Settings
+        from ..board import from_settings
+        from ..settings import Settings
 
         board.motor_bank(from_settings(Settings(board.storage, log), board.motor_mode)).deinit()
     except Exception as e:  # the configuration may be what crashes the app

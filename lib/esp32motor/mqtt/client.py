@@ -1,11 +1,11 @@
-# A minimal MQTT 3.1.1 client on asyncio streams, only what mqtt.py uses:
+# A minimal MQTT 3.1.1 client on asyncio streams, only what session.py uses:
 # CONNECT with a last will and an optional user and password, QoS 0 PUBLISH
 # both ways, one SUBSCRIBE, PINGREQ and DISCONNECT. Every read and write
 # awaits the stream, so a broker that hangs, refuses or floods holds up only
 # the task that waits on it. (Why not a library: README "MQTT".)
 import asyncio
 
-from .compat import const
+from ..compat import const
 
 _MAX_IN = const(1024)  # a larger incoming packet is read past and dropped
 _CHUNK = const(256)

@@ -1,11 +1,11 @@
 # The rarely written BLE characteristics, WiFi Config and ST Cmd: their
-# decoding, write log and handling (ble_gatt loads this with the first such
+# decoding, write log and handling (the ble face loads this with the first such
 # write, so a session that only drives the motors never pays for it).
 from binascii import hexlify
 
-from .ble_gatt import WIFI
-from .compat import const
-from .errors import CommandError
+from . import WIFI
+from ..compat import const
+from ..errors import CommandError
 
 _WIFI_MAX = const(97)  # 32 SSID + separator + 64 password
 _ST_CMD_LEN = const(6)

@@ -1,10 +1,13 @@
-# Board configuration: motor mode, pins and addresses, in one place.
+# Board configuration: motor mode, pins and addresses, in one place (core:
+# imported by the app at boot). Part:
+#   overrides.py  a board's pin and address overrides (the settings key
+#                 "board"), loaded on first use: only a deployed board has them
 # The motor mode comes from the build or deploy (the settings key
 # "motor_mode", or a frozen `esp32motor_board` module), never from editing code.
 
 class BoardConfig:
     # The defaults are class attributes; a board's overrides (the settings
-    # key "board") become instance attributes (board_overrides.py).
+    # key "board") become instance attributes (overrides.py).
     motor_freq = 20000   # Hz, above hearing
     servo_pin = 13
     servo_freq = 50
@@ -41,7 +44,7 @@ class BoardConfig:
         self.motor_ids = "abcd"[:n]
         if overrides:
             # loaded on first use: only a deployed board's "board" setting has them
-            from .board_overrides import apply
+            from .overrides import apply
 
             apply(self, overrides)
 

@@ -4,7 +4,7 @@
 # come from the chip id, so they stay the same across reboots and renames.
 import json
 
-from . import VERSION
+from .. import VERSION
 
 PREFIX = "homeassistant"
 

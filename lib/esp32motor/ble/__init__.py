@@ -1,13 +1,17 @@
-# The BLE GATT service, independent of the BLE stack: UUIDs, the
-# characteristic table, frames, advertising payloads and the write
-# handlers. A binding (ble_aioble on the board, tools/ble_bumble on the
-# host) serves this table and calls Gatt.read / Gatt.write. The rarely
-# written characteristics (WiFi Config, ST Cmd) are decoded in ble_admin.
+# BLE front end: the GATT service, independent of the BLE stack. This face
+# holds the UUIDs, the characteristic table, frames, advertising payloads and
+# the hot write handler (Motors); the app imports it when BLE starts. Parts:
+#   admin.py           the rarely written WiFi Config and ST Cmd, loaded with
+#                      the first such write
+#   aioble_binding.py  the board's binding (aioble), loaded by serve on the
+#                      board; the simulator serves the same table through
+#                      Bumble instead (tools/simulator/ble_bumble.py)
+# A binding serves this table and calls Gatt.read / Gatt.write.
 import asyncio
 from binascii import hexlify
 
-from .compat import const
-from .errors import CommandError
+from ..compat import const
+from ..errors import CommandError
 
 NAME = "ESP32 Motor"
 SERVICE_UUID = "E3910040-4567-4321-ABCD-ABCDEF012345"
@@ -119,9 +123,9 @@ class Gatt:
         c = _row(key)
         label = c[1] if c else key
         if key == WIFI or key == ST_CMD:
-            from . import ble_admin  # loaded on first use: rarely written, ~2 KiB of heap
+            from . import admin  # loaded on first use: rarely written
 
-            shown = ble_admin.log_bytes(key, data)
+            shown = admin.log_bytes(key, data)
         else:
             shown = hexlify(data, " ").decode()
         self.log("ble: write %s handle 0x%04x len %d: %s" % (label, handle, len(data), shown))
@@ -137,7 +141,7 @@ class Gatt:
                         p.append(b - 256 if b > 127 else b)
                     self.commands.set_motor_list(p, True, "ble")
                 elif key == WIFI or key == ST_CMD:
-                    await ble_admin.apply(self, key, data)
+                    await admin.apply(self, key, data)
                 else:
                     raise CommandError("%s is read-only" % label)
                 return True
@@ -165,10 +169,19 @@ class Gatt:
 
 
 async def serve(app):
-    # App.start_ble runs this: the board's binding serves the table.
-    binding = app.board.ble()
+    # App.start_ble runs this: the board's binding serves the table. The
+    # board is handed the aioble binding's constructor (the hardware layer
+    # imports no front end); the simulated board brings its own.
+    binding = app.board.ble(board_binding)
     gatt = Gatt(app)
     try:
         await binding.run(gatt)
     finally:
         gatt.close()
+
+
+def board_binding(uuid_type):
+    # The aioble binding (aioble_binding.py) over the board's bluetooth.UUID.
+    from .aioble_binding import Binding  # loaded on first use: imports aioble
+
+    return Binding(uuid_type)

@@ -1,9 +1,11 @@
 # Radio modes. BLE is the default boot mode. In WiFi mode the station gets
 # WIFI_TIMEOUT_MS to obtain an IP; otherwise (or with no credentials) BLE
 # advertises for this boot and the stored mode stays WiFi. A drop after
-# boot is reported and the station reconnects without a reboot. BLE (the
-# mode, or the fallback) starts from radio_ble, loaded on first use.
-from .compat import const, ticks_diff
+# boot is reported and the station reconnects without a reboot. This face
+# (core) is the app's radio task, imported at boot. Part:
+#   ble_fallback.py  BLE as the radio (the mode, or WiFi's fallback for this
+#                    boot), loaded on first use
+from ..compat import const, ticks_diff
 
 WIFI_TIMEOUT_MS = const(10000)
 RETRY_MS = const(10000)  # while dropped: ask the station again this often
@@ -57,7 +59,7 @@ async def run(app):
             wlan.active(False)
     if not up:
         # loaded on first use: BLE mode, or WiFi's fallback to BLE for this boot
-        from .radio_ble import start
+        from .ble_fallback import start
 
         start(app, mode, ssid, timed_out)
         return

@@ -1,6 +1,6 @@
 # A board's pin and address overrides (the settings key "board"), checked,
 # and what the app does when they are wrong. Loaded on first use.
-from .board import BoardConfig, default_mode
+from . import BoardConfig, default_mode
 
 
 def apply(cfg, overrides):

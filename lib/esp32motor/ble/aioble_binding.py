@@ -1,12 +1,12 @@
-# The board's BLE binding: serves ble_gatt's table through aioble. Thin on
-# purpose: every decision lives in ble_gatt, which the host tests cover.
+# The board's BLE binding: serves the ble face's table through aioble. Thin
+# on purpose: every decision lives in the face, which the host tests cover.
 # The hardware layer hands in bluetooth.UUID (hw.device.Board.ble).
 import asyncio
 
 import aioble
 
-from . import ble_gatt
-from .compat import const
+from . import CHARACTERISTICS, NAME, SERVICE_UUID, adv_payload, scan_response
+from ..compat import const
 
 _ADV_INTERVAL_US = const(100000)
 _MTU = const(131)  # one ATT write can carry the longest receive buffer (128)
@@ -25,13 +25,13 @@ class Binding:
         return aioble.Characteristic(service, self.UUID(uuid), **kw)
 
     async def run(self, gatt):
-        aioble.config(gap_name=ble_gatt.NAME, mtu=_MTU)
-        service = aioble.Service(self.UUID(ble_gatt.SERVICE_UUID))
+        aioble.config(gap_name=NAME, mtu=_MTU)
+        service = aioble.Service(self.UUID(SERVICE_UUID))
         chars = {}
-        for row in ble_gatt.CHARACTERISTICS:
+        for row in CHARACTERISTICS:
             chars[row[0]] = self._make(service, row)
         aioble.register_services(service)
-        for row in ble_gatt.CHARACTERISTICS:
+        for row in CHARACTERISTICS:
             if "R" in row[3]:
                 chars[row[0]].write(gatt.read(row[0]))
 
@@ -39,8 +39,8 @@ class Binding:
             chars[key].write(frame, send_update=notify)
 
         gatt.update = update
-        tasks = [asyncio.create_task(_writes(gatt, r[0], chars[r[0]])) for r in ble_gatt.CHARACTERISTICS if "W" in r[3]]
-        adv, resp = ble_gatt.adv_payload(), ble_gatt.scan_response()
+        tasks = [asyncio.create_task(_writes(gatt, r[0], chars[r[0]])) for r in CHARACTERISTICS if "W" in r[3]]
+        adv, resp = adv_payload(), scan_response()
         gatt.serving()
         try:
             while True:  # advertising restarts after every disconnect

@@ -2,9 +2,12 @@
 # and mpremote stay free to fix the cause. The boot record is a small file
 # next to the settings (appslot.py reads and replaces it; it also holds the
 # over-the-air update's choice and probation), written only when it changes.
-# What safe mode says and does is in safemode_enter, loaded on first use.
-from . import appslot
-from .compat import const
+# This face (core) holds the boot record's decision; the app reads it at
+# every boot. Parts, loaded on first use:
+#   enter.py     what safe mode says and does, when it is entered
+#   watchdog.py  the hardware watchdog, when the setting watchdog_s arms it
+from .. import appslot
+from ..compat import const
 
 CRASH_WINDOW_MS = const(60000)  # a crash later than this is not a boot loop
 _CRASH_LIMIT = const(3)
@@ -37,7 +40,7 @@ class Boot:
             new["last"] = last
         why = None
         if button or crashes >= _CRASH_LIMIT:
-            from .safemode_enter import reason  # loaded on first use: safe mode's texts
+            from .enter import reason  # loaded on first use: safe mode's texts
 
             why = reason(button, crashes, last)
         else:

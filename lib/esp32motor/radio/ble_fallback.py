@@ -1,7 +1,7 @@
 # BLE as the radio: the boot mode, or WiFi mode's fallback for this boot
 # (no credentials, no IP in time, the station refused); the stored mode
-# stays. Loaded on first use by radio.run.
-from .radio import WIFI_TIMEOUT_MS, report
+# stays. Loaded on first use by the radio face's run.
+from . import WIFI_TIMEOUT_MS, report
 
 
 def start(app, mode, ssid, timed_out):

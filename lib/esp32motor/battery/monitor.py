@@ -2,9 +2,9 @@
 # percentage estimate, the battery task and the low-battery cutoff. Loaded on
 # first use by the app's battery task and safety check; four_motor builds report
 # zeroes and never load it.
-from .battery import format_volts
-from .compat import const, ticks_diff
-from .errors import CommandError
+from . import format_volts
+from ..compat import const, ticks_diff
+from ..errors import CommandError
 
 _REG_BUS = const(0x02)
 _PERIOD_MS = const(1000)

@@ -1,14 +1,14 @@
-# MQTT front end (README "MQTT and Home Assistant"), loaded once a broker is
-# set: one task that keeps a broker connection while WiFi is up, publishes
-# status/state (and Home Assistant discovery, mqtt_ha), and turns messages on
+# The MQTT session (README "MQTT and Home Assistant"): one task that keeps a
+# broker connection while WiFi is up, publishes status/state (and Home
+# Assistant discovery, ha.py), and turns messages on
 # <base>/set/... into the same command calls as HTTP. Settings are read at
 # each connect; a change to one of them reconnects, no reboot.
 import asyncio
 import json
 
-from .compat import const, in_order, obj, ticks_diff
-from .errors import CommandError
-from .mqtt_client import Client, MQTTError, parse_publish
+from ..compat import const, in_order, obj, ticks_diff
+from ..errors import CommandError
+from .client import Client, MQTTError, parse_publish
 
 _KEEPALIVE_S = const(30)
 _TIMEOUT_MS = const(5000)    # connect + CONNACK, and any write
@@ -115,7 +115,7 @@ class Mqtt:
         await c.publish(status, "online", True)
         if discovery:
             # loaded on first use: only with Home Assistant discovery on
-            from .mqtt_ha import configs
+            from .ha import configs
 
             for topic, payload in configs(app, cid, base, chip):
                 await c.publish(topic, payload, True)
@@ -132,7 +132,7 @@ class Mqtt:
                 if self.reconf:
                     if discovery and not app.settings.get("mqtt_discovery"):
                         # turned off: empty retained configs remove the device from Home Assistant
-                        from .mqtt_ha import configs
+                        from .ha import configs
 
                         for topic, _ in configs(app, cid, base, chip):
                             await c.publish(topic, b"", True)
@@ -231,7 +231,3 @@ def _object(text, usage):
         raise CommandError(usage)
     return msg
 
-
-async def run(app):
-    # The app's MQTT task (app.start_mqtt).
-    await Mqtt(app).run()
