@@ -9,7 +9,7 @@ import pytest
 
 from esp32motor import ble as service
 from esp32motor.app import App
-from simboard import Clock, SimBoard
+from simulator.board import Clock, SimBoard
 from support import tempdir
 
 FAKES = os.path.join(os.path.dirname(os.path.abspath(__file__)), "fakes")

@@ -15,7 +15,7 @@ import pytest
 
 from http_sim import Sim
 from sim_proc import ROOT
-from sim_unix import micropython_command
+from simulator.unix import micropython_command
 
 pytestmark = pytest.mark.skipif(shutil.which("socat") is None, reason="needs Debian's socat (.ci/run installs it)")
 

@@ -15,7 +15,7 @@ from esp32motor import ble, http_api
 from esp32motor.console.session import Console
 from esp32motor.errors import CommandError
 from esp32motor.st3215.driver import Driver
-from simboard import SimUart0
+from simulator.board import SimUart0
 from support import make_app
 
 LOOP = asyncio.new_event_loop()  # one loop for every example: the app's locks live on it
@@ -335,7 +335,7 @@ _fault = st.tuples(st.sampled_from(("ok", "ok", "drop", "cut", "flip", "garbage"
        sid=st.sampled_from((1, 2, 3, 7)))
 def test_servo_replies(faults, op, sid):
     from esp32motor.st3215.bus import Bus
-    from stbus_model import VirtualBus, VirtualStream
+    from simulator.stbus_model import VirtualBus, VirtualStream
 
     vbus = VirtualBus((1, 2, 3))
     drv = Driver(Bus(FaultStream(VirtualStream(vbus), faults), timeout_us=2000), log=lambda *a: None)

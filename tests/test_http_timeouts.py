@@ -12,7 +12,7 @@ import pytest
 
 from http_sim import Sim
 from sim_proc import ROOT, free_port
-from sim_unix import micropython_command, micropython_path
+from simulator.unix import micropython_command, micropython_path
 
 
 @pytest.fixture(scope="module")

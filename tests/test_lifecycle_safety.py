@@ -4,7 +4,7 @@
 import pytest
 from esp32motor import app as app_mod
 from esp32motor import safety
-from simboard import Clock, SimBoard
+from simulator.board import Clock, SimBoard
 
 
 class CrashingBoard(SimBoard):

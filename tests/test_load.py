@@ -14,7 +14,7 @@ from websockets.sync.client import connect
 
 from esp32motor.app import App
 from sim_proc import Sim, free_port
-from simboard import SimBoard
+from simulator.board import SimBoard
 
 CLIENTS = 4  # with 4 WebSockets: the 8 client sockets the server holds at once
 REQUESTS = 2000

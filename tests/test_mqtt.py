@@ -18,7 +18,7 @@ from esp32motor.app import App
 from esp32motor.settings import Settings
 from mqtt_broker import Broker, Watcher, retained
 from sim_proc import Sim, free_port
-from simboard import SimBoard
+from simulator.board import SimBoard
 
 
 def mqtt_settings(broker, **extra):

@@ -9,7 +9,7 @@ import pytest
 
 from esp32motor import VERSION
 from ota_sim import KEY, boots, edit, ota_tool, start, state_dir, tree, wait_boots
-from simflash import SimFlash, make_image
+from simulator.flash import SimFlash, make_image
 
 
 def status(sim):

@@ -36,11 +36,11 @@ def _cmdline(pid):
 def test_the_unix_port_serves_the_same_app(tmp_path):
     sim = Sim(tmp_path, "--motors", "two", runtime="micropython")
     try:
-        # the launcher's one child is the port running tools/sim_mpy.py
+        # the launcher's one child is the port running the simulator's entry (tools/simulator/mpy.py)
         (child,) = _children(sim.p.pid)
         cmd = _cmdline(child)
         assert os.path.basename(cmd[1] if cmd[0].endswith(b"python3") else cmd[0]) == b"micropython", cmd
-        assert cmd[-2].endswith(b"tools/sim_mpy.py"), cmd
+        assert cmd[-3:-1] == [b"-m", b"simulator.mpy"], cmd
         assert sim.json("/config") == {"motor_mode": "two_motor", "motor_count": 2, "motors": ["a", "b"]}
         assert sim.json("/motors?a=40") == {"a": 40, "b": None}
     finally:

@@ -16,7 +16,7 @@ import stbus_ccodec
 from esp32motor.st3215 import protocol as p
 from esp32motor.st3215.bus import Bus
 from esp32motor.st3215.driver import Driver
-from stbus_model import VirtualBus, VirtualStream, packet
+from simulator.stbus_model import VirtualBus, VirtualStream, packet
 from test_stbus_core_c import make
 from test_st3215_twin_parity import _mangle
 
@@ -221,7 +221,7 @@ def test_the_app_drives_its_servos_through_the_boards_codec(c, tmp_path):
     # A board whose st_codec() is the C core (as the firmware with the C
     # module): the app's scan, telemetry and st verbs run on it.
     from esp32motor.app import App
-    from simboard import Clock, SimBoard
+    from simulator.board import Clock, SimBoard
 
     calls = []
 

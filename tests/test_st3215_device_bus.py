@@ -10,7 +10,7 @@ import types
 import pytest
 
 from esp32motor.board import BoardConfig
-from stbus_model import VirtualBus, VirtualStream
+from simulator.stbus_model import VirtualBus, VirtualStream
 
 
 class FakeUART(VirtualStream):

@@ -85,7 +85,7 @@ def drive(link, coro_fn, echo=False):
     # The firmware's driver through the host serial adapter, as tools/sim.py --stbus does.
     from esp32motor.st3215.bus import Bus
     from esp32motor.st3215.driver import Driver
-    from serial_stream import open_port
+    from simulator.serial_stream import open_port
 
     bus = Bus(open_port(link), echo=echo, timeout_us=50000)
     try:

@@ -7,7 +7,7 @@ import asyncio
 from esp32motor.errors import CommandError
 from esp32motor.st3215.bus import Bus
 from esp32motor.st3215.driver import Driver
-from stbus_model import VirtualBus, VirtualStream
+from simulator.stbus_model import VirtualBus, VirtualStream
 
 
 class Recorder:

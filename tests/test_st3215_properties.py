@@ -5,7 +5,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as s
 
 from esp32motor.st3215 import protocol as p
-from stbus_model import packet  # an independent status-packet builder
+from simulator.stbus_model import packet  # an independent status-packet builder
 
 ids = s.integers(0, p.MAX_ID)
 params = s.binary(max_size=40)
@@ -126,7 +126,7 @@ def test_corrupted_or_truncated_reply_never_yields_a_wrong_value(reply, data):
 @given(s.lists(s.binary(max_size=40), max_size=6))
 def test_virtual_bus_survives_any_input(chunks):
     # stbus_sim.py feeds whatever a client sends: it must never raise.
-    from stbus_model import VirtualBus
+    from simulator.stbus_model import VirtualBus
 
     bus = VirtualBus((1, 2, 3))
     for c in chunks:

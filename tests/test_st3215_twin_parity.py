@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as s
 
 from esp32motor.st3215 import protocol as p
-from stbus_model import packet
+from simulator.stbus_model import packet
 from test_stbus_core_c import BUILD, Core, make
 
 

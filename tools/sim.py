@@ -9,11 +9,10 @@ import signal
 import socket
 import sys
 
-_HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.join(os.path.dirname(_HERE), "lib"))
-sys.path.insert(0, _HERE)
+# The device package; the simulator's package (tools/simulator/) sits beside this file.
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "lib"))
 
-from simconsole import PtyConsole, StdioConsole  # noqa: E402
+from simulator.console import PtyConsole, StdioConsole  # noqa: E402
 
 
 def _ids(text):
@@ -121,7 +120,7 @@ def boot_mode(args):
 def prepare(args, argv):
     # What happens to the state dir before the app starts (on either
     # runtime), and the hints the safe-mode message shows
-    # (tools/simstart.make_board sets them on the board).
+    # (simulator.start.make_board sets them on the board).
     os.makedirs(args.state_dir, exist_ok=True)
     args.leave_hint = started_as(argv, drop=("--hold-boot",), add=("--leave-safe-mode",))
     args.release_hint = started_as(argv, drop=("--hold-boot",))
@@ -212,7 +211,7 @@ def main(argv=None):
                                                          add=("--http-port", str(args.http_port + 1)))))
         return 2
     if args.runtime == "micropython":
-        from sim_unix import launch, unsupported
+        from simulator.unix import launch, unsupported
 
         why = unsupported(args)
         if why:
@@ -245,7 +244,7 @@ def main(argv=None):
     from esp32motor import appslot
 
     trial = appslot.select(args.state_dir, log)
-    from simstart import make_board, run
+    from simulator.start import make_board, run
 
     prepare(args, argv)
     board = _BOARD[0] = make_board(args)

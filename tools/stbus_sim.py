@@ -12,9 +12,7 @@ import sys
 import time
 import tty
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-
-from stbus_model import VirtualBus  # noqa: E402
+from simulator.stbus_model import VirtualBus  # tools/ is this script's folder, first on the path
 
 
 def _ids(text):

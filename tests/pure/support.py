@@ -29,7 +29,7 @@ def listdir(path):
 
 async def spin(n=20):
     # Let the app's tasks run n rounds (see simboard.yield_now).
-    from simboard import yield_now
+    from simulator.board import yield_now
 
     for _ in range(n):
         await yield_now()
@@ -38,7 +38,7 @@ async def spin(n=20):
 def make_app(motor_mode="four_motor", manual=True, **kw):
     # The real application on the simulated board with a manual clock.
     from esp32motor.app import App
-    from simboard import Clock, SimBoard
+    from simulator.board import Clock, SimBoard
 
     board = SimBoard(tempdir(), motor_mode=motor_mode, clock=Clock(manual=manual), **kw)
     logs = []

@@ -3,7 +3,7 @@ import unittest
 
 from esp32motor import battery
 from esp32motor.battery import monitor
-from simboard import SimI2C, SimINA219
+from simulator.board import SimI2C, SimINA219
 
 CURVE_CASES = (
     (0, 0),

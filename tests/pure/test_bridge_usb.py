@@ -7,9 +7,9 @@ import asyncio
 from esp32motor import console
 from esp32motor.errors import CommandError
 from esp32motor.st3215.driver import Driver
-from simboard import SimUart0
+from simulator.board import SimUart0
 from support import AsyncTestCase, make_app, spin
-from stbus_model import packet
+from simulator.stbus_model import packet
 
 PING1 = packet(1, 0x01)
 ACK1 = packet(1, 0x00)

@@ -6,7 +6,7 @@ from esp32motor import console
 from esp32motor.console import MAX_LINE, TOO_LONG
 from esp32motor.console.session import Console, LineEditor, secret_from
 from support import AsyncTestCase, make_app
-from simboard import SimUart0
+from simulator.board import SimUart0
 
 
 class Editor:

@@ -10,7 +10,7 @@ import os
 from esp32motor import VERSION, appslot, http_api, ota, ota_status
 from esp32motor.errors import CommandError
 from esp32motor.ota_format import Hmac, build, check_path, hexlify, parse_line, version_tuple
-from simflash import SimFlash, image_version, make_image
+from simulator.flash import SimFlash, image_version, make_image
 from support import AsyncTestCase, make_app
 
 KEY = "board-secret"

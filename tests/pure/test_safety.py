@@ -212,7 +212,7 @@ class SettingsCommandTest(unittest.TestCase):
 class WatchdogFeedTest(AsyncTestCase):
     async def test_fed_four_times_per_timeout_at_most_every_second(self):
         from esp32motor.safety.watchdog import feed_watchdog
-        from simboard import Clock, SimBoard, yield_now
+        from simulator.board import Clock, SimBoard, yield_now
 
         for seconds, period in ((1, 250), (2, 500), (60, 1000)):
             board = SimBoard(tempdir(), clock=Clock(manual=True))

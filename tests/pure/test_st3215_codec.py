@@ -7,7 +7,7 @@
 import unittest
 
 from esp32motor.st3215 import protocol as p
-from stbus_model import VirtualBus, VirtualStream, packet
+from simulator.stbus_model import VirtualBus, VirtualStream, packet
 from support import AsyncTestCase
 
 try:

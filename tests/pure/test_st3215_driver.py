@@ -8,7 +8,7 @@ from esp32motor.errors import CommandError
 from esp32motor.st3215 import protocol as p
 from esp32motor.st3215.bus import Bus
 from esp32motor.st3215.driver import Driver
-from stbus_model import VirtualBus, VirtualStream, packet
+from simulator.stbus_model import VirtualBus, VirtualStream, packet
 from support import AsyncTestCase
 
 

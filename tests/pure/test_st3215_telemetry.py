@@ -10,7 +10,7 @@ from microdot.test_client import TestClient
 from esp32motor import http_api, ws
 from esp32motor.console.table import execute
 from esp32motor.errors import CommandError
-from simboard import yield_now
+from simulator.board import yield_now
 from support import AsyncTestCase, make_app
 
 _SYNC_READ = 0x82

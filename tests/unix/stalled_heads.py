@@ -9,7 +9,7 @@ import sys
 
 from esp32motor import http_api
 from esp32motor.app import App
-from simboard import SimBoard
+from simulator.board import SimBoard
 
 
 async def client(port, data, out):

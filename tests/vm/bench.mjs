@@ -51,9 +51,7 @@ for (const lib of libs) {
   if (lib.endsWith(".romfs")) mkdirp("/proj"), mp.FS.writeFile("/proj/app.romfs", fs.readFileSync(lib));
   else copyTree(lib, "/proj/lib");
 }
-mkdirp("/proj/tools");
-for (const t of ["simboard.py", "simflash.py", "stbus_model.py"])
-  mp.FS.writeFile("/proj/tools/" + t, fs.readFileSync(path.join(root, "tools", t)));
+copyTree(path.join(root, "tools/simulator"), "/proj/tools/simulator");  // the simulated board (.py)
 mkdirp("/proj/bench");
 mp.FS.writeFile("/proj/bench/cases.py", fs.readFileSync(path.join(root, "tools", "bench", "cases.py")));
 mkdirp("/proj/state");  // the simulated flash (settings)

@@ -36,9 +36,8 @@ function mkdirp(p) {
 const py = (n) => n.endsWith(".py");
 if (mpyDir) copyTree(mpyDir, "/proj/lib", (n) => n.endsWith(".mpy"));
 else copyTree(path.join(root, "lib"), "/proj/lib", (n) => py(n) || n.endsWith(".html"));  // ui.html ships with the package
-mkdirp("/proj/tools");
-for (const t of ["simboard.py", "simflash.py", "stbus_model.py"])  // the simulated board, its partitions and virtual servos
-  mp.FS.writeFile("/proj/tools/" + t, fs.readFileSync(path.join(root, "tools", t)));
+// the simulator's package: the simulated board, its partitions and virtual servos
+copyTree(path.join(root, "tools/simulator"), "/proj/tools/simulator", py);
 copyTree(path.join(root, "tests/pure"), "/proj/tests/pure", py);
 copyTree(path.join(root, "tests/data"), "/proj/tests/data", () => true);
 // Package folders from the venv (e.g. microdot), colon-separated; each keeps

@@ -18,7 +18,7 @@ sys.path.insert(0, os.path.join(ROOT, "tools"))
 from esp32motor.st3215 import protocol as p  # noqa: E402
 from esp32motor.st3215.bus import Bus  # noqa: E402
 from esp32motor.st3215.driver import Driver  # noqa: E402
-from stbus_model import VirtualBus, VirtualStream  # noqa: E402
+from simulator.stbus_model import VirtualBus, VirtualStream  # noqa: E402
 
 SECTION = "bus"
 US_PER_BYTE = 10.0

@@ -185,7 +185,7 @@ def bare_server(port, runtime="cpython"):
     if runtime == "cpython":
         return Server([sys.executable, BARE, "--http-port", str(port)], port)
     sys.path.insert(0, os.path.join(ROOT, "tools"))
-    from sim_unix import micropython_command, micropython_path
+    from simulator.unix import micropython_command, micropython_path
 
     env = dict(os.environ, MICROPYPATH=micropython_path(HERE))
     return Server(micropython_command() + [BARE, "--http-port", str(port)], port, env=env)

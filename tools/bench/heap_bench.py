@@ -67,7 +67,7 @@ def unix_app(lib):
     from common import HERE, ROOT, free_port
 
     sys.path.insert(0, os.path.join(ROOT, "tools"))
-    from sim_unix import micropython_command
+    from simulator.unix import micropython_command
 
     tools = os.path.join(ROOT, "tools")
     env = dict(os.environ, MICROPYPATH=":".join([".frozen", lib, tools]))

@@ -19,7 +19,7 @@ sys.path.insert(0, os.path.join(ROOT, "tools"))
 
 from esp32motor.app import App  # noqa: E402
 from esp32motor.settings import Settings  # noqa: E402
-from simboard import SimBoard  # noqa: E402
+from simulator.board import SimBoard  # noqa: E402
 
 SECTION = "mqtt"
 notes = []

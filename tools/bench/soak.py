@@ -36,9 +36,10 @@ def soak_image():
         shutil.rmtree(tree)
     shutil.copytree(vm.compile_tree("mpy"), tree)
     mpy = vm._mpy_cross()
-    for src in (os.path.join(ROOT, "tools", "bench", "soak_app.py"),
-                os.path.join(ROOT, "tools", "simboard.py"), os.path.join(ROOT, "tools", "stbus_model.py")):
-        subprocess.run([mpy, "-o", os.path.join(tree, os.path.basename(src)[:-3] + ".mpy"), src], check=True)
+    os.makedirs(os.path.join(tree, "simulator"))
+    for rel in ("bench/soak_app.py", "simulator/__init__.py", "simulator/board.py", "simulator/stbus_model.py"):
+        dst = os.path.join(tree, rel.replace("bench/", "")[:-3] + ".mpy")
+        subprocess.run([mpy, "-o", dst, os.path.join(ROOT, "tools", rel)], check=True)
     shutil.copy(os.path.join(ROOT, "lib", "esp32motor", "ui.html"), os.path.join(tree, "esp32motor", "ui.html"))
     return heap_bench.rom_image(tree)
 

@@ -584,8 +584,8 @@ async def main(config):
     sys.path[:0] = cfg.get("paths", ())
     if js is not None and cfg.get("yield_ms", 1):
         _collectable_yields()
-    import simboard
-    import stbus_model
+    from simulator import board as simboard
+    from simulator import stbus_model
 
     heap = Heap()
     stats = Stats()

@@ -12,7 +12,7 @@ from common import ROOT, Row, bare_server, free_port, sim_server
 
 sys.path.insert(0, os.path.join(ROOT, "tools"))
 
-from simboard import SimWLAN  # noqa: E402
+from simulator.board import SimWLAN  # noqa: E402
 
 SECTION = "startup"
 notes = []

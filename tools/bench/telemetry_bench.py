@@ -44,7 +44,7 @@ def c_codec():
 def cpu_rows(seconds):
     from esp32motor.st3215.bus import Bus
     from esp32motor.st3215.driver import Driver
-    from stbus_model import VirtualBus, VirtualStream
+    from simulator.stbus_model import VirtualBus, VirtualStream
 
     rows = []
     real_sleep = asyncio.sleep
@@ -91,9 +91,9 @@ async def _app_run(codec, telemetry_ms, commands):
     # -> (achieved telemetry Hz, wire limit Hz, [WS command -> PWM seconds]).
     import tempfile
 
-    import simboard
+    from simulator import board as simboard
     import soak_app
-    import stbus_model
+    from simulator import stbus_model
     from esp32motor import http_api
     from esp32motor.app import App
 

@@ -9,8 +9,8 @@ import json
 import sys
 import time
 
-import simboard
-import stbus_model
+from simulator import board as simboard
+from simulator import stbus_model
 
 
 async def get(port, path):

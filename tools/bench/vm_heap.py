@@ -122,8 +122,8 @@ async def whole_app():
     # (no network stack in the VM) and the radio stays WiFi (no aioble).
     import asyncio
 
-    import simboard
-    import stbus_model
+    from simulator import board as simboard
+    from simulator import stbus_model
 
     board = simboard.SimBoard("/proj/state", servos=(1, 2, 3))
     board.factory_settings = {"radio_mode": "wifi", "wifi_ssid": "simulated"}
@@ -217,7 +217,7 @@ async def upload():
     import asyncio
     import hashlib
 
-    import simboard
+    from simulator import board as simboard
     from esp32motor import app as app_mod
     from esp32motor import http_api
     from esp32motor.ota_format import build, hexlify

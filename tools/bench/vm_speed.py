@@ -13,7 +13,7 @@ async def main():
     import asyncio
 
     import cases
-    from stbus_model import VirtualBus, VirtualStream
+    from simulator.stbus_model import VirtualBus, VirtualStream
 
     from esp32motor.st3215 import protocol as p
     from esp32motor.st3215.bus import Bus

@@ -13,7 +13,7 @@ async def main():
     from cases import cycle_time, no_yield
     from esp32motor.st3215.bus import Bus
     from esp32motor.st3215.driver import Driver
-    from stbus_model import VirtualBus, VirtualStream
+    from simulator.stbus_model import VirtualBus, VirtualStream
 
     no_yield(asyncio)
     t = await cycle_time(Driver, Bus, VirtualBus, VirtualStream, None, cfg.get("seconds", 0.5))

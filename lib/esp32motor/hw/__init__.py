@@ -1,7 +1,7 @@
 # Hardware layer: the only code that touches machine, network, bluetooth,
 # esp32 or the C module. Two peers implement the same Board interface:
 #   hw.device.Board         the ESP32 (this package)
-#   simboard.SimBoard       a simulated board (tools/, host and VM only)
+#   simulator.board.SimBoard  a simulated board (tools/simulator/, host and VM only)
 #
 # Board(storage_dir)
 #   .name                    "device" or "sim"

@@ -1,15 +1,15 @@
-# The simulator's entry under the MicroPython unix port, started by
-# tools/sim_unix.py with sim.py's flags as JSON in SIM_FLAGS (this build of
+# The simulator's entry under the MicroPython unix port, started by unix.py
+# (`micropython -m simulator.mpy`) with sim.py's flags as JSON in SIM_FLAGS (this build of
 # the port cannot take an argument over 255 bytes) and a pipe that carries
 # SIGTERM ("t") and SIGINT ("i"): the same board and run loop as on CPython
-# (tools/simstart.py).
+# (start.py).
 import json
 import os
 import select
 import sys
 
-from simboard import SimBoard
-from simconsole import StdioConsole
+from .board import SimBoard
+from .console import StdioConsole
 
 NEW_CODE = 75  # exit status: an update changed the code, the launcher starts the port again
 
@@ -89,7 +89,7 @@ def main(flags):
     from esp32motor import appslot
 
     trial = appslot.select(args.state_dir, log)
-    from simstart import make_board, run
+    from .start import make_board, run
 
     board = make_board(args, UnixSimBoard)
     board.loaded = appslot.plan(args.state_dir)

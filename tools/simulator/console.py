@@ -21,7 +21,7 @@ except ImportError:  # the unix port: no signal module, no os.read
     def _read(fd):
         return bytes(_byte) if sys.stdin.buffer.readinto(_byte) == 1 else b""
 
-    def _end_of_input():  # what sim_mpy's stop pipe does for SIGTERM
+    def _end_of_input():  # what mpy.py's stop pipe does for SIGTERM
         raise SystemExit(0)
 
 import termios

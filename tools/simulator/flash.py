@@ -9,7 +9,7 @@
 # valid by the next boot, that boot marks it aborted and runs the other one.
 # Images are checked as ESP-IDF checks them (valid_image), so a partition a
 # failed upload overwrote is never booted.
-# MicroPython-compatible, like simboard.py.
+# MicroPython-compatible, like board.py.
 import json
 import os
 

@@ -2,7 +2,7 @@
 # same application and simulated board under the pinned MicroPython unix
 # port. This CPython side checks the flags (sim.py's parser), refuses what
 # the port cannot do, and turns SIGTERM/SIGINT into a byte on a pipe that
-# tools/sim_mpy.py polls (the port has no signal module), so both stop with
+# simulator/mpy.py polls (the port has no signal module), so both stop with
 # the motors off and the reason the log names.
 import json
 import os
@@ -11,10 +11,10 @@ import signal
 import subprocess
 import sys
 
-_HERE = os.path.dirname(os.path.abspath(__file__))
-ROOT = os.path.dirname(_HERE)
+TOOLS = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ROOT = os.path.dirname(TOOLS)
 BUILD = os.path.join(ROOT, "build")
-_NEW_CODE = 75  # tools/sim_mpy.py's exit status for a reset into new code
+_NEW_CODE = 75  # mpy.py's exit status for a reset into new code
 
 
 def micropython_command():
@@ -59,7 +59,7 @@ def launch(args):
     flags = dict(vars(args), stop_fd=stop_r)
     del flags["runtime"], flags["lib"]
     lib = os.path.abspath(args.lib) if args.lib else os.path.join(ROOT, "lib")
-    env = dict(os.environ, MICROPYPATH=micropython_path(lib, _HERE),
+    env = dict(os.environ, MICROPYPATH=micropython_path(lib, TOOLS),
                SIM_FLAGS=json.dumps(flags))
     # A terminal sends its Ctrl-C to the whole foreground group, the port
     # included; only a signal sent to this process alone is passed on.
@@ -76,7 +76,7 @@ def launch(args):
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
     while True:
-        p = subprocess.Popen(micropython_command() + [os.path.join(_HERE, "sim_mpy.py")],
+        p = subprocess.Popen(micropython_command() + ["-m", "simulator.mpy"],
                              env=env, pass_fds=(stop_r,))
         while True:
             try:

@@ -357,10 +357,10 @@ class SimBoard:
         from esp32motor.st3215.bus import Bus
 
         if self.stbus_port:
-            from serial_stream import open_port
+            from .serial_stream import open_port
 
             return Bus(open_port(self.stbus_port, cfg.st_baud, self.log), echo=cfg.st_echo, timeout_us=50000), "python"
-        from stbus_model import VirtualBus, VirtualStream
+        from .stbus_model import VirtualBus, VirtualStream
 
         if self.stbus is None:  # the servos keep their state across app reboots
             self.stbus = VirtualBus(self.servo_ids, clock=self.clock.ticks_ms, fault_rate=self.st_fault_rate)
@@ -381,9 +381,9 @@ class SimBoard:
     stbus_stream = None
 
     def ble(self, binding):
-        # Bumble serves the same GATT handlers on the host (tools/ble_bumble.py)
+        # Bumble serves the same GATT handlers on the host (ble_bumble.py)
         # instead of the device's aioble binding, which is not called here.
-        from ble_bumble import Binding
+        from .ble_bumble import Binding
 
         self.ble_binding = Binding(self.ble_transport, self.ble_link)
         return self.ble_binding
@@ -410,21 +410,21 @@ class SimBoard:
             self.on_reset()
 
     on_reset = None
-    flash = None  # simflash.SimFlash, made on first use
+    flash = None  # flash.SimFlash, made on first use
 
     def app_flash(self):
-        # The simulated app partitions (simflash.py); made at the first call,
+        # The simulated app partitions (flash.py); made at the first call,
         # when the simulated bootloader picks the partition that runs.
         if self.flash is None:
             from esp32motor import VERSION
-            from simflash import SimFlash
+            from .flash import SimFlash
 
             self.flash = SimFlash(self.storage, VERSION)  # ota_0 holds this app's image
             self.flash.boot()
         return self.flash
 
     # The app partitions, as hw/device.Board makes them of esp32.Partition:
-    # the same calls on simflash's Partition, which follows that API.
+    # the same calls on flash.py's Partition, which follows that API.
     def app_partitions(self):
         P = self.app_flash().Partition
         run = P(P.RUNNING)

@@ -1,10 +1,10 @@
 # The simulator's start, shared by both runtimes (tools/sim.py on CPython,
-# tools/sim_mpy.py under the MicroPython unix port): the simulated board from
+# simulator/mpy.py under the MicroPython unix port): the simulated board from
 # the parsed flags, then the firmware's own run loop on it. Imported after
 # appslot.select has chosen which app the package comes from.
 from esp32motor.console import table
 from esp32motor.errors import CommandError
-from simboard import SimBoard
+from .board import SimBoard
 
 
 def show_screen(app, args):
