@@ -2,7 +2,6 @@
 # tests are importable the same way the MicroPython VM runner sees them.
 import os
 import re
-import subprocess
 import sys
 
 import pytest
@@ -25,24 +24,11 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "fast"))
 def stbus(tmp_path):
     # start(*args) -> the link of a tools/stbus_sim.py virtual bus on a pty
     # (`--ids 1,2 --fault-rate 0.1` ...); every bus ends with the test.
-    procs = []
+    from bridge_procs import Procs
 
-    def start(*args):
-        link = str(tmp_path / ("stbus%d" % len(procs)))
-        p = subprocess.Popen([sys.executable, os.path.join(ROOT, "tools", "stbus_sim.py"), "--link", link]
-                             + list(args), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        procs.append(p)
-        pty = p.stdout.readline().strip()
-        assert pty.startswith("/dev/"), p.stderr.read()
-        assert os.path.realpath(link) == os.path.realpath(pty)
-        return link
-
-    yield start
-    for p in procs:
-        p.terminate()
-        p.wait(5)
-        p.stdout.close()
-        p.stderr.close()
+    procs = Procs(tmp_path)
+    yield procs.virtual_bus
+    procs.close()
 
 
 # --- the simulator's two runtimes ------------------------------------------
@@ -50,7 +36,7 @@ def stbus(tmp_path):
 # once per runtime with the same assertions. A test that cannot run under
 # the MicroPython unix port says why with @pytest.mark.cpython_only(reason);
 # the summary counts those skips.
-from sim_proc import RUNTIMES  # noqa: E402
+from support.sim_proc import RUNTIMES  # noqa: E402
 
 _MPY_SKIP = "not on the MicroPython unix port: "
 

@@ -1,5 +1,5 @@
 # The board's aioble binding under CPython, over stand-ins for aioble and
-# bluetooth (tests/fakes) written to their real APIs: registration, buffer
+# bluetooth (tests/support/fakes) written to their real APIs: registration, buffer
 # sizes, advertising payloads, writes, notifications and the disconnect path.
 import asyncio
 import os
@@ -10,9 +10,9 @@ import pytest
 from esp32motor import ble as service
 from esp32motor.app import App
 from simulator.board import Clock, SimBoard
-from support import tempdir
+from helpers import tempdir
 
-FAKES = os.path.join(os.path.dirname(os.path.abspath(__file__)), "fakes")
+FAKES = os.path.join(os.path.dirname(os.path.abspath(__file__)), "support", "fakes")
 
 
 @pytest.fixture

@@ -8,7 +8,7 @@ from bumble.att import ATT_READ_NOT_PERMITTED_ERROR, ATT_WRITE_NOT_PERMITTED_ERR
 from bumble.core import UUID
 from bumble.gatt import Characteristic
 
-from ble_rig import Rig, run
+from support.ble_rig import Rig, run
 from esp32motor import ble
 
 SEED = {

@@ -5,8 +5,8 @@ import json
 import urllib.error
 import urllib.request
 
-from ble_rig import Rig, run
-from sim_proc import free_port
+from support.ble_rig import Rig, run
+from support.sim_proc import free_port
 
 
 async def get(rig, path):

@@ -1,6 +1,6 @@
 # ST3215 bus servos over BLE (Bumble, in-process link) on the simulated bus:
 # every ST Cmd opcode, ST List notifications and the ST State frame.
-from ble_rig import Rig, goal, run
+from support.ble_rig import Rig, goal, run
 from esp32motor import ble
 
 

@@ -14,7 +14,7 @@ from bumble.hci import Address
 from bumble.transport import open_transport
 
 from ble_central import Central  # tools/ble_central.py
-from sim_proc import ROOT, end_process, free_port, sim_command, wait_port
+from support.sim_proc import ROOT, end_process, free_port, sim_command, wait_port
 
 pytestmark = pytest.mark.cpython_only("BLE on the host is Bumble, a CPython library")
 BIN = os.path.dirname(sys.executable)

@@ -9,8 +9,9 @@ import time
 import pytest
 import scservo_sdk as scs
 
-from bridge_rig import Procs, connect, recv_exactly
-from sim_proc import Sim, free_port
+from bridge_procs import Procs
+from support.bridge_rig import connect, recv_exactly
+from support.sim_proc import Sim, free_port
 from test_stbus_bridge_sdk import sdk, sync_read, wait_still
 
 pytestmark = pytest.mark.usefixtures("patient_sdk")  # conftest.py

@@ -9,7 +9,7 @@ import pytest
 import scservo_sdk as scs
 import serial
 
-from sim_proc import Sim
+from support.sim_proc import Sim
 from test_stbus_bridge_sdk import sdk, sync_read
 from test_st3215_interop import wait_still
 

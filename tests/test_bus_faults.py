@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-from sim_proc import Sim
+from support.sim_proc import Sim
 
 READS = 60
 

@@ -14,7 +14,7 @@ import urllib.request
 
 import pytest
 
-from sim_proc import Sim
+from support.sim_proc import Sim
 
 
 def _get(port, path, timeout=5):

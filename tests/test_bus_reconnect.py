@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from sim_proc import ROOT, Sim
+from support.sim_proc import ROOT, Sim
 
 
 def _bus(link):

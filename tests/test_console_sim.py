@@ -16,7 +16,7 @@ import urllib.request
 
 import pytest
 
-from sim_proc import ROOT, free_port, sim_command
+from support.sim_proc import ROOT, free_port, sim_command
 
 
 def get(port, path, timeout=10.0):

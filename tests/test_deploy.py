@@ -1,5 +1,5 @@
 # tools/deploy.py against a fake mpremote that records every call and keeps
-# a board's files in a folder (tests/fake_mpremote.py): the exact command
+# a board's files in a folder (tests/support/fake_mpremote.py): the exact command
 # plan for both builds, refusal of boards it cannot serve, incremental re-runs,
 # and the settings store written through the firmware's own Settings.
 import hashlib
@@ -12,7 +12,7 @@ import sys
 import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-FAKE = os.path.join(ROOT, "tests", "fake_mpremote.py")
+FAKE = os.path.join(ROOT, "tests", "support", "fake_mpremote.py")
 sys.path.insert(0, os.path.join(ROOT, "tools"))
 
 import deploy  # noqa: E402

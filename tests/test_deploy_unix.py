@@ -13,8 +13,8 @@ import time
 
 import pytest
 
-from http_sim import Sim
-from sim_proc import ROOT
+from support.http_sim import Sim
+from support.sim_proc import ROOT
 from simulator.unix import micropython_command
 
 pytestmark = pytest.mark.skipif(shutil.which("socat") is None, reason="needs Debian's socat (.ci/run installs it)")

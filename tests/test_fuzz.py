@@ -16,7 +16,7 @@ from esp32motor.console.session import Console
 from esp32motor.errors import CommandError
 from esp32motor.st3215.driver import Driver
 from simulator.board import SimUart0
-from support import make_app
+from helpers import make_app
 
 LOOP = asyncio.new_event_loop()  # one loop for every example: the app's locks live on it
 HTTP_STATUSES = (200, 400, 401, 404, 405, 409, 413, 502, 504)
@@ -367,7 +367,7 @@ def test_servo_replies(faults, op, sid):
 # messages, then the close code or the end of the stream) never depends on
 # how TCP cut the bytes, and follows RFC 6455.
 from esp32motor import ws_frames as wf  # noqa: E402
-from support import ws_frame  # noqa: E402
+from helpers import ws_frame  # noqa: E402
 
 _frame = st.builds(
     lambda op, payload, fin, masked, rsv: ws_frame(op, payload, fin=fin, masked=masked, rsv=rsv),

@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from http_sim import ROOT, Sim
+from support.http_sim import ROOT, Sim
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",

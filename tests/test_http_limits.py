@@ -4,12 +4,13 @@
 import asyncio
 import contextlib
 import json
-import os
 
 from esp32motor import http_api
-from http_sim import free_port
-from support import make_app
-from api_server import listening, stop
+from helpers import make_app
+from support.api_server import listening, stop
+from support.half_sent import body_never_sent, stalled_head, whole
+from support.http_sim import free_port
+from support.ws_client import open_ws, reply, text, until
 
 
 async def _listening():
@@ -21,9 +22,7 @@ def test_stalled_head_is_dropped(monkeypatch):
 
     async def main():
         app, api, port, task = await _listening()
-        r, w = await asyncio.open_connection("127.0.0.1", port)
-        w.write(b"GET /motor/a/50 HTTP/1.1\r\nHost: x\r\n")  # and nothing more
-        await w.drain()
+        r, w = await stalled_head(port, b"GET /motor/a/50 HTTP/1.1\r\nHost: x\r\n")  # and nothing more
         data = await asyncio.wait_for(r.read(), 5)
         w.close()
         api.shutdown()
@@ -35,13 +34,6 @@ def test_stalled_head_is_dropped(monkeypatch):
     assert app.state.motors == [0, 0, 0, 0]
 
 
-def _ws_frame(text):
-    # One masked client text frame (short payloads only).
-    data = text.encode()
-    mask = os.urandom(4)
-    return bytes([0x81, 0x80 | len(data)]) + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(data))
-
-
 def test_head_timeout_spares_connections_past_their_head(monkeypatch):
     # One sweep closes the stalled connection; a WebSocket opened before it
     # (its head long done) still answers after several sweeps.
@@ -49,24 +41,14 @@ def test_head_timeout_spares_connections_past_their_head(monkeypatch):
 
     async def main():
         app, api, port, task = await _listening()
-        wr, ww = await asyncio.open_connection("127.0.0.1", port)
-        ww.write(b"GET /ws HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
-                 b"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n")
-        await ww.drain()
-        upgrade = await asyncio.wait_for(wr.readuntil(b"\r\n\r\n"), 5)
-        sr, sw = await asyncio.open_connection("127.0.0.1", port)
-        sw.write(b"GET /motor/a/50 HTTP/1.1\r\n")  # and nothing more
-        await sw.drain()
+        wr, ww, upgrade, _ = await open_ws(port)
+        sr, sw = await stalled_head(port, b"GET /motor/a/50 HTTP/1.1\r\n")  # and nothing more
         stalled = await asyncio.wait_for(sr.read(), 5)
         await asyncio.sleep(0.7)
-        ww.write(_ws_frame(json.dumps({"cmd": "motors", "a": 20, "id": 1})))
+        ww.write(text({"cmd": "motors", "a": 20, "id": 1}))
         await ww.drain()
-        replies = []
-        while not any(r.get("type") == "reply" for r in replies):
-            b0, n = await asyncio.wait_for(wr.readexactly(2), 5)
-            if n == 126:
-                n = int.from_bytes(await wr.readexactly(2), "big")
-            replies.append(json.loads(await wr.readexactly(n)))
+        op, p = await until(wr, reply)
+        replies = [json.loads(p)]
         moving = list(app.state.motors)  # the socket's close stops them
         ww.close()
         sw.close()
@@ -75,7 +57,7 @@ def test_head_timeout_spares_connections_past_their_head(monkeypatch):
         return moving, upgrade, stalled, replies
 
     moving, upgrade, stalled, replies = asyncio.run(main())
-    assert b" 101 " in upgrade.split(b"\r\n", 1)[0]
+    assert b" 101 " in upgrade
     assert stalled == b""
     assert [r["result"] for r in replies if r.get("type") == "reply"] == [{"a": 20, "b": None, "c": None, "d": None}]
     assert moving == [20, 0, 0, 0]
@@ -190,22 +172,7 @@ def test_issue20_body_that_never_arrives_is_closed_and_never_run(monkeypatch, ca
 
     async def main():
         app, api, port, task = await listening()
-        socks = []
-        for _ in range(3):
-            r, w = await asyncio.open_connection("127.0.0.1", port)
-            w.write(b"GET /motors?a=1 HTTP/1.1\r\nContent-Length: 5\r\n\r\n")
-            await w.drain()
-            socks.append((r, w))
-        answers = [await asyncio.wait_for(r.read(), 5) for r, w in socks]
-        for r, w in socks:  # the body, late: nothing runs
-            try:
-                w.write(b"12345")
-                await w.drain()
-            except OSError:
-                pass
-        await asyncio.sleep(0.2)
-        for r, w in socks:
-            w.close()
+        answers = await body_never_sent(port)
         left = len(api._conns)
         await stop(api, task)
         return app, answers, left
@@ -254,19 +221,13 @@ def test_socket_cap_drops_the_longest_idle_first(monkeypatch):
         app, api, port, task = await listening()
         idle = []
         for _ in range(3):  # three stalled heads fill the cap
-            r, w = await asyncio.open_connection("127.0.0.1", port)
-            w.write(b"GET /health HTTP/1.1\r\n")
-            await w.drain()
-            idle.append((r, w))
+            idle.append(await stalled_head(port))
             await asyncio.sleep(0.05)
-        r, w = await asyncio.open_connection("127.0.0.1", port)
-        w.write(b"GET /health HTTP/1.1\r\n\r\n")
-        answer = await asyncio.wait_for(r.read(), 5)
+        answer = await whole(port)
         first = await asyncio.wait_for(idle[0][0].read(), 5)  # the oldest was dropped
         still = len(api._conns)
         for _, iw in idle:
             iw.close()
-        w.close()
         await stop(api, task)
         return answer, first, still
 

@@ -6,7 +6,7 @@ import pytest
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
-from http_sim import Sim
+from support.http_sim import Sim
 
 
 @pytest.fixture(scope="module")

@@ -10,8 +10,8 @@ import time
 
 import pytest
 
-from http_sim import Sim
-from sim_proc import ROOT, free_port
+from support.http_sim import Sim
+from support.sim_proc import ROOT, free_port
 from simulator.unix import micropython_command, micropython_path
 
 

@@ -9,8 +9,9 @@ import json
 
 import pytest
 
-from sim_proc import Sim
-from ws_client import close_code, closing, frame, open_ws, read_frame, reply, text, until
+from support.half_sent import body_never_sent, closed, stalled_head, whole
+from support.sim_proc import Sim
+from support.ws_client import answer_pings, close_code, closing, frames_until_close, open_ws, reply, text, until
 
 _SOCKETS = 8     # http_api._MAX_SOCKETS
 _WEBSOCKETS = 4  # ws.MAX_CLIENTS
@@ -24,39 +25,10 @@ def sim(tmp_path, runtime):
     assert "Traceback" not in log, log
 
 
-async def _closed(r, timeout):
-    # True when the server closed this socket within timeout s
-    try:
-        return await asyncio.wait_for(r.read(), timeout) == b""
-    except asyncio.TimeoutError:
-        return False
-    except OSError:
-        return True
-
-
 def test_issue20_body_that_never_arrives_is_closed_and_never_run(sim):
     before = sim.get("/motors")
 
-    async def main():
-        socks = []
-        for _ in range(3):
-            r, w = await asyncio.open_connection("127.0.0.1", sim.port)
-            w.write(b"GET /motors?a=1 HTTP/1.1\r\nContent-Length: 5\r\n\r\n")
-            await w.drain()
-            socks.append((r, w))
-        answers = [await asyncio.wait_for(r.read(), 15) for r, w in socks]
-        for r, w in socks:  # the body, late: nothing runs
-            try:
-                w.write(b"12345")
-                await w.drain()
-            except OSError:
-                pass
-        await asyncio.sleep(0.3)
-        for r, w in socks:
-            w.close()
-        return answers
-
-    assert asyncio.run(main()) == [b"", b"", b""]
+    assert asyncio.run(body_never_sent(sim.port, timeout=15)) == [b"", b"", b""]
     assert sim.get("/motors") == before == (200, {"a": None, "b": None, "c": None, "d": None})
 
 
@@ -64,19 +36,13 @@ def test_socket_cap_drops_the_longest_idle_first(sim):
     async def main():
         idle = []
         for _ in range(_SOCKETS):  # stalled heads fill the cap
-            r, w = await asyncio.open_connection("127.0.0.1", sim.port)
-            w.write(b"GET /health HTTP/1.1\r\n")
-            await w.drain()
-            idle.append((r, w))
+            idle.append(await stalled_head(sim.port))
             await asyncio.sleep(0.05)
-        r, w = await asyncio.open_connection("127.0.0.1", sim.port)
-        w.write(b"GET /health HTTP/1.1\r\n\r\n")
-        answer = await asyncio.wait_for(r.read(), 5)
-        first = await _closed(idle[0][0], 5)  # the oldest was dropped
-        others = [await _closed(ir, 0.1) for ir, _ in idle[1:]]
+        answer = await whole(sim.port)
+        first = await closed(idle[0][0], 5)  # the oldest was dropped
+        others = [await closed(ir, 0.1) for ir, _ in idle[1:]]
         for _, iw in idle:
             iw.close()
-        w.close()
         return answer, first, others
 
     answer, first, others = asyncio.run(main())
@@ -105,20 +71,8 @@ def test_idle_websocket_is_pinged_then_closed(sim):
     async def main():
         quiet = await open_ws(sim.port)
         answering = await open_ws(sim.port)
-        pings = 0
-        loop = asyncio.get_running_loop()
-        t0 = loop.time()
-        while loop.time() - t0 < 6:  # the answering one pongs every ping; the quiet one never does
-            op, p = await read_frame(answering[0], 5)
-            if op == 9:
-                pings += 1
-                answering[1].write(frame(10, p))
-        frames = []
-        while True:
-            op, p = await read_frame(quiet[0], 5)
-            frames.append(op)
-            if op == 8:
-                break
+        pings = await answer_pings(answering, 6)  # the answering one pongs every ping; the quiet one never does
+        frames, p = await frames_until_close(quiet[0])
         answering[1].write(text({"cmd": "state", "id": 7}))
         op2, p2 = await until(answering[0], reply)
         quiet[1].close()
@@ -139,24 +93,18 @@ def test_socket_cap_closes_the_longest_idle_websocket(sim):
         heads = []
         for _ in range(_SOCKETS - 2):  # stalled heads, newer than the quiet socket
             await asyncio.sleep(0.05)
-            r, w = await asyncio.open_connection("127.0.0.1", sim.port)
-            w.write(b"GET /health HTTP/1.1\r\n")
-            await w.drain()
-            heads.append((r, w))
+            heads.append(await stalled_head(sim.port))
         busy[1].write(text({"cmd": "state"}))
         await until(busy[0], reply)
-        r, w = await asyncio.open_connection("127.0.0.1", sim.port)  # one socket past the cap
-        w.write(b"GET /health HTTP/1.1\r\n\r\n")
-        answer = await asyncio.wait_for(r.read(), 5)
+        answer = await whole(sim.port)  # one socket past the cap
         op, p = await until(quiet[0], closing)
         busy[1].write(text({"cmd": "state"}))
         op2, p2 = await until(busy[0], reply)
-        heads_open = [not await _closed(hr, 0.1) for hr, _ in heads]
+        heads_open = [not await closed(hr, 0.1) for hr, _ in heads]
         for s in (quiet, busy):
             s[1].close()
         for _, hw in heads:
             hw.close()
-        w.close()
         return answer, close_code(p), op2, heads_open
 
     answer, (code, reason), op2, heads_open = asyncio.run(main())

@@ -13,7 +13,7 @@ import tracemalloc
 from websockets.sync.client import connect
 
 from esp32motor.app import App
-from sim_proc import Sim, free_port
+from support.sim_proc import Sim, free_port
 from simulator.board import SimBoard
 
 CLIENTS = 4  # with 4 WebSockets: the 8 client sockets the server holds at once

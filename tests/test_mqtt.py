@@ -16,8 +16,8 @@ import pytest
 
 from esp32motor.app import App
 from esp32motor.settings import Settings
-from mqtt_broker import Broker, Watcher, retained
-from sim_proc import Sim, free_port
+from support.mqtt_broker import Broker, Watcher, retained
+from support.sim_proc import Sim, free_port
 from simulator.board import SimBoard
 
 

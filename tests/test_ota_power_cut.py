@@ -11,8 +11,8 @@ import socket
 import time
 
 from esp32motor import VERSION
-from ota_sim import KEY, state_dir, tree
-from sim_proc import ROOT, Sim
+from support.ota_sim import KEY, state_dir, tree
+from support.sim_proc import ROOT, Sim
 
 CUTS = 24
 

@@ -8,7 +8,7 @@ import os
 import pytest
 
 from esp32motor import VERSION
-from ota_sim import KEY, boots, edit, ota_tool, start, state_dir, tree, wait_boots
+from support.ota_sim import KEY, boots, edit, ota_tool, start, state_dir, tree, wait_boots
 from simulator.flash import SimFlash, make_image
 
 
@@ -142,7 +142,7 @@ def test_a_bundle_for_a_micropython_board_holds_mpy_files(tmp_path):
     import importlib.util
     import hashlib
 
-    from sim_proc import ROOT
+    from support.sim_proc import ROOT
 
     spec = importlib.util.spec_from_file_location("ota_tool", os.path.join(ROOT, "tools", "ota.py"))
     tool = importlib.util.module_from_spec(spec)

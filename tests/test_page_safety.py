@@ -7,7 +7,7 @@ import time
 import pytest
 
 from test_http_browser import CHROMIUM, FLAGS, page, until  # noqa: F401 (fixture)
-from http_sim import Sim
+from support.http_sim import Sim
 
 pytestmark = pytest.mark.skipif(not os.path.exists(CHROMIUM), reason="needs Debian's chromium (.ci/run installs it)")
 

@@ -5,7 +5,7 @@ import random
 import string
 import time
 
-from sim_proc import Sim
+from support.sim_proc import Sim
 
 WRITES = 200
 

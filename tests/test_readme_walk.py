@@ -21,7 +21,7 @@ import urllib.request
 import pytest
 
 from esp32motor import VERSION
-from sim_proc import ROOT, Sim, free_port
+from support.sim_proc import ROOT, Sim, free_port
 
 README = os.path.join(ROOT, "README.md")
 

@@ -4,7 +4,7 @@ import json
 import signal
 import time
 
-from sim_proc import Sim
+from support.sim_proc import Sim
 
 
 def test_motor_timeout_and_heartbeat(tmp_path, runtime):

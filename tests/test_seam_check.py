@@ -12,7 +12,7 @@ import sys
 
 import pytest
 
-from sim_proc import ROOT
+from support.sim_proc import ROOT
 
 TOOL = os.path.join(ROOT, "tools", "seam_check.py")
 

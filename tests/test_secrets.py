@@ -12,7 +12,7 @@ from bumble.hci import Address
 from bumble.transport import open_transport
 
 from ble_central import Central
-from sim_proc import ROOT, Sim, free_port, wait_port
+from support.sim_proc import ROOT, Sim, free_port, wait_port
 
 
 def test_password_is_never_shown(tmp_path, runtime):

@@ -6,8 +6,8 @@ import subprocess
 
 import pytest
 
-from http_sim import Sim
-from sim_proc import ROOT, free_port, sim_command
+from support.http_sim import Sim
+from support.sim_proc import ROOT, free_port, sim_command
 
 
 @pytest.mark.parametrize("flags, word", [

@@ -10,7 +10,7 @@ import sys
 
 import pytest
 
-from sim_proc import ROOT, Sim, free_port
+from support.sim_proc import ROOT, Sim, free_port
 
 SIM = os.path.join(ROOT, "tools", "sim.py")
 

@@ -5,7 +5,7 @@ import time
 
 import pytest
 
-from http_sim import Sim
+from support.http_sim import Sim
 
 
 @pytest.mark.cpython_only("--stbus opens a pyserial port; the unix port has no pyserial")

@@ -8,7 +8,8 @@ import time
 import pytest
 import scservo_sdk as scs
 
-from bridge_rig import Procs, connect, recv_exactly
+from bridge_procs import Procs
+from support.bridge_rig import connect, recv_exactly
 from test_st3215_interop import wait_still
 from test_stbus_core_c import make
 

@@ -5,7 +5,7 @@ import json
 import time
 
 from esp32motor import VERSION
-from sim_proc import Sim
+from support.sim_proc import Sim
 
 
 def test_version_in_the_boot_log_the_console_and_state(tmp_path, runtime):

@@ -5,9 +5,10 @@
 import asyncio
 import json
 
-from api_server import listening, stop
+from support.api_server import listening, stop
 from esp32motor import ws
-from ws_client import close_code, closing, frame, open_ws, read_frame, reply, text, until
+from support.half_sent import whole
+from support.ws_client import answer_pings, close_code, closing, frame, frames_until_close, open_ws, reply, text, until
 
 
 def clean(capfd, caplog):
@@ -184,21 +185,8 @@ def test_idle_websocket_is_pinged_then_closed(monkeypatch):
         app, api, port, task = await listening()
         quiet = await open_ws(port)
         answering = await open_ws(port)
-        pings = 0
-        t0 = asyncio.get_running_loop().time()
-        while True:  # the answering one pongs every ping; the quiet one never does
-            op, p = await read_frame(answering[0], 5)
-            if op == 9:
-                pings += 1
-                answering[1].write(frame(10, p))
-            if asyncio.get_running_loop().time() - t0 > 1.5:
-                break
-        frames = []
-        while True:
-            op, p = await read_frame(quiet[0], 5)
-            frames.append(op)
-            if op == 8:
-                break
+        pings = await answer_pings(answering, 1.5)  # the answering one pongs every ping; the quiet one never does
+        frames, p = await frames_until_close(quiet[0])
         alive = len(api.hub.clients)
         quiet[1].close()
         answering[1].close()
@@ -263,15 +251,12 @@ def test_socket_cap_closes_the_longest_idle_websocket(monkeypatch):
         await asyncio.sleep(0.05)
         busy[1].write(text({"cmd": "state"}))
         await until(busy[0], reply)
-        r, w = await asyncio.open_connection("127.0.0.1", port)  # a third socket
-        w.write(b"GET /health HTTP/1.1\r\n\r\n")
-        answer = await asyncio.wait_for(r.read(), 5)
+        answer = await whole(port)  # a third socket
         op, p = await until(quiet[0], closing)
         busy[1].write(text({"cmd": "state"}))
         op2, p2 = await until(busy[0], reply)
         for s in (quiet, busy):
             s[1].close()
-        w.close()
         await stop(api, task)
         return answer, close_code(p), op2
 

@@ -3,7 +3,7 @@ import asyncio
 
 from esp32motor import VERSION, display
 from esp32motor.display import status_lines
-from support import AsyncTestCase, make_app, spin
+from helpers import AsyncTestCase, make_app, spin
 
 
 class BatteryTaskTest(AsyncTestCase):

@@ -4,7 +4,7 @@ import unittest
 from esp32motor import ble as g
 from esp32motor.ble import admin as a
 from esp32motor.errors import CommandError
-from support import AsyncTestCase, make_app
+from helpers import AsyncTestCase, make_app
 
 SEED_TABLE = (
     # name, UUID, access, length as the API reference's characteristic table

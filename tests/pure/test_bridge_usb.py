@@ -8,7 +8,7 @@ from esp32motor import console
 from esp32motor.errors import CommandError
 from esp32motor.st3215.driver import Driver
 from simulator.board import SimUart0
-from support import AsyncTestCase, make_app, spin
+from helpers import AsyncTestCase, make_app, spin
 from simulator.stbus_model import packet
 
 PING1 = packet(1, 0x01)

@@ -2,7 +2,7 @@
 import unittest
 
 from esp32motor.errors import CommandError
-from support import make_app
+from helpers import make_app
 
 # The command layer's texts, as the API reference gives them.
 ANGLE_ERROR = "Angle must be between 0 and 180"

@@ -5,7 +5,7 @@ import unittest
 from esp32motor import VERSION
 from esp32motor.console import session, table
 from esp32motor.console.table import execute
-from support import AsyncTestCase, make_app
+from helpers import AsyncTestCase, make_app
 
 POWER = "Power must be between -100 and 100"
 ANGLE = "Angle must be between 0 and 180"

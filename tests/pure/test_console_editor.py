@@ -5,7 +5,7 @@ import unittest
 from esp32motor import console
 from esp32motor.console import MAX_LINE, TOO_LONG
 from esp32motor.console.session import Console, LineEditor, secret_from
-from support import AsyncTestCase, make_app
+from helpers import AsyncTestCase, make_app
 from simulator.board import SimUart0
 
 

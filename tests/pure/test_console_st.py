@@ -2,7 +2,7 @@
 # bus: exact answers, and errors that leave every servo as it was.
 from esp32motor.console.table import execute
 from esp32motor.st3215.driver import Driver
-from support import AsyncTestCase, make_app
+from helpers import AsyncTestCase, make_app
 
 _GOAL = 42  # goal position register
 

@@ -7,7 +7,7 @@ from microdot.test_client import TestClient
 
 from esp32motor import ble, http_api, ws
 from esp32motor.console.table import execute
-from support import AsyncTestCase, make_app
+from helpers import AsyncTestCase, make_app
 
 
 class Http:

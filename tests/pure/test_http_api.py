@@ -7,7 +7,7 @@ from microdot import AsyncBytesIO
 from microdot.test_client import TestClient
 
 from esp32motor import http_api
-from support import AsyncTestCase, make_app
+from helpers import AsyncTestCase, make_app
 
 # The command layer's texts, as the API reference gives them.
 ANGLE_ERROR = "Angle must be between 0 and 180"

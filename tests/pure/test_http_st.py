@@ -5,7 +5,7 @@ import asyncio
 from microdot.test_client import TestClient
 
 from esp32motor import http_api
-from support import AsyncTestCase, make_app
+from helpers import AsyncTestCase, make_app
 
 # The command layer's texts, as the API reference gives them.
 ST_ID_ERROR = "ST3215 id must be between 1 and 253"

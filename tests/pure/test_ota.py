@@ -11,7 +11,7 @@ from esp32motor import VERSION, appslot, http_api, ota, ota_status
 from esp32motor.errors import CommandError
 from esp32motor.ota_format import Hmac, build, check_path, hexlify, parse_line, version_tuple
 from simulator.flash import SimFlash, image_version, make_image
-from support import AsyncTestCase, make_app
+from helpers import AsyncTestCase, make_app
 
 KEY = "board-secret"
 MPY = "none" if ota_status.MPY is None else str(ota_status.MPY)

@@ -5,7 +5,7 @@ import asyncio
 from esp32motor import display
 from esp32motor import radio
 from esp32motor.radio import RETRY_MS, WIFI_TIMEOUT_MS
-from support import AsyncTestCase, make_app
+from helpers import AsyncTestCase, make_app
 
 
 async def until(pred, limit=20000):

@@ -4,7 +4,7 @@ import unittest
 from esp32motor import safety
 from esp32motor.safety import Boot
 from esp32motor.safety import enter
-from support import tempdir
+from helpers import tempdir
 
 
 def crash_boot(b, cause="soft"):
@@ -111,7 +111,7 @@ class BootFileTest(unittest.TestCase):
 class BadBoardSettingTest(unittest.TestCase):
     def test_wrong_shape_falls_back_instead_of_a_boot_loop(self):
         from esp32motor.settings import Settings
-        from support import make_app
+        from helpers import make_app
 
         for bad in ({"motor_pins": 5}, {"servo_pin": None, "motor_pins": [[1]]}, {"nope": 1}):
             app = make_app("two_motor")

@@ -4,7 +4,7 @@ import asyncio
 import unittest
 
 from esp32motor.errors import CommandError
-from support import AsyncTestCase, make_app, tempdir
+from helpers import AsyncTestCase, make_app, tempdir
 
 
 class TimeoutTest(unittest.TestCase):

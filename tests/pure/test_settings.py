@@ -3,7 +3,7 @@ import unittest
 
 from esp32motor.errors import CommandError
 from esp32motor.settings import Settings, from_text
-from support import tempdir
+from helpers import tempdir
 
 
 class PowerLoss(Exception):

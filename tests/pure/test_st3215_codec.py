@@ -8,7 +8,7 @@ import unittest
 
 from esp32motor.st3215 import protocol as p
 from simulator.stbus_model import VirtualBus, VirtualStream, packet
-from support import AsyncTestCase
+from helpers import AsyncTestCase
 
 try:
     from stbus import codec as C

@@ -4,7 +4,7 @@ import asyncio
 
 from esp32motor import commands_st as CS
 from esp32motor.errors import CommandError
-from support import AsyncTestCase, make_app
+from helpers import AsyncTestCase, make_app
 
 
 class StCommandsTest(AsyncTestCase):

@@ -9,7 +9,7 @@ from esp32motor.st3215 import protocol as p
 from esp32motor.st3215.bus import Bus
 from esp32motor.st3215.driver import Driver
 from simulator.stbus_model import VirtualBus, VirtualStream, packet
-from support import AsyncTestCase
+from helpers import AsyncTestCase
 
 
 class ManualClock:

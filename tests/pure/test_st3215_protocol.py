@@ -4,7 +4,7 @@ import json
 import unittest
 
 from esp32motor.st3215 import protocol as p
-from support import DATA
+from helpers import DATA
 
 with open(DATA + "/st3215_vectors.json") as _f:
     VECTORS = {}

@@ -11,7 +11,7 @@ from esp32motor import http_api, ws
 from esp32motor.console.table import execute
 from esp32motor.errors import CommandError
 from simulator.board import yield_now
-from support import AsyncTestCase, make_app
+from helpers import AsyncTestCase, make_app
 
 _SYNC_READ = 0x82
 

@@ -4,7 +4,7 @@ import asyncio
 import json
 
 from esp32motor import http_api, ws
-from support import AsyncTestCase, make_app
+from helpers import AsyncTestCase, make_app
 
 # The command layer's texts, as the API reference gives them.
 ANGLE_ERROR = "Angle must be between 0 and 180"

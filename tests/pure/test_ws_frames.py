@@ -3,7 +3,7 @@
 import unittest
 
 from esp32motor import ws_frames as wf
-from support import AsyncTestCase, ws_frame
+from helpers import AsyncTestCase, ws_frame
 
 
 

@@ -16,49 +16,11 @@ import time
 from common import ROOT, Row, free_port
 
 sys.path.insert(0, os.path.join(ROOT, "tools"))
+from bridge_procs import Procs  # noqa: E402
 
 SECTION = "bridge"
 US_PER_BYTE = 10.0  # 8N1 at 1 Mbit/s
 notes = []
-
-
-def _wait_path(path, proc, timeout=10.0):
-    end = time.monotonic() + timeout
-    while not os.path.exists(path):
-        if proc.poll() is not None or time.monotonic() > end:
-            raise RuntimeError("%s never appeared" % path)
-        time.sleep(0.02)
-
-
-class _Procs:
-    def __init__(self):
-        self.procs = []
-
-    def start(self, argv, **kw):
-        p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, cwd=ROOT, **kw)
-        self.procs.append(p)
-        return p
-
-    def stop(self):
-        for p in reversed(self.procs):
-            if p.poll() is None:
-                p.terminate()
-            try:
-                p.wait(5)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
-            if p.stdout:
-                p.stdout.close()
-        self.procs = []
-
-
-def _socat(procs, port, tmp, name):
-    link = os.path.join(tmp, name)
-    p = procs.start(["socat", "PTY,link=%s,rawer" % link, "TCP:127.0.0.1:%d,nodelay" % port])
-    _wait_path(link, p)
-    time.sleep(0.1)
-    return link
 
 
 def _median(xs):
@@ -123,42 +85,39 @@ def run(quick=False):
         raise RuntimeError("make c-lib failed: " + r.stderr.strip())
     reads, syncs = (20, 10) if quick else (300, 100)
     tmp = tempfile.mkdtemp(prefix="bridge-bench-")
-    procs = _Procs()
+    procs = Procs(tmp)
     ids = ",".join(str(i) for i in range(1, 17))
-    py = sys.executable
     res = {}
     try:
-        bus = os.path.join(tmp, "bus")
-        p = procs.start([py, "tools/stbus_sim.py", "--link", bus, "--ids", ids])
-        _wait_path(bus, p)
+        bus = procs.virtual_bus("--ids", ids)
         res["direct"] = _measure(bus, reads, syncs, "direct")
 
-        br = os.path.join(tmp, "bridge")
-        p = procs.start([py, "tools/stbus_bridge.py", "--bus", bus, "--pty", br])
-        _wait_path(br, p)
+        br = procs.c_bridge(bus)
+        bridge = procs.procs[-1]
         res["C bridge, pty"] = _measure(br, reads, syncs, "C bridge, pty")
-        p.terminate()
-        p.wait(5)
+        bridge.terminate()  # one bridge on the bus at a time
+        bridge.wait(5)
 
-        p = procs.start([py, "tools/stbus_bridge.py", "--bus", bus, "--tcp", "0"])
-        port = int(p.stdout.readline())
-        res["C bridge, TCP via socat"] = _measure(_socat(procs, port, tmp, "tcp1"), reads, syncs, "C bridge, TCP")
-        p.terminate()
-        p.wait(5)
+        port = procs.c_bridge(bus, tcp=True)
+        bridge = procs.procs[-1]
+        res["C bridge, TCP via socat"] = _measure(procs.socat(port), reads, syncs, "C bridge, TCP")
+        bridge.terminate()
+        bridge.wait(5)
 
         state = os.path.join(tmp, "sim")
         os.makedirs(state)
         port = free_port()
         with open(os.path.join(state, "settings.json"), "w") as f:
             json.dump({"bridge_port": port, "st_telemetry_ms": 0}, f)
-        p = procs.start([py, "tools/sim.py", "--state-dir", state, "--http-port", str(free_port()), "--stbus", bus,
-                         "--no-console"])
+        p = procs.popen([sys.executable, os.path.join(ROOT, "tools", "sim.py"), "--state-dir", state,
+                         "--http-port", str(free_port()), "--stbus", bus, "--no-console"],
+                        stderr=subprocess.DEVNULL)
         for line in p.stdout:
             if "bridge: TCP bridge on port" in line:
                 break
-        res["Python twin, TCP via socat"] = _measure(_socat(procs, port, tmp, "tcp2"), reads, syncs, "Python twin, TCP")
+        res["Python twin, TCP via socat"] = _measure(procs.socat(port), reads, syncs, "Python twin, TCP")
     finally:
-        procs.stop()
+        procs.close()
         shutil.rmtree(tmp, ignore_errors=True)
     direct = res.pop("direct")
     rows = []

@@ -5,7 +5,7 @@ import asyncio
 import json
 import os
 
-from support import ws_frame
+from helpers import ws_frame
 
 UPGRADE = (b"GET /ws%s HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
            b"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n")
@@ -56,3 +56,27 @@ def closing(op, p):
 
 def close_code(p):
     return int.from_bytes(p[:2], "big"), p[2:].decode()
+
+
+async def answer_pings(sock, seconds):
+    # Reads sock's frames for `seconds`, answering each ping: -> how many came
+    r, w = sock[0], sock[1]
+    pings = 0
+    loop = asyncio.get_running_loop()
+    t0 = loop.time()
+    while loop.time() - t0 < seconds:
+        op, p = await read_frame(r, 5)
+        if op == 9:
+            pings += 1
+            w.write(frame(10, p))
+    return pings
+
+
+async def frames_until_close(r):
+    # -> (the opcodes read, up to the close frame's; the close frame's payload)
+    ops = []
+    while True:
+        op, p = await read_frame(r, 5)
+        ops.append(op)
+        if op == 8:
+            return ops, p

@@ -5,7 +5,7 @@ import asyncio
 from bumble.link import LocalLink
 
 from ble_central import Central
-from support import make_app
+from helpers import make_app
 
 
 class Rig:

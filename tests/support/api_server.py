@@ -3,8 +3,8 @@
 import asyncio
 
 from esp32motor import http_api
-from http_sim import free_port
-from support import make_app
+from support.http_sim import free_port
+from helpers import make_app
 
 
 async def listening(**kw):

@@ -12,7 +12,7 @@ import time
 import urllib.error
 import urllib.request
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 # The two runtimes of the simulator (conftest's `runtime` fixture): the
 # same application on CPython and under the MicroPython unix port.
 RUNTIMES = ("cpython", "micropython")

@@ -7,7 +7,7 @@ import subprocess
 import threading
 import time
 
-from sim_proc import ROOT, end_process, free_port, sim_command
+from support.sim_proc import ROOT, end_process, free_port, sim_command
 
 
 class Sim:

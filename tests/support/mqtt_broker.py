@@ -11,7 +11,7 @@ import time
 
 import paho.mqtt.client as paho
 
-from sim_proc import end_process, free_port, wait_port
+from support.sim_proc import end_process, free_port, wait_port
 
 
 def mosquitto_path():

@@ -8,7 +8,7 @@ import subprocess
 import sys
 import time
 
-from sim_proc import ROOT, Sim
+from support.sim_proc import ROOT, Sim
 
 KEY = "test-ota-key"
 

@@ -13,7 +13,7 @@ import sys
 
 BOARD = os.environ["FAKE_BOARD"]
 FS = os.path.join(BOARD, "fs")
-LIB = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "lib")
+LIB = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "lib")
 
 # What micropython-lib's index installs for each package (dependencies included).
 MIP = {
