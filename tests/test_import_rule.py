@@ -45,8 +45,6 @@ LAYERS = (
 LEGACY = {
     "http_api": "http", "http_admin": "http", "http_errors": "http", "http_ota": "http", "http_st": "http",
     "http_token": "http", "ws": "http", "ws_frames": "http",
-    "console_cmds": "console", "console_help": "console", "console_ota": "console", "console_setup": "console",
-    "console_st": "console", "line_editor": "console",
     "commands_bridge": "commands", "commands_setup": "commands", "commands_st": "commands", "factory": "commands",
     "settings_text": "settings",
     "ota_firmware": "ota", "ota_format": "ota", "ota_status": "ota", "appslot": "",
@@ -308,12 +306,12 @@ def _first_import(first, modules, imports):
 KNOWN = {
     # bridge: drain and the token check move to the core (after the http room's move)
     "esp32motor.bridge: front end bridge imports front end http",
-    # console room: `bridge usb` hands the console's stream over through the app
-    "esp32motor.console_setup: front end console imports front end bridge",
-    # console room: the argument check becomes public
-    "esp32motor.console_help: imports the private name _n from esp32motor.console_cmds",
-    "esp32motor.console_setup: imports the private name _n from esp32motor.console_cmds",
-    "esp32motor.console_st: imports the private name _n from esp32motor.console_cmds",
+    # console: `bridge usb` hands the console's stream over through the app;
+    # the argument check becomes public
+    "esp32motor.console.setup: front end console imports front end bridge",
+    "esp32motor.console.help: imports the private name _n from esp32motor.console.table",
+    "esp32motor.console.setup: imports the private name _n from esp32motor.console.table",
+    "esp32motor.console.st: imports the private name _n from esp32motor.console.table",
     # http room: the parts use public names of the face
     "esp32motor.http_admin: imports the private name _JSON from esp32motor.http_api",
     "esp32motor.http_errors: imports the private name _text from esp32motor.http_api",
