@@ -264,6 +264,11 @@ def build_files(out, force=False):
             files[rel] = dst
         else:
             files[rel] = src
+    # a module moved or renamed since the last build leaves no stale .mpy in `out`
+    for folder, _, names in os.walk(out):
+        for n in names:
+            if os.path.relpath(os.path.join(folder, n), out).replace(os.sep, "/") not in files:
+                os.remove(os.path.join(folder, n))
     return files
 
 

@@ -62,6 +62,12 @@ def compile_tree(kind="mpy"):
                 g.write(f.read())
         elif not os.path.exists(dst[:-3] + ".mpy") or os.path.getmtime(dst[:-3] + ".mpy") < os.path.getmtime(src):
             subprocess.run([_mpy_cross(), "-s", rel, "-o", dst[:-3] + ".mpy", src], check=True)
+    # a module moved or renamed since the last build leaves nothing behind
+    made = set(rel if kind == "py" else rel[:-3] + ".mpy" for _, rel in files)
+    for folder, _, names in os.walk(dst_root):
+        for n in names:
+            if os.path.relpath(os.path.join(folder, n), dst_root).replace(os.sep, "/") not in made:
+                os.remove(os.path.join(folder, n))
     return dst_root
 
 
