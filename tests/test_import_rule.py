@@ -47,17 +47,16 @@ LEGACY = {
     "http_token": "http", "ws": "http", "ws_frames": "http",
     "commands_bridge": "commands", "commands_setup": "commands", "commands_st": "commands", "factory": "commands",
     "settings_text": "settings",
-    "ota_firmware": "ota", "ota_format": "ota", "ota_status": "ota", "appslot": "",
 }
 # Modules whose layer is not their folder's: the boot record and the app
 # slot's choice imports nothing of the package (it runs before the package is
 # chosen) and safe mode keeps its count in the same record, so it is core.
 UNITS = {"ota.appslot": ""}
 # The app slot's choice: imported by main.py before the package is chosen.
-FIRST_IMPORT = "appslot"
+FIRST_IMPORT = "ota.appslot"
 # The one import against the layers, inside a function: the board's entry
 # (appslot.start, run by main.py) starts the app it chose.
-ENTRY = (("appslot", "main"), ("ota.appslot", "main"))
+ENTRY = (("ota.appslot", "main"),)
 
 
 def find_modules(lib, package):

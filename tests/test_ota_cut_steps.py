@@ -1,5 +1,5 @@
 # A power cut at every flash operation of a bundle install, in turn: the
-# k-th write, rename, mkdir or remove of ota.py and appslot.py stops the
+# k-th write, rename, mkdir or remove of ota/receive.py and ota/appslot.py stops the
 # "power" (that operation half done for a write, every later one failing, so
 # no clean-up runs), and what is left must boot the old app or the whole new
 # one. The deterministic twin of test_ota_power_cut.py's random SIGKILLs.
@@ -9,7 +9,7 @@ import os
 
 import pytest
 
-from esp32motor import appslot, ota
+from esp32motor.ota import appslot, receive as ota
 from test_ota import Base, Stream, bundle
 
 

@@ -70,7 +70,7 @@ def test_a_bundle_that_never_serves_rolls_back(tmp_path, runtime):
     def mute(pkg):
         # HTTP comes up but the app never says it serves, and gives up soon
         edit(os.path.join(pkg, "http_api.py"), "        app.serving()\n", "")
-        edit(os.path.join(pkg, "ota_status.py"), "PROBATION_MS = const(60000)", "PROBATION_MS = const(2000)")
+        edit(os.path.join(pkg, "ota", "status.py"), "PROBATION_MS = const(60000)", "PROBATION_MS = const(2000)")
 
     sim = start(state_dir(tmp_path), runtime=runtime)
     try:
@@ -169,7 +169,7 @@ def test_ble_serving_passes_probation(tmp_path, runtime):
     # serves once it advertises: that passes probation too.
     import shutil
 
-    from esp32motor import appslot
+    from esp32motor.ota import appslot
 
     state = state_dir(tmp_path, radio_mode="ble")
     lib = tree(tmp_path, "0.6.0")

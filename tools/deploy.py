@@ -102,7 +102,7 @@ if %(lib)r not in sys.path:
     sys.path.append(%(lib)r)  # the unix port's path lacks it
 from esp32motor.settings import Settings
 Settings(%(root)r).update(json.loads(%(values)r))
-from esp32motor import appslot
+from esp32motor.ota import appslot
 appslot.forget(%(root)r)  # the app just copied runs, not one installed over the air
 import esp32motor
 print(%(mark)r, 'ok', esp32motor.VERSION)

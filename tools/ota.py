@@ -2,7 +2,7 @@
 # Update a board over WiFi: build and sign an app bundle from this tree (or
 # sign a firmware image), upload it to POST /ota/bundle or /ota/firmware with
 # a progress bar, wait for the board to come back and pass probation, and
-# say which version it runs. The container format is lib/esp32motor/ota_format.py.
+# say which version it runs. The container format is lib/esp32motor/ota/format.py.
 import argparse
 import hashlib
 import http.client
@@ -19,7 +19,7 @@ sys.path.insert(0, os.path.join(ROOT, "lib"))
 
 import deploy  # noqa: E402
 import frozen  # noqa: E402
-from esp32motor.ota_format import build  # noqa: E402
+from esp32motor.ota.format import build  # noqa: E402
 
 _PIECE = 4096
 

@@ -142,7 +142,7 @@ def _restart_on_new_code(board, loaded, con):
     # the old modules loaded, so a reset that changes the code restarts the
     # process, as a reset would restart the board (without --leave-safe-mode,
     # which is for the first start only).
-    from esp32motor import appslot
+    from esp32motor.ota import appslot
 
     def on_reset():
         app_now, trial = appslot.plan(board.storage)
@@ -241,7 +241,7 @@ def main(argv=None):
 
     # As main.py on a board: the update's app, if one was installed, before
     # any of the package is imported for good.
-    from esp32motor import appslot
+    from esp32motor.ota import appslot
 
     trial = appslot.select(args.state_dir, log)
     from simulator.start import make_board, run

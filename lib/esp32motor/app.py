@@ -19,9 +19,9 @@ _SAFETY_MS = const(100)  # resolution of the motor timeout
 class App:
     boot = None  # safety.Boot when run() started this app
     up = None    # asyncio.Event made by run(): every boot step done (booted())
-    ota_last = None  # the last update's outcome this boot (ota.py)
-    ota_peak = 0     # the largest piece of the last upload held at once (ota.py)
-    ota_busy = None  # the upload being received: {"kind", "received", "total"} (ota.py)
+    ota_last = None  # the last update's outcome this boot (ota/)
+    ota_peak = 0     # the largest piece of the last upload held at once (ota/)
+    ota_busy = None  # the upload being received: {"kind", "received", "total"} (ota/)
     _served = False
     takeover = None  # run(io) a console command left to take the console's stream
     i2c = display = st_bus = _done = exit_reason = failure = None
@@ -80,7 +80,7 @@ class App:
             spawn(self._boot_ok)
             if "trial" in boot.rec or "fw_rollback" in boot.rec:
                 # loaded on first use: an update on probation, or one that failed
-                from . import ota_status as ota
+                from .ota import status as ota
 
                 if ota.firmware_rollback(self):
                     self.stop("reboot")
@@ -260,7 +260,7 @@ class App:
         self._served = True
         boot = self.boot
         if boot is not None and "trial" in boot.rec:
-            from .ota_status import confirm  # loaded on first use: only after an update
+            from .ota.status import confirm  # loaded on first use: only after an update
 
             confirm(self)
 

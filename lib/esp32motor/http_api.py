@@ -22,7 +22,7 @@ Request.max_body_length = 256
 _MAX_SOCKETS = const(8)           # client sockets at once: an ESP32 has 10 in all, one listens
 _MICROPYTHON = sys.implementation.name == "micropython"
 # The two update uploads (POST /ota/bundle, /ota/firmware) are the only
-# bodies: streamed in pieces by ota.py, up to an app partition and its head.
+# bodies: streamed in pieces by ota/receive.py, up to an app partition and its head.
 _UPLOADS = ("/ota/bundle", "/ota/firmware")
 _UPLOAD_MAX = const(0x200000)
 _DRAIN_MAX = const(131072)        # bytes a refusal reads and drops, at most
@@ -127,7 +127,7 @@ async def _run(req, **kw):
             elif f == "st" or f[:3] == "st_":
                 from . import http_st as m
             elif f[:3] == "ota":
-                from . import http_ota as m  # updates over WiFi (ota.py loads with the first)
+                from . import http_ota as m  # updates over WiFi (ota/receive.py loads with the first)
             else:
                 from . import http_admin as m
             r = getattr(m, f)(req, **kw)

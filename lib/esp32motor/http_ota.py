@@ -1,7 +1,7 @@
 # The REST API's update routes (http_api loads this on first use). The two
 # POST routes are the only ones that take a body; http_api raises the body
 # limit for them alone and streams the body here (ota.receive reads it in
-# pieces); the status and rollback are ota_status's. Refusals are CommandErrors: JSON answers that changed nothing.
+# pieces); the status and rollback are ota/status.py's. Refusals are CommandErrors: JSON answers that changed nothing.
 from .http_admin import _AfterSend
 from .http_api import _JSON
 
@@ -21,9 +21,9 @@ def _answer(req, r):
 
 
 async def _upload(req, kind):
-    from . import ota
+    from .ota.receive import receive
 
-    r = await ota.receive(req.app.app, req.stream, req.content_length, kind)
+    r = await receive(req.app.app, req.stream, req.content_length, kind)
     return _answer(req, r)
 
 
@@ -36,12 +36,12 @@ def ota_firmware(req):
 
 
 def ota(req):
-    from .ota_status import status
+    from .ota.status import status
 
     return status(req.app.app)
 
 
 def ota_rollback(req):
-    from .ota_status import rollback
+    from .ota.status import rollback
 
     return _answer(req, rollback(req.app.app))

@@ -22,7 +22,7 @@ SCHEMA = {
     "ble_disconnect_stop": (True, bool),
     "low_battery_mv": (9600, 20000),
     "api_token": ("", 64),
-    "ota_key": ("", 64),  # signs over-the-air updates (ota_format.py); empty = updates off
+    "ota_key": ("", 64),  # signs over-the-air updates (ota/format.py); empty = updates off
     "watchdog_s": (0, 3600),
     "st_telemetry_ms": (250, 60000),  # ST3215 sync-read period, 0 = off
     "st_telemetry_ids": ("", 192),    # "1,2,5": the servos it reads; "" every discovered one

@@ -29,7 +29,7 @@ class DeviceState:
         self.last_stop = None          # reason of the last forced stop
         self.low_battery = False       # cutoff active: non-zero motor commands refused
         self.flash_message = None
-        self.probation = False         # an update boots on trial (ota.py)
+        self.probation = False         # an update boots on trial (ota/)
         self._observers = []
         self.log = print  # the app puts its log here (the console redraws around it)
 

@@ -7,9 +7,10 @@ import hashlib
 import json
 import os
 
-from esp32motor import VERSION, appslot, http_api, ota, ota_status
+from esp32motor import VERSION, http_api
+from esp32motor.ota import appslot, receive as ota, status as ota_status
 from esp32motor.errors import CommandError
-from esp32motor.ota_format import Hmac, build, check_path, hexlify, parse_line, version_tuple
+from esp32motor.ota.format import Hmac, build, check_path, hexlify, parse_line, version_tuple
 from simulator.flash import SimFlash, image_version, make_image
 from helpers import AsyncTestCase, make_app
 

@@ -220,7 +220,7 @@ async def upload():
     from simulator import board as simboard
     from esp32motor import app as app_mod
     from esp32motor import http_api
-    from esp32motor.ota_format import build, hexlify
+    from esp32motor.ota.format import build, hexlify
 
     board = simboard.SimBoard("/proj/state", servos=())
     a = app_mod.App(board, log=lambda *x: None)
@@ -253,8 +253,8 @@ async def upload():
         total = len(head) + n * 1024
         req = b"POST /ota/" + kind.encode() + b" HTTP/1.1\r\nContent-Length: " + str(total).encode() + b"\r\n\r\n"
         up = _Upload(req + head, piece, n)
-        import esp32motor.ota  # noqa: F401 (loaded first: its import is not the upload's)
-        import esp32motor.ota_firmware  # noqa: F401
+        import esp32motor.ota.receive  # noqa: F401 (loaded first: its import is not the upload's)
+        import esp32motor.ota.firmware  # noqa: F401
 
         base = await used()
         w = _Writer()

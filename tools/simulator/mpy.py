@@ -53,7 +53,7 @@ class UnixSimBoard(SimBoard):
         # A board's reset runs whatever an update installed; this process has
         # the old modules loaded, so it ends and the launcher starts a new one
         # (CPython's sim.py execs itself instead).
-        from esp32motor import appslot
+        from esp32motor.ota import appslot
 
         SimBoard.reset(self)
         app_now, trial = appslot.plan(self.storage)
@@ -86,7 +86,7 @@ def main(flags):
 
     # As main.py on a board: the update's app, if one was installed, before
     # any of the package is imported for good.
-    from esp32motor import appslot
+    from esp32motor.ota import appslot
 
     trial = appslot.select(args.state_dir, log)
     from .start import make_board, run

@@ -49,7 +49,8 @@ def make_board(args, board_class=SimBoard):
 def run(board, con, out, trial):
     # The firmware's loop (as main.py runs it: an update on probation that
     # crashes resets); Ctrl-C and SIGTERM end it with the motors off.
-    from esp32motor import app, appslot
+    from esp32motor import app
+    from esp32motor.ota import appslot
 
     board.console_io = con
     table.add("screen", show_screen, "screen", "the simulated OLED's screen (simulator only)")

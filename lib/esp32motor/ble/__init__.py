@@ -154,7 +154,7 @@ class Gatt:
             return False
 
     def serving(self):
-        # The binding is about to advertise: the app is serving (ota.py's probation).
+        # The binding is about to advertise: the app is serving (ota/status.py's probation).
         self.app.serving()
 
     def connected(self, who=""):

@@ -4,7 +4,7 @@ from ..errors import CommandError
 
 
 def run(app, name, args):
-    from .. import ota_status as ota
+    from ..ota import status as ota
 
     if len(args) != 1 or args[0] not in ("status", "rollback"):
         raise CommandError("say status or rollback")

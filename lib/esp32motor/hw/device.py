@@ -215,7 +215,7 @@ class Board:
     def reset(self):
         machine.reset()
 
-    # The app partitions, for firmware updates (ota_firmware.py, ota_status.py):
+    # The app partitions, for firmware updates (ota/firmware.py, ota/status.py):
     # the only calls into esp32.Partition, each partition named by its label
     # ("ota_0", "ota_1"). OSError is the port's (ESP-IDF's error, negated).
     def app_partitions(self):

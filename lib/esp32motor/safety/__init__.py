@@ -1,12 +1,12 @@
 # Safe mode: when the app keeps dying early, stop starting it, so the REPL
 # and mpremote stay free to fix the cause. The boot record is a small file
-# next to the settings (appslot.py reads and replaces it; it also holds the
+# next to the settings (ota/appslot.py reads and replaces it; it also holds the
 # over-the-air update's choice and probation), written only when it changes.
 # This face (core) holds the boot record's decision; the app reads it at
 # every boot. Parts, loaded on first use:
 #   enter.py     what safe mode says and does, when it is entered
 #   watchdog.py  the hardware watchdog, when the setting watchdog_s arms it
-from .. import appslot
+from ..ota import appslot
 from ..compat import const
 
 CRASH_WINDOW_MS = const(60000)  # a crash later than this is not a boot loop
@@ -66,14 +66,14 @@ class Boot:
     leave = healthy  # leaving safe mode clears the count the same way
 
     def _keep(self, new):
-        # The update's keys (appslot.py) ride along unchanged.
+        # The update's keys (ota/appslot.py) ride along unchanged.
         for k in self.rec:
             if k not in ("crashes", "running", "last"):
                 new[k] = self.rec[k]
         return new
 
     def update(self, **kw):
-        # The update's keys (ota.py): a value of None removes the key.
+        # The update's keys (ota/): a value of None removes the key.
         new = dict(self.rec)
         for k, v in kw.items():
             if v is None:

@@ -1,12 +1,13 @@
 # Over-the-air updates, the parts every boot of an update and GET /ota
-# need (loaded on first use, without the receiver in ota.py): the status,
+# need (loaded on first use, without the receiver in receive.py): the status,
 # the probation timer, confirming an update, a rollback, and the boot
-# record's update keys. See ota.py for the flow.
+# record's update keys. See receive.py for the flow.
 import sys
 
-from . import VERSION, appslot
-from .compat import const
-from .errors import CommandError
+from .. import VERSION
+from ..compat import const
+from ..errors import CommandError
+from . import appslot
 
 PROBATION_MS = const(60000)  # an update must reach "serving" this soon
 _MPY = getattr(sys.implementation, "_mpy", None)
@@ -22,7 +23,7 @@ def switch(a, **kw):
     # The boot record's update keys, in one atomic replace (appslot.save).
     boot = a.boot
     if boot is None:  # an app started without run(): the record all the same
-        from .safety import Boot
+        from ..safety import Boot
 
         boot = a.boot = Boot(a.board.storage, a.log)
     boot.update(result=None, fw_rollback=None, **kw)

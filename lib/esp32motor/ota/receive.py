@@ -15,11 +15,12 @@ import asyncio
 import hashlib
 import os
 
-from . import VERSION, appslot
-from .compat import const
-from .errors import CommandError
-from .ota_format import MAGIC, LINE_MAX, LINES_MAX, Hmac, hexlify, parse_line, same, version_tuple
-from .ota_status import MPY, note, switch
+from .. import VERSION
+from ..compat import const
+from ..errors import CommandError
+from . import appslot
+from .format import MAGIC, LINE_MAX, LINES_MAX, Hmac, hexlify, parse_line, same, version_tuple
+from .status import MPY, note, switch
 
 CHUNK = const(1024)        # bytes read from the socket at a time
 _BLOCK = const(4096)       # a flash erase block
@@ -157,7 +158,7 @@ async def receive(app, stream, length, kind):
         if kind == "bundle":
             r = await _bundle(app, body, key)
         else:
-            from .ota_firmware import install  # loaded on first use: firmware images
+            from .firmware import install  # loaded on first use: firmware images
 
             r = await install(app, body, key)
         note(app, "ok", "installed %s %s, rebooting into it on probation" % (kind, r["version"]))

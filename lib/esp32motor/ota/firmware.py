@@ -1,16 +1,16 @@
-# Over-the-air updates: a firmware image into the next OTA partition (ota.py
+# Over-the-air updates: a firmware image into the next OTA partition (receive.py
 # loads this for POST /ota/firmware). 4 KiB blocks through the board's
 # partition calls (hw/device.py, on esp32.Partition): each erased and
 # written as it fills, hashed, the whole read back, and only then set_boot.
 import asyncio
 import hashlib
 
-from . import VERSION
-from .compat import const
-from .errors import CommandError
-from .ota import CHUNK, check, read_manifest, sizes
-from .ota_format import hexlify
-from .ota_status import partitions, switch
+from .. import VERSION
+from ..compat import const
+from ..errors import CommandError
+from .format import hexlify
+from .receive import CHUNK, check, read_manifest, sizes
+from .status import partitions, switch
 
 _BLOCK = const(4096)  # a flash erase block, the board's write_block unit
 

@@ -20,8 +20,8 @@
 # SHA-256 built in, and no Ed25519/ECDSA verifier fits a stock board's heap.
 import hashlib
 
-from .compat import const
-from .errors import CommandError
+from ..compat import const
+from ..errors import CommandError
 
 MAGIC = b"ESP32MOTOR-OTA 1\n"
 LINE_MAX = const(256)     # one manifest line, bytes
