@@ -32,12 +32,15 @@ sim-reset: venv
 	SIM_VIA=make $(BIN)/python tools/sim.py --runtime $(RUNTIME) --factory-reset $(SIM_ARGS)
 
 # pytest last: its summary ends with the count of end-to-end tests that
-# ran, and were skipped, under the MicroPython unix port.
+# ran, and were skipped, under the MicroPython unix port. TEST_JOBS pytest
+# workers at once: most end-to-end tests wait on real timeouts, so more
+# workers than cores pay (tests/conftest.py says how they share).
+TEST_JOBS ?= 6
 test: venv node
 	$(MAKE) test-mpy
 	$(MAKE) test-vm
 	$(MAKE) c-test
-	$(BIN)/python -m pytest -q tests
+	$(BIN)/python -m pytest -q -n $(TEST_JOBS) tests
 
 # Every input surface under hypothesis, 10 000 examples each (tests/test_fuzz.py).
 fuzz: venv

@@ -1,5 +1,6 @@
 # pytest on CPython: the device package, the host tools and the shared pure
 # tests are importable the same way the MicroPython VM runner sees them.
+import fcntl
 import os
 import re
 import sys
@@ -43,6 +44,7 @@ _MPY_SKIP = "not on the MicroPython unix port: "
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "cpython_only(reason): the test cannot run on the MicroPython unix port")
+    config.addinivalue_line("markers", "serial(reason): the test runs while no other test runs (parallel runs)")
 
 
 @pytest.fixture(scope="module", params=RUNTIMES)
@@ -50,12 +52,17 @@ def runtime(request):
     return request.param
 
 
+# tryfirst: the groups are marked before pytest-xdist reads them.
+@pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
     for item in items:
         mark = item.get_closest_marker("cpython_only")
         spec = getattr(item, "callspec", None)
         if mark and spec and spec.params.get("runtime") == "micropython":
             item.add_marker(pytest.mark.skip(reason=_MPY_SKIP + mark.args[0]))
+        group = _shared_sim_group(item)
+        if group:
+            item.add_marker(pytest.mark.xdist_group(group))
 
 
 def pytest_terminal_summary(terminalreporter):
@@ -67,6 +74,42 @@ def pytest_terminal_summary(terminalreporter):
                                 % (len(ran), len(skipped)))
     for r in skipped:
         terminalreporter.write_line("  skipped on MicroPython: %s (%s)" % (r.nodeid, r.longrepr[2]))
+
+
+# --- parallel runs ---------------------------------------------------------
+# `make test` runs pytest-xdist workers (-n, pytest.ini's --dist loadgroup):
+# most end-to-end tests wait on real timeouts, deadlines and restarts, so
+# several run at once. Three rules keep them correct together:
+# - the tests of a module that share one simulator (a module-scoped `sim`
+#   fixture) run on one worker per runtime, so it starts once per runtime;
+# - tests that share files under build/ name one xdist_group (deploy);
+# - a test marked serial(reason) measures timing that other tests' load
+#   would distort: it starts when the running tests end, and none starts
+#   until it ends (a readers-writer lock over the run's shared temp folder).
+def _shared_sim_group(item):
+    defs = getattr(item, "_fixtureinfo", None)
+    sim = defs.name2fixturedefs.get("sim") if defs else None
+    if not sim or sim[-1].scope != "module":
+        return None
+    spec = getattr(item, "callspec", None)
+    return "%s-%s" % (item.module.__name__, spec.params.get("runtime", "") if spec else "")
+
+
+@pytest.fixture(autouse=True)
+def _serial_or_together(request, tmp_path_factory):
+    if not hasattr(request.config, "workerinput"):  # not a worker: one test at a time anyway
+        yield
+        return
+    run = tmp_path_factory.getbasetemp().parent  # shared by this run's workers
+    with open(run / "serial-gate.lock", "a") as gate, open(run / "serial-run.lock", "a") as running:
+        if request.node.get_closest_marker("serial"):
+            fcntl.flock(gate, fcntl.LOCK_EX)      # no test starts from now ...
+            fcntl.flock(running, fcntl.LOCK_EX)   # ... and the running ones have ended
+        else:
+            fcntl.flock(gate, fcntl.LOCK_SH)
+            fcntl.flock(running, fcntl.LOCK_SH)
+            fcntl.flock(gate, fcntl.LOCK_UN)
+        yield  # the locks go with the files
 
 
 @pytest.fixture

@@ -11,6 +11,8 @@ import sys
 
 import pytest
 
+# they and the soak compile into build/bench (conftest.py)
+pytestmark = pytest.mark.xdist_group("build-bench")
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RUN = os.path.join(ROOT, "tools", "bench", "run.py")
 NUM = r"-?\d+(\.\d+)?[kM]?"

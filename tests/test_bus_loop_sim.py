@@ -66,6 +66,7 @@ def _measure(port):
 
 
 @pytest.mark.cpython_only("--stbus opens a pyserial port; the unix port has no pyserial")
+@pytest.mark.serial("its bounds are milliseconds of latency: parallel tests' load breaks them (conftest.py)")
 def test_issue20_motor_timeout_and_health_during_scans(tmp_path, stbus, runtime):
     link = stbus("--ids", "1,2")  # 3..60 are absent: every one a full bus timeout
     sim = Sim(tmp_path, "--stbus", link, "--no-console", runtime=runtime)

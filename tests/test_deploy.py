@@ -17,6 +17,8 @@ sys.path.insert(0, os.path.join(ROOT, "tools"))
 
 import deploy  # noqa: E402
 
+pytestmark = pytest.mark.xdist_group("build-deploy")  # deploy compiles into build/deploy (conftest.py)
+
 STOCK = {"name": "micropython", "version": [1, 28, 0], "mpy": 6 | (3 << 8) | (10 << 10), "platform": "esp32"}
 MIP_PKGS = ["aioble-peripheral@0.2.1", "aioble-server@0.4.1", "ssd1306@0.1.0"]
 MIP_CMD = ["mip", "install", "--target", "/lib"] + MIP_PKGS

@@ -17,7 +17,8 @@ from support.http_sim import Sim
 from support.sim_proc import ROOT
 from simulator.unix import micropython_command
 
-pytestmark = pytest.mark.skipif(shutil.which("socat") is None, reason="needs Debian's socat (.ci/run installs it)")
+pytestmark = [pytest.mark.skipif(shutil.which("socat") is None, reason="needs Debian's socat (.ci/run installs it)"),
+              pytest.mark.xdist_group("build-deploy")]  # deploy compiles into build/deploy (conftest.py)
 
 
 @pytest.fixture

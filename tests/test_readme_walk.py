@@ -194,6 +194,7 @@ def test_walk_the_readme_on_the_simulator(checkout):
     assert "rebooting: radio mode ble" in sim_log or "rebooting: radio mode ble" in log
 
 
+@pytest.mark.xdist_group("build-deploy")  # its deploy dry run compiles into build/deploy (conftest.py)
 def test_walk_the_readme_simulator_flags_and_tools(checkout):
     cmds = dict((how, c) for c, how in reversed(readme_commands()))
     port = free_port()

@@ -126,6 +126,7 @@ ECHO_HINT = "st3215: the replies are our own requests echoed back (one-wire bus)
 
 
 @pytest.mark.cpython_only("--stbus opens a pyserial port; the unix port has no pyserial")
+@pytest.mark.serial("the virtual bus on a loaded host echoes late, which reads as more servos (conftest.py)")
 def test_an_echoing_bus_without_st_echo_is_named_and_st_echo_fixes_it(tmp_path, stbus, runtime):
     sim = Sim(tmp_path / "a", "--stbus", stbus("--ids", "1,2,3", "--echo"), runtime=runtime)
     try:

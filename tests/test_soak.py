@@ -9,13 +9,15 @@ import os
 import subprocess
 import sys
 
+import pytest
+
+# it and the benchmarks compile into build/bench (conftest.py)
+pytestmark = pytest.mark.xdist_group("build-bench")
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def test_short_soak_has_no_fault_and_no_leak():
     if not os.path.isdir(os.path.join(ROOT, "tests", "vm", "node_modules")):
-        import pytest
-
         pytest.skip("the MicroPython VM is not installed (make node)")
     out = subprocess.run([sys.executable, os.path.join(ROOT, "tools", "bench", "soak.py"), "--short"],
                          capture_output=True, text=True, cwd=ROOT, timeout=900)

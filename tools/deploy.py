@@ -220,10 +220,15 @@ def _compile(src, dst, name, force=False):
     made_from = dst + ".src-sha256"
     if not force and os.path.exists(dst) and frozen._read(made_from) == digest:
         return False
+    # Compiled aside and renamed: another deploy or OTA bundle (parallel
+    # tests) may read dst meanwhile.
     os.makedirs(os.path.dirname(dst), exist_ok=True)
-    subprocess.run([_mpy_cross(), "-s", name, "-o", dst, src], check=True)
-    with open(made_from, "w") as f:
+    part = "%s.%d" % (dst, os.getpid())
+    subprocess.run([_mpy_cross(), "-s", name, "-o", part, src], check=True)
+    os.replace(part, dst)
+    with open(part, "w") as f:
         f.write(digest)
+    os.replace(part, made_from)
     return True
 
 

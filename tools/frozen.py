@@ -41,7 +41,10 @@ def fetch_microdot(build=BUILD, python=sys.executable, log=print):
     stamp = os.path.join(dest, "VERSION")
     if _read(stamp) == version:
         return dest
-    with tempfile.TemporaryDirectory() as tmp:
+    # Unpacked beside dest, then renamed into place whole: another process
+    # (parallel tests) may read dest or fetch at the same time.
+    os.makedirs(os.path.dirname(dest), exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp, tempfile.TemporaryDirectory(dir=os.path.dirname(dest)) as new:
         log("frozen deps: pip download microdot==%s" % version)
         subprocess.run(
             [python, "-m", "pip", "download", "--quiet", "--disable-pip-version-check",
@@ -51,14 +54,26 @@ def fetch_microdot(build=BUILD, python=sys.executable, log=print):
         wheels = [n for n in os.listdir(tmp) if n.endswith(".whl")]
         if len(wheels) != 1:
             raise SystemExit("expected one microdot wheel, got %r" % wheels)
-        shutil.rmtree(dest, ignore_errors=True)
-        os.makedirs(dest)
         with zipfile.ZipFile(os.path.join(tmp, wheels[0])) as z:
             for name in z.namelist():
                 if name.startswith("microdot/") and name.endswith(".py"):
-                    z.extract(name, dest)
-    with open(stamp, "w") as f:
-        f.write(version)
+                    z.extract(name, new)
+        with open(os.path.join(new, "VERSION"), "w") as f:
+            f.write(version)
+        os.chmod(new, 0o755)  # as makedirs would have made it
+        if _read(stamp) != version:  # else another process made it meanwhile
+            stale = new + ".stale"
+            try:
+                os.rename(dest, stale)
+            except FileNotFoundError:  # the first fetch
+                pass
+            try:
+                os.rename(new, dest)
+            except OSError:  # another process renamed its own first
+                if _read(stamp) != version:
+                    raise
+            shutil.rmtree(stale, ignore_errors=True)
+            os.makedirs(new, exist_ok=True)  # for the cleanup
     return dest
 
 
@@ -94,11 +109,14 @@ def _read(path):
 
 
 def _write(path, text):
-    # Unchanged files keep their time stamps, so the port rebuilds nothing.
+    # Unchanged files keep their time stamps, so the port rebuilds nothing;
+    # a changed one is written aside and renamed: no reader sees half of it.
     if _read(path) == text.strip():
         return
-    with open(path, "w") as f:
+    part = "%s.%d" % (path, os.getpid())
+    with open(part, "w") as f:
         f.write(text)
+    os.replace(part, path)
 
 
 def main(argv=None):

@@ -43,11 +43,13 @@ c-bench: $(STBUS_OUT)/stbus_core_bench
 $(STBUS_OUT):
 	mkdir -p $@
 
+# The libraries appear whole (built aside, then renamed): parallel test
+# workers may run make c-lib at once and load them meanwhile.
 $(STBUS_OUT)/libstbus_core.so: $(STBUS_CORE) | $(STBUS_OUT)
-	$(STBUS_CC) $(STBUS_WARN) -O2 -fPIC -shared -o $@ $(STBUS_DIR)/stbus_core.c
+	$(STBUS_CC) $(STBUS_WARN) -O2 -fPIC -shared -o $@.$$$$ $(STBUS_DIR)/stbus_core.c && mv -f $@.$$$$ $@
 
 $(STBUS_OUT)/libstbus_host.so: $(STBUS_HOST) | $(STBUS_OUT)
-	$(STBUS_CC) $(STBUS_WARN) -O2 -fPIC -shared -pthread -o $@ $(filter %.c,$(STBUS_HOST))
+	$(STBUS_CC) $(STBUS_WARN) -O2 -fPIC -shared -pthread -o $@.$$$$ $(filter %.c,$(STBUS_HOST)) && mv -f $@.$$$$ $@
 
 $(STBUS_OUT)/st3215_vectors.h: tests/data/st3215_vectors.json tools/gen_stbus_vectors.py | $(STBUS_OUT)
 	$(PYTHON) tools/gen_stbus_vectors.py tests/data/st3215_vectors.json $@

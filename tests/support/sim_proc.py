@@ -29,10 +29,23 @@ def sim_command(runtime="cpython", *args):
     return cmd + list(args)
 
 
+# Parallel test workers (pytest-xdist) each take only their share of the
+# ports (port // 2 modulo the worker count: the kernel hands out mostly odd
+# ones), so a port one worker picked and has not bound yet is never another
+# worker's pick; and one worker does not pick a port twice within 200.
+_WORKER = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0")[2:])
+_WORKERS = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+_picked = []
+
+
 def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    while True:
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            port = s.getsockname()[1]
+        if (port >> 1) % _WORKERS == _WORKER and port not in _picked:
+            _picked[:] = _picked[-200:] + [port]
+            return port
 
 
 def wait_port(port, timeout=20):

@@ -36,10 +36,12 @@ def micropython_path(*folders):
     link = os.path.join(deps, "microdot")
     pkg = os.path.dirname(os.path.abspath(microdot.__file__))
     if os.path.realpath(link) != pkg:
+        # made aside and renamed over: simulators starting at once (parallel
+        # tests) each see a whole link
         os.makedirs(deps, exist_ok=True)
-        if os.path.lexists(link):
-            os.unlink(link)
-        os.symlink(pkg, link)
+        part = "%s.%d" % (link, os.getpid())
+        os.symlink(pkg, part)
+        os.replace(part, link)
     return ":".join([".frozen"] + list(folders) + [deps])
 
 
