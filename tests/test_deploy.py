@@ -368,3 +368,14 @@ def test_staleness_is_decided_by_content_not_by_time(tmp_path):
     os.utime(dst, (old, old))
     assert deploy._compile(str(src), str(dst), "m.py", force=True) is True
     assert os.path.getmtime(dst) > old
+
+
+def test_build_tree_keeps_only_what_the_board_gets(tmp_path):
+    # A module the package moved or dropped leaves no .mpy behind in the build tree.
+    for rel in ("pkg/kept.mpy", "pkg/kept.mpy.src-sha256", "pkg/moved.mpy", "pkg/moved.mpy.src-sha256",
+                "pkg/ui.html", "MPY_CROSS"):
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_text("x")
+    deploy.prune(str(tmp_path), [str(tmp_path / "pkg" / "kept.mpy")])
+    left = sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*") if p.is_file())
+    assert left == ["MPY_CROSS", "pkg/kept.mpy", "pkg/kept.mpy.src-sha256", "pkg/ui.html"]

@@ -12,6 +12,7 @@ from support.http_sim import Sim
 @pytest.fixture(scope="module")
 def sim(tmp_path_factory, runtime):
     s = Sim(tmp_path_factory.mktemp("sim"), runtime=runtime)
+    s.wait_for("st: scan 1-20 found")  # the boot scan: the tests compare /state before and after
     yield s
     s.stop()
 

@@ -277,6 +277,19 @@ def build_files(out, force=False):
     return files
 
 
+def prune(out, keep):
+    # The .mpy files (and their source digests) under `out` that are not in
+    # `keep` go: a module the package moved or dropped is not left in the
+    # build tree, which is what the board gets.
+    keep = set(keep)
+    for folder, dirs, names in os.walk(out):
+        for n in names:
+            path = os.path.join(folder, n)
+            made = path[:-len(".src-sha256")] if n.endswith(".src-sha256") else path
+            if made.endswith(".mpy") and made not in keep:
+                os.remove(path)
+
+
 def sha256(path):
     with open(path, "rb") as f:
         return hashlib.sha256(f.read()).hexdigest()
@@ -473,6 +486,7 @@ def deploy(args):
         with open(stamp, "w") as f:
             f.write(version)
     files = build_files(out, args.force)
+    prune(out, files.values())
     words, n = copy_plan(files, info, root, args.force)
     if words:
         print("# files: %d changes" % n)

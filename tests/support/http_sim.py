@@ -19,7 +19,8 @@ class Sim:
             sim_command(runtime, "--http-port", str(self.port), "--state-dir", str(state_dir), "--no-console", *args),
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True,
         )
-        threading.Thread(target=self._read, daemon=True).start()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
         self.url = "http://127.0.0.1:%d/" % self.port
         self.wait_for("HTTP on " + self.url)
 
@@ -73,3 +74,4 @@ class Sim:
 
     def stop(self):
         end_process(self.p)
+        self._reader.join(5)  # every line printed is in self.lines

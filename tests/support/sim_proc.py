@@ -93,8 +93,10 @@ class Sim:
         self.err = bytearray()   # log lines
         self._lines = []
         self._lock = threading.Lock()
-        for stream, buf in ((self.p.stdout, self.out), (self.p.stderr, self.err)):
-            threading.Thread(target=self._pump, args=(stream, buf), daemon=True).start()
+        self._pumps = [threading.Thread(target=self._pump, args=(stream, buf), daemon=True)
+                       for stream, buf in ((self.p.stdout, self.out), (self.p.stderr, self.err))]
+        for t in self._pumps:
+            t.start()
         if http:
             self.wait_for("HTTP on http://127.0.0.1:%d/" % self.port)
 
@@ -155,7 +157,8 @@ class Sim:
 
     def stop(self, sig=None):
         end_process(self.p, sig)
-        time.sleep(0.1)  # the pumps drain what is left
+        for t in self._pumps:  # they drain what is left (a loaded host is slow to)
+            t.join(5)
         return self.log()
 
     def kill(self):
