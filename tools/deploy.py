@@ -269,18 +269,15 @@ def build_files(out, force=False):
             files[rel] = dst
         else:
             files[rel] = src
-    # a module moved or renamed since the last build leaves no stale .mpy in `out`
-    for folder, _, names in os.walk(out):
-        for n in names:
-            if os.path.relpath(os.path.join(folder, n), out).replace(os.sep, "/") not in files:
-                os.remove(os.path.join(folder, n))
+    prune(out, files.values())
     return files
 
 
 def prune(out, keep):
     # The .mpy files (and their source digests) under `out` that are not in
-    # `keep` go: a module the package moved or dropped is not left in the
-    # build tree, which is what the board gets.
+    # `keep` go: a module moved or renamed since the last build leaves no
+    # stale .mpy in the build tree, which is what the board gets. The digests
+    # of kept files and the MPY_CROSS stamp stay (staleness is by content).
     keep = set(keep)
     for folder, dirs, names in os.walk(out):
         for n in names:
@@ -486,7 +483,6 @@ def deploy(args):
         with open(stamp, "w") as f:
             f.write(version)
     files = build_files(out, args.force)
-    prune(out, files.values())
     words, n = copy_plan(files, info, root, args.force)
     if words:
         print("# files: %d changes" % n)
