@@ -120,6 +120,7 @@ def test_returns_as_soon_as_n_bytes_arrived(lib, pty_bus):
     assert time.monotonic() - t < 1.0
 
 
+@pytest.mark.serial("it times the 50 ms bus timeout: parallel tests' load stretches it (conftest.py)")
 def test_timeout_without_reply(lib, pty_bus):
     u, _, _ = pty_bus(lambda req: b"")
     t = time.monotonic()
@@ -220,6 +221,7 @@ def stepped(lib, u, tx, n, timeout_us, echo=0, slice_us=2000, steps=None):
         waits += 1
 
 
+@pytest.mark.serial("it times 2 ms steps: parallel tests' load stretches them (conftest.py)")
 def test_steps_never_hold_the_caller_longer_than_a_slice(lib, pty_bus):
     # A silent servo's 240 ms timeout is spent in 2 ms steps: the caller (the
     # event loop) runs between them. A step that waited out the timeout in one
