@@ -13,6 +13,7 @@
 #   - a face (__init__.py) imports its own parts only inside functions, so
 #     loading a face loads none of its parts, and it defines no name that a
 #     part's import would overwrite (`from .x import y` binds the face's `x`);
+#     its opening comment names each of its parts (x.py, or x/ for a folder);
 #   - no front end imports another front end, not even inside a function;
 #   - hw/ imports nothing above it (the core and the servo bus), at any time;
 #   - no module imports another module's private names (`_x`), and a part
@@ -200,10 +201,25 @@ def check(lib=LIB, package=PACKAGE, layers=LAYERS, legacy=None, first_import=FIR
             for n in _top_level_names(trees[name]):
                 if n in parts:
                     bad.add("%s: the face defines %r, which importing its part %s.%s overwrites" % (name, n, name, n))
+            if name != package:
+                said = _opening_comment(modules[name][0])
+                for n in parts:
+                    if (n + "/" if modules[name + "." + n][1] else n + ".py") not in said:
+                        bad.add("%s: the face's opening comment does not name its part %s" % (name, n))
     bad.update(_cycles(modules, imports))
     if first_import:
         bad.update(_first_import(package + "." + first_import, modules, imports))
     return sorted(bad)
+
+
+def _opening_comment(path):
+    lines = []
+    with open(path) as f:
+        for line in f:
+            if not line.startswith("#"):
+                break
+            lines.append(line)
+    return "".join(lines)
 
 
 def _top_level_names(tree):
@@ -311,6 +327,15 @@ KNOWN = {
     "esp32motor.console.help: imports the private name _n from esp32motor.console.table",
     "esp32motor.console.setup: imports the private name _n from esp32motor.console.table",
     "esp32motor.console.st: imports the private name _n from esp32motor.console.table",
+    # core room: the faces of hw/ and st3215/ name their parts
+    "esp32motor.hw: the face's opening comment does not name its part device",
+    "esp32motor.st3215: the face's opening comment does not name its part admin",
+    "esp32motor.st3215: the face's opening comment does not name its part api",
+    "esp32motor.st3215: the face's opening comment does not name its part bridge",
+    "esp32motor.st3215: the face's opening comment does not name its part bus",
+    "esp32motor.st3215: the face's opening comment does not name its part driver",
+    "esp32motor.st3215: the face's opening comment does not name its part ops",
+    "esp32motor.st3215: the face's opening comment does not name its part protocol",
     # http room: the parts use public names of the face
     "esp32motor.http_admin: imports the private name _JSON from esp32motor.http_api",
     "esp32motor.http_errors: imports the private name _text from esp32motor.http_api",
@@ -345,12 +370,12 @@ _LAYERS = (
 _CLEAN = {
     "__init__.py": "VERSION = '1'\n",
     "errors.py": "class CommandError(Exception):\n    pass\n",
-    "board/__init__.py": "from ..errors import CommandError\n\ndef apply():\n    from .overrides import run\n    return run()\n",
+    "board/__init__.py": "# the board; part: overrides.py\nfrom ..errors import CommandError\n\ndef apply():\n    from .overrides import run\n    return run()\n",
     "board/overrides.py": "from . import apply as _unused  # noqa\nfrom ..errors import CommandError\n\ndef run():\n    pass\n",
     "hw/__init__.py": "from ..errors import CommandError\n",
-    "commands/__init__.py": "from .. import VERSION\nfrom ..board import apply\n\ndef load_st():\n    from . import st\n    return st\n",
+    "commands/__init__.py": "# commands; part: st.py\nfrom .. import VERSION\nfrom ..board import apply\n\ndef load_st():\n    from . import st\n    return st\n",
     "commands/st.py": "from . import apply\nfrom ..errors import CommandError\n",
-    "http/__init__.py": "from ..commands import apply\n\ndef load_setup():\n    from .setup import routes\n    return routes\n",
+    "http/__init__.py": "# http; part: setup.py\nfrom ..commands import apply\n\ndef load_setup():\n    from .setup import routes\n    return routes\n",
     "http/setup.py": "from . import setup\nfrom ..errors import CommandError\nroutes = ()\n",
     "ble/__init__.py": "from ..errors import CommandError\n",
     "app.py": "from . import ble, http\nfrom .hw import CommandError\n",
@@ -377,6 +402,7 @@ def test_the_checker_passes_a_clean_tree(tmp_path):
     ("errors.py", "from .board import apply\n", "import circle: pkg.board <-> pkg.errors"),
     ("appslot.py", "import json\nfrom .errors import CommandError\n", "main.py's first import loads pkg.errors"),
     ("radio.py", "x = 1\n", "unit 'radio' is in no layer"),
+    ("http/routes.py", "x = 1\n", "pkg.http: the face's opening comment does not name its part routes"),
 ])
 def test_the_checker_finds_each_kind_of_violation(tmp_path, rel, text, expect):
     files = dict(_CLEAN)
