@@ -60,7 +60,7 @@ test-vm: node venv
 	VM_EXTRA_LIB=$$($(BIN)/python -c 'import microdot, os; print(os.path.dirname(microdot.__file__))') \
 	  node tests/vm/run.mjs
 
-# The heap soak (README "Performance", soak): the whole app on the simulated
+# The heap soak (docs/performance.md, soak): the whole app on the simulated
 # board at the ESP32's 56 KiB starting heap in the MicroPython VM, 20 000
 # mixed operations; prints its figures, exits 1 on a fault, a leak or a
 # missed budget. SOAK_ARGS=--ops N for another length.
@@ -69,7 +69,7 @@ SOAK_ARGS ?=
 soak: venv node
 	$(BIN)/python tools/bench/soak.py $(SOAK_ARGS)
 
-# Benchmarks (README "Performance"): one table of figures against baselines
+# Benchmarks (README "Performance", docs/performance.md): figures against baselines
 # from the same run, and the machine. Never fails the build; BENCH_ARGS=--quick
 # for a tiny run, --only http|codec|bus|bridge|heap|startup|mqtt for one.
 BENCH_ARGS ?=
