@@ -70,13 +70,24 @@ def test_a_bundle_that_never_serves_rolls_back(tmp_path, runtime):
     def mute(pkg):
         # HTTP comes up but the app never says it serves, and gives up soon
         edit(os.path.join(pkg, "http_api.py"), "        app.serving()\n", "")
-        edit(os.path.join(pkg, "ota", "status.py"), "PROBATION_MS = const(60000)", "PROBATION_MS = const(2000)")
+        edit(os.path.join(pkg, "ota", "status.py"), "PROBATION_MS = const(60000)", "PROBATION_MS = const(8000)")
 
     sim = start(state_dir(tmp_path), runtime=runtime)
     try:
-        code, out, err = ota_tool(sim.port, "--key", KEY, "--lib", tree(tmp_path, "0.4.0", mute), "--wait", "40")
+        # The tool gives up waiting while the update is still on probation:
+        # /state, the console and the OLED say so.
+        code, out, err = ota_tool(sim.port, "--key", KEY, "--lib", tree(tmp_path, "0.4.0", mute), "--wait", "2")
         assert code == 1, out + err
-        assert "ota: version 0.4.0 did not reach serving within 2 s, rolling back" in sim.log()
+        wait_boots(sim, 2)
+        code, st = sim.get("/state")
+        assert (code, st["version"], st["probation"]) == (200, "0.4.0", True), st
+        for line, said in (("status", "firmware: esp32motor 0.4.0 (on probation after an update)"),
+                           ("ota status", "version: 0.4.0 (on probation after an update)"),
+                           ("screen", "v0.4.0 probation")):  # the OLED's third row
+            sim.say(line)
+            sim.wait_for(said, where="out")
+        wait_boots(sim, 3)
+        assert "ota: version 0.4.0 did not reach serving within 8 s, rolling back" in sim.log()
         s = status(sim)
         assert (s["version"], s["app"]) == (VERSION, "deployed")
         assert "did not reach serving" in s["last_result"]
