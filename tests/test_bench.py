@@ -28,7 +28,7 @@ EXPECT = {
     "bus": (6, "16-servo telemetry loop"),
     "bridge": (11, "SDK sync-read 16 servos"),
     "telemetry": (5, "driver CPU per 16-servo cycle, CPython"),
-    "heap": (7, "whole app running"),
+    "heap": (9, "whole app after every feature was used once"),
     "startup": (2, "sim launch -> HTTP on"),
     "mqtt": (2, "set/motor -> PWM p50"),
 }

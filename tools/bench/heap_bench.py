@@ -1,8 +1,12 @@
-# Heap under MicroPython: the package and microdot compiled with the pinned
-# mpy-cross and loaded as .mpy by the MicroPython VM (32-bit WebAssembly), as
-# a board deployed with mpremote loads them into RAM. Measured after
-# gc.collect(): each module's import (dependencies first, so each figure is
-# the module's own), and the whole application started on the simulated board.
+# Heap under MicroPython (issue 15's budget): the package and microdot
+# compiled with the pinned mpy-cross and loaded as .mpy by the MicroPython VM
+# (32-bit WebAssembly), as a board deployed with mpremote loads them into RAM;
+# and the same tree as a ROM filesystem image, whose bytecode stays in flash
+# as a frozen image's does. Measured after gc.collect(): the whole
+# application on the simulated board after boot, then after every feature was
+# used once (vm_heap.FEATURES), and each module's import (dependencies first,
+# so each figure is the module's own), summed per subpackage. Module lists
+# come from the tree (vm.package_sources), so they follow the layout.
 import json
 import re
 
@@ -11,8 +15,9 @@ from common import Row
 
 SECTION = "heap"
 KIB = 1024.0
-APP_BUDGET = 64 * 1024
-PACKAGE_BUDGET = 32 * 1024
+BOOT_BUDGET = 64 * 1024      # whole app after boot, .mpy in RAM
+FEATURES_BUDGET = 80 * 1024  # ... after every feature was used once
+FROZEN_BUDGET = 40 * 1024    # whole app after boot, bytecode in flash
 SCRIPT = "vm_heap.py"
 notes = []
 _QSTR = re.compile(r"qstr pool: n_pool=\d+, n_qstr=(\d+), n_str_data_bytes=(\d+), n_total_bytes=(\d+)")
@@ -83,47 +88,75 @@ def unix_app(lib):
     raise RuntimeError("the unix port printed no result:\n" + r.stdout + r.stderr)
 
 
+def _app(libs, run_ms, rom=False):
+    app = vm.run(SCRIPT, {"mode": "app", "run_ms": run_ms, "features": True, "rom": rom}, libs)[0]
+    if app.get("failure") or app.get("app") is None or app.get("features") is None:
+        raise RuntimeError("the app failed in the VM: %s" % app.get("failure"))
+    if app.get("wrong"):
+        notes.append("heap: features answered other than expected%s: %s"
+                      % (" (ROM image)" if rom else "", "; ".join(app["wrong"])))
+    return app
+
+
 def run(quick=False):
     lib = vm.compile_tree("mpy")
-    per = per_module(list(vm.MICRODOT_MODULES) + vm.import_order(), [lib])
     run_ms = 300 if quick else 3000
-    app = vm.run(SCRIPT, {"mode": "app", "run_ms": run_ms}, [lib])[0]
+    app = _app([lib], run_ms)
     bare = vm.run(SCRIPT, {"mode": "bare"}, [lib])[0]["bare"]
-    if app.get("failure") or app.get("app") is None:
-        raise RuntimeError("the app failed in the VM: %s" % app.get("failure"))
+    rom = rom_image(lib)
+    rom_app = _app([rom], run_ms, rom=True)
+    rows = [
+        Row(SECTION, "whole app after boot (incl. microdot), .mpy in RAM, KiB", app["app"] / KIB, "",
+            "bare microdot app", bare / KIB).at_most(BOOT_BUDGET / KIB, "64 KiB"),
+        Row(SECTION, "whole app after every feature was used once, .mpy in RAM, KiB", app["features"] / KIB, "",
+            "after boot", app["app"] / KIB).at_most(FEATURES_BUDGET / KIB, "80 KiB"),
+        Row(SECTION, "whole app after boot, bytecode in flash (ROM image), KiB", rom_app["app"] / KIB, "",
+            ".mpy in RAM", app["app"] / KIB).at_most(FROZEN_BUDGET / KIB, "40 KiB"),
+        Row(SECTION, "whole app after every feature, bytecode in flash, KiB", rom_app["features"] / KIB, "",
+            ".mpy in RAM", app["features"] / KIB),
+    ]
+    per = per_module(list(vm.MICRODOT_MODULES) + vm.import_order(), [lib])
     mods = [r for r in per if "bytes" in r and r["module"].startswith(vm.PACKAGE)]
     md = sum(r["bytes"] for r in per if "bytes" in r and not r["module"].startswith(vm.PACKAGE))
     pkg = sum(r["bytes"] for r in mods)
     skipped = [r["module"] for r in per if "skipped" in r]
-    rows = [
-        Row(SECTION, "whole app running (incl. microdot), KiB", app["app"] / KIB, "",
-            "bare microdot app", bare / KIB).at_most(APP_BUDGET / KIB, "64 KiB"),
-        Row(SECTION, "%s imported (%d modules), KiB" % (vm.PACKAGE, len(mods)), pkg / KIB, "",
-            "microdot imported", md / KIB).at_most(PACKAGE_BUDGET / KIB, "32 KiB"),
-    ]
-    loaded = [r for r in mods if r["module"] in app.get("loaded", ())]
-    rows.append(Row(SECTION, "  of which the running app loads (%d modules), KiB" % len(loaded),
-                    sum(r["bytes"] for r in loaded) / KIB, "", "whole app running", app["app"] / KIB))
-    for r in sorted(mods, key=lambda r: -r["bytes"])[:5]:
-        rows.append(Row(SECTION, "  %s, KiB" % r["module"], r["bytes"] / KIB, "", "share of package", pkg / KIB))
+    rows.append(Row(SECTION, "%s imported, every module (%d), the old package sum, KiB" % (vm.PACKAGE, len(mods)),
+                    pkg / KIB, "", "microdot imported", md / KIB))
+    for what, loaded in (("after boot", app["loaded"]), ("after every feature", app["features_loaded"])):
+        got = [r for r in mods if r["module"] in loaded]
+        rows.append(Row(SECTION, "  of which loaded %s (%d modules), KiB" % (what, len(got)),
+                        sum(r["bytes"] for r in got) / KIB, "", "whole app " + what,
+                        (app["app"] if what == "after boot" else app["features"]) / KIB))
+    groups = {}
+    for r in mods:
+        groups.setdefault(vm.subpackage(r["module"]) or "", []).append(r)
+    for name in sorted(groups, key=lambda g: -sum(r["bytes"] for r in groups[g])):
+        got = groups[name]
+        label = "%s/" % name if name else "top-level modules"
+        at_boot = sum(1 for r in got if r["module"] in app["loaded"])
+        rows.append(Row(SECTION, "  %s (%d modules, %d at boot), KiB" % (label, len(got), at_boot),
+                        sum(r["bytes"] for r in got) / KIB, "", "share of package", pkg / KIB))
+    never = sorted(set(vm.package_sources()) - set(app["features_loaded"]))
+    notes.append("heap: not loaded by any feature used (hardware, BLE, MQTT, the bridge, an update's receiver, "
+                 "boot paths): %s" % ", ".join(m[len(vm.PACKAGE) + 1:] or m for m in never))
     unix = unix_app(lib)
     rows.append(Row(SECTION, "whole app after boot, unix port (64-bit), KiB", unix["app"] / KIB, "",
                     "the VM (32-bit)", app["app"] / KIB))
     notes.append("heap: unix port = median of 9 samples after boot and 2 requests over loopback, %.1f-%.1f KiB "
                  "(a 64-bit heap of %d KiB: pointers twice a board's)" % (unix["low"] / KIB, unix["high"] / KIB,
                                                                          unix["heap"] // 1024))
-    rom = rom_image(lib)
-    rom_app = vm.run(SCRIPT, {"mode": "app", "run_ms": run_ms, "rom": True}, [rom])[0]
     rom_mods = [r for r in per_module(vm.import_order(), [rom], rom=True) if "bytes" in r]
-    rows.append(Row(SECTION, "whole app running, bytecode in flash (ROM image), KiB", rom_app["app"] / KIB, "",
-                    "loaded into RAM", app["app"] / KIB))
-    rows.append(Row(SECTION, "%s imported, bytecode in flash, KiB" % vm.PACKAGE,
+    rows.append(Row(SECTION, "%s imported, every module, bytecode in flash, KiB" % vm.PACKAGE,
                     sum(r["bytes"] for r in rom_mods) / KIB, "", "loaded into RAM", pkg / KIB))
     for r in vm.run(SCRIPT, {"mode": "upload", "kib": 64 if quick else 256}, [lib]):
         rows.append(Row(SECTION, "OTA %s upload, peak heap above the app, KiB" % r["kind"], r["peak"] / KIB, "",
                         "upload size", r["kib"]))
     if skipped:
         notes.append("heap: not loadable in the VM (hardware or aioble): %s" % ", ".join(skipped))
-    notes.append("heap: the app ran %d ms with its tasks and served %d requests; whole app = median of samples"
-                 " every 100 ms, %.1f-%.1f KiB" % (run_ms, len(app["served"]), app["low"] / KIB, app["high"] / KIB))
+    notes.append("heap: the app ran %d ms with its tasks after boot and again after the %d features (HTTP "
+                 "requests, console lines, a WebSocket); each figure = median of samples every 100 ms, after boot "
+                 "%.1f-%.1f KiB, after the features %.1f-%.1f KiB"
+                 % (run_ms, app["n_features"], app["low"] / KIB, app["high"] / KIB,
+                    app["features_low"] / KIB, app["features_high"] / KIB))
     return rows
+

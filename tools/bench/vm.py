@@ -48,10 +48,38 @@ def package_sources():
     return out
 
 
+def package_data():
+    # The package's other files (the page), which a deploy copies too.
+    lib = os.path.join(ROOT, "lib")
+    out = []
+    for folder, dirs, names in os.walk(os.path.join(lib, PACKAGE)):
+        dirs[:] = sorted(d for d in dirs if d != "__pycache__")
+        out += [os.path.join(folder, n) for n in sorted(names) if not n.endswith((".py", ".pyc"))]
+    return out
+
+
+def subpackage(name):
+    # The subpackage a module belongs to ("http" for esp32motor.http.ws and
+    # for esp32motor.http itself), or None for a top-level module.
+    parts = name.split(".")
+    if len(parts) > 2:
+        return parts[1]
+    if len(parts) == 2 and package_sources()[name].endswith("__init__.py"):
+        return parts[1]
+    return None
+
+
 def compile_tree(kind="mpy"):
-    # build/bench/<kind>/: the package and microdot as .mpy (or as sources).
+    # build/bench/<kind>/: the package and microdot as .mpy (or as sources),
+    # with the page.
     dst_root = os.path.join(OUT, kind)
-    files = [(src, os.path.relpath(src, os.path.join(ROOT, "lib"))) for src in package_sources().values()]
+    lib = os.path.join(ROOT, "lib")
+    for src in package_data():
+        dst = os.path.join(dst_root, os.path.relpath(src, lib))
+        os.makedirs(os.path.dirname(dst), exist_ok=True)
+        with open(src, "rb") as f, open(dst, "wb") as g:
+            g.write(f.read())
+    files = [(src, os.path.relpath(src, lib)) for src in package_sources().values()]
     md = microdot_dir()
     files += [(os.path.join(md, n), "microdot/" + n) for n in MICRODOT_FILES]
     for src, rel in files:

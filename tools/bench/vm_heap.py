@@ -105,32 +105,166 @@ class _Writer:
     # Collects one response (the requests go through the server's own handler).
     def __init__(self):
         self.n = 0
+        self.head = b""
 
     def get_extra_info(self, name):
         return ("127.0.0.1", 1234)
 
     async def awrite(self, b):
+        if len(self.head) < 12:
+            self.head += b[:12]
         self.n += len(b)
 
     async def aclose(self):
         pass
 
+    def status(self):
+        return int(self.head[9:12]) if self.head[9:12].isdigit() else None
+
+
+# The WebSocket client sends RFC 6455's sample key (section 1.3 gives its
+# accept value): the handshake hashes with hashlib.sha1, which a board's
+# firmware has and this VM lacks, so for that key the RFC's digest stands in.
+_WS_KEY = b"dGhlIHNhbXBsZSBub25jZQ=="
+_WS_ACCEPT = b"s3pPLMBiTxaQ9kYGzzhZRbK+xOo="
+
+
+def _sha1_stand_in():
+    # In sys.modules before the app imports hashlib, whichever module of the
+    # package does the handshake.
+    import hashlib
+
+    if hasattr(hashlib, "sha1"):
+        return
+    class Sha1:
+        def __init__(self, data=b""):
+            self.data = bytes(data)
+
+        def update(self, data):
+            self.data += data
+
+        def digest(self):
+            if not self.data.startswith(_WS_KEY):
+                raise ValueError("this VM has no SHA-1 (only RFC 6455's sample key is known)")
+            import binascii
+
+            return binascii.a2b_base64(_WS_ACCEPT)
+
+    class Hashlib:
+        sha256 = hashlib.sha256
+        sha1 = Sha1
+
+    sys.modules["hashlib"] = Hashlib()
+
+
+def _ws_frame(text):
+    # One masked client text frame (mask 0: the payload as it is), then close.
+    b = text.encode()
+    return bytes((0x81, 0x80 | len(b), 0, 0, 0, 0)) + b + bytes((0x88, 0x80, 0, 0, 0, 0))
+
+
+_TOKEN = "bench-token"
+# Every feature once, through the entry points a client uses (the API
+# reference's HTTP paths, the WebSocket, console lines), so the list names no
+# module: (how, what, the status an HTTP request must get).
+FEATURES = (
+    ("http", "/motors?a=10&b=-10", 200), ("http", "/motor/a/20", 200), ("http", "/servo/90", 200),
+    ("http", "/health", 200), ("http", "/config", 200), ("http", "/battery", 200), ("http", "/heartbeat", 200),
+    ("http", "/st", 200), ("http", "/st/3", 200), ("http", "/st/2/pos/1500?speed=500", 200),
+    ("http", "/st/all?1=1000&2=3000&speed=800", 200), ("http", "/st/1/torque/1", 200),
+    ("http", "/st/4/ping", 200), ("http", "/st/scan?from=1&to=4", 200), ("http", "/st/telemetry", 200),
+    ("http", "/st/3/setid/9", 200), ("http", "/st/9/setid/3", 200),
+    ("http", "/settings", 200), ("http", "/settings?motor_timeout_ms=0", 200), ("http", "/", 200),
+    ("http", "/ui", 200), ("http", "/ota", 200),
+    ("http", "/nope", 404), ("http", "/motors?a=500", 400), ("http", "/servo/999", 400), ("http", "/st/99", 504),
+    ("http", "/settings?api_token=" + _TOKEN, 200), ("http", "/state", 401), ("token", "/state", 200),
+    ("token", "/settings?api_token=", 200),
+    ("ws", '{"cmd": "motors", "a": 5, "b": 5, "id": 1}', 101),
+    ("console", "help", None), ("console", "help st", None), ("console", "status", None),
+    ("console", "st list", None), ("console", "st 3 state", None), ("console", "st 2 pos 2100", None),
+    ("console", "get", None), ("console", "set motor_timeout_ms 0", None), ("console", "config", None),
+    ("console", "battery", None), ("console", "version", None), ("console", "ota status", None),
+    ("console", "foo", None), ("console", "m 500", None),
+)
+
+
+async def _request(api, head):
+    # In a task of its own, as the server runs each connection (the VM's
+    # top-level coroutine cannot be woken by asyncio.wait_for).
+    import asyncio
+
+    from microdot import AsyncBytesIO
+
+    w = _Writer()
+    await asyncio.create_task(api.handle_request(AsyncBytesIO(head), w))
+    return w.status()
+
+
+async def use_every_feature(a, board):
+    # -> the requests that did not get the status expected.
+    import asyncio
+
+    wrong = []
+    for how, what, want in FEATURES:
+        if how == "console":
+            board.console_io.feed(what.encode() + b"\r")
+            for _ in range(20):
+                await asyncio.sleep_ms(10)
+            board.console_io.take()
+            continue
+        if how == "ws":
+            head = (b"GET /ws HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                    b"Sec-WebSocket-Key: " + _WS_KEY + b"\r\nSec-WebSocket-Version: 13\r\n\r\n" + _ws_frame(what))
+        else:
+            auth = b"Authorization: Bearer " + _TOKEN.encode() + b"\r\n" if how == "token" else b""
+            head = b"GET " + what.encode() + b" HTTP/1.1\r\nHost: x\r\n" + auth + b"\r\n"
+        got = await _request(a.api, head)
+        if got != want:
+            wrong.append("%s %s: %s, not %s" % (how, what, got, want))
+    return wrong
+
+
+async def _sample(run_ms, before, board, logs, served=None):
+    # The median (and range) of the live heap every 100 ms while the tasks
+    # run (what they hold in flight varies); with `served`, from when the
+    # two first requests were answered.
+    import asyncio
+
+    t0 = time.ticks_ms()
+    samples = []
+    while time.ticks_diff(time.ticks_ms(), t0) < run_ms or not samples:
+        await asyncio.sleep(0.1)
+        if served is not None and len(served) < 2:
+            if time.ticks_diff(time.ticks_ms(), t0) > 20000:
+                return None
+            continue
+        # what the simulator keeps for the tests (console output, the log,
+        # the virtual servos' record of packets) is not the app's
+        if hasattr(board.console_io, "take"):
+            board.console_io.take()
+        del logs[:]
+        del board.stbus.received[:]
+        samples.append(await used() - before)
+    samples.sort()
+    return {"median": samples[len(samples) // 2], "low": samples[0], "high": samples[-1]}
+
 
 async def whole_app():
     # The firmware's application on the simulated board, every task running,
-    # the REST routes built and two requests served; no socket is opened
-    # (no network stack in the VM) and the radio stays WiFi (no aioble).
+    # the REST routes built and two requests served: the heap after boot.
+    # Then (cfg "features") every feature used once, and the heap again. No
+    # socket is opened (no network stack in the VM) and the radio stays WiFi
+    # (no aioble).
     import asyncio
 
     from simulator import board as simboard
     from simulator import stbus_model
 
-    board = simboard.SimBoard("/proj/state", servos=(1, 2, 3))
+    _sha1_stand_in()
+    board = simboard.SimBoard("/proj/state", servos=(1, 2, 3, 4))
     board.factory_settings = {"radio_mode": "wifi", "wifi_ssid": "simulated"}
-    board.stbus = stbus_model.VirtualBus((1, 2, 3), clock=board.clock.ticks_ms)
-    uart = getattr(simboard, "SimUart0", None)
-    if uart is not None:
-        board.console_io = uart()
+    board.stbus = stbus_model.VirtualBus((1, 2, 3, 4), clock=board.clock.ticks_ms)
+    board.console_io = simboard.SimUart0()
     logs = []
     before = await used()
     from esp32motor import app as app_mod
@@ -143,41 +277,34 @@ async def whole_app():
     served = []
 
     def start_http():
-        from microdot import AsyncBytesIO
-
         from esp32motor import http_api
 
         api = http_api.create_app(a)
 
         async def two_requests():
             for path in (b"/motors?a=10&b=-10", b"/state"):
-                w = _Writer()
-                await api.handle_request(AsyncBytesIO(b"GET " + path + b" HTTP/1.1\r\nHost: x\r\n\r\n"), w)
-                served.append(w.n)
+                served.append(await _request(api, b"GET " + path + b" HTTP/1.1\r\nHost: x\r\n\r\n"))
 
         a.api = api
         a.spawn(two_requests)
+        a.booted("radio")  # as the server does once it listens
+        a.serving()
 
     a.start_http = start_http
     task = asyncio.create_task(a.run())
-    t0 = time.ticks_ms()
-    samples = []  # what the tasks hold in flight varies: sampled while they run
-    while len(served) < 2 or time.ticks_diff(time.ticks_ms(), t0) < cfg.get("run_ms", 1500):
-        await asyncio.sleep(0.1)
-        if task.done() or time.ticks_diff(time.ticks_ms(), t0) > 20000:
-            break
-        if len(served) == 2:
-            # what the simulator keeps for the tests (console output, the
-            # log, the virtual servos' record of packets) is not the app's
-            if hasattr(board.console_io, "take"):
-                board.console_io.take()
-            del logs[:]
-            del board.stbus.received[:]
-            samples.append(await used() - before)
-    samples.sort()
-    loaded = [k for k in sys.modules if k.startswith("esp32motor")]
-    emit(loaded=loaded, app=samples[len(samples) // 2] if samples else None, low=samples[0] if samples else None,
-         high=samples[-1] if samples else None, served=served, failure=repr(a.failure) if a.failure else None)
+    run_ms = cfg.get("run_ms", 1500)
+    heap = await _sample(run_ms, before, board, logs, served) or {}
+    out = {"loaded": [k for k in sys.modules if k.startswith("esp32motor")], "app": heap.get("median"),
+           "low": heap.get("low"), "high": heap.get("high"), "served": served}
+    if cfg.get("features") and heap and not task.done():
+        out["wrong"] = await use_every_feature(a, board)
+        out["n_features"] = len(FEATURES)
+        heap = await _sample(run_ms, before, board, logs)
+        out["features"] = heap["median"]
+        out["features_low"], out["features_high"] = heap["low"], heap["high"]
+        out["features_loaded"] = [k for k in sys.modules if k.startswith("esp32motor")]
+    out["failure"] = repr(a.failure) if a.failure else None
+    emit(**out)
     a.stop("shutdown")
     await asyncio.sleep(0.05)
     a.shutdown()
