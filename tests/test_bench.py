@@ -59,6 +59,13 @@ def test_bench_prints_well_formed_rows(name):
         assert m.group("target") == "" or re.search(r"(>=|<=) .* (met|MISSED)$", m.group("target")), m.group(0)
     for label in ("CPU:", "Python:", "Node:"):
         assert any(line.startswith(label) for line in lines), text
+    if name == "heap":  # issue 15's budget: each row printed with its target
+        for figure, target in (("whole app after boot (incl. microdot), .mpy in RAM", "<= 64 KiB"),
+                               ("whole app after every feature was used once, .mpy in RAM", "<= 80 KiB"),
+                               ("whole app after boot, bytecode in flash", "<= 40 KiB")):
+            (m,) = [m for m in mine if m.group("name").startswith(figure)]
+            assert m.group("target").startswith(target), m.group(0)
+        assert any(m.group("name").startswith("  top-level modules (") for m in mine), text  # per subpackage
 
 
 def test_table_rows_carry_ratio_and_target():

@@ -91,11 +91,15 @@ def compile_tree(kind="mpy"):
         elif not os.path.exists(dst[:-3] + ".mpy") or os.path.getmtime(dst[:-3] + ".mpy") < os.path.getmtime(src):
             subprocess.run([_mpy_cross(), "-s", rel, "-o", dst[:-3] + ".mpy", src], check=True)
     # a module moved or renamed since the last build leaves nothing behind
-    made = set(rel if kind == "py" else rel[:-3] + ".mpy" for _, rel in files)
-    for folder, _, names in os.walk(dst_root):
+    # (it would still load, or shadow the package it moved into)
+    made = {os.path.relpath(p, lib).replace(os.sep, "/") for p in package_data()}
+    made.update(rel if kind == "py" else rel[:-3] + ".mpy" for _, rel in files)
+    for folder, _, names in os.walk(dst_root, topdown=False):
         for n in names:
             if os.path.relpath(os.path.join(folder, n), dst_root).replace(os.sep, "/") not in made:
                 os.remove(os.path.join(folder, n))
+        if folder != dst_root and not os.listdir(folder):
+            os.rmdir(folder)
     return dst_root
 
 

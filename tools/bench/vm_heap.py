@@ -172,7 +172,7 @@ FEATURES = (
     ("http", "/health", 200), ("http", "/config", 200), ("http", "/battery", 200), ("http", "/heartbeat", 200),
     ("http", "/st", 200), ("http", "/st/3", 200), ("http", "/st/2/pos/1500?speed=500", 200),
     ("http", "/st/all?1=1000&2=3000&speed=800", 200), ("http", "/st/1/torque/1", 200),
-    ("http", "/st/4/ping", 200), ("http", "/st/scan?from=1&to=4", 200), ("http", "/st/telemetry", 200),
+    ("http", "/st/3/ping", 200), ("http", "/st/scan?from=1&to=4", 200), ("http", "/st/telemetry", 200),
     ("http", "/st/3/setid/9", 200), ("http", "/st/9/setid/3", 200),
     ("http", "/settings", 200), ("http", "/settings?motor_timeout_ms=0", 200), ("http", "/", 200),
     ("http", "/ui", 200), ("http", "/ota", 200),
@@ -188,19 +188,52 @@ FEATURES = (
 )
 
 
-async def _request(api, head):
-    # In a task of its own, as the server runs each connection (the VM's
-    # top-level coroutine cannot be woken by asyncio.wait_for).
+class _Listener:
+    # What asyncio.start_server returns here: no socket (the VM has no
+    # network stack), it keeps the connection handler the app's server
+    # passes, which the bench calls with in-memory streams.
+    handler = None
+
+    def __init__(self):
+        import asyncio
+
+        self._closed = asyncio.Event()
+
+    def close(self):
+        self._closed.set()
+
+    async def wait_closed(self):
+        await self._closed.wait()
+
+
+def _listen():
+    # -> the _Listener the app's own server start gets from asyncio.
+    import asyncio
+
+    listener = _Listener()
+
+    async def start_server(handler, host, port, **kw):
+        listener.handler = handler
+        return listener
+
+    asyncio.start_server = start_server
+    return listener
+
+
+async def _request(handler, head):
+    # One connection through the server's handler, in a task of its own as
+    # the server runs each (the VM's top-level coroutine cannot be woken by
+    # asyncio.wait_for).
     import asyncio
 
     from microdot import AsyncBytesIO
 
     w = _Writer()
-    await asyncio.create_task(api.handle_request(AsyncBytesIO(head), w))
+    await asyncio.create_task(handler(AsyncBytesIO(head), w))
     return w.status()
 
 
-async def use_every_feature(a, board):
+async def use_every_feature(handler, board):
     # -> the requests that did not get the status expected.
     import asyncio
 
@@ -218,7 +251,7 @@ async def use_every_feature(a, board):
         else:
             auth = b"Authorization: Bearer " + _TOKEN.encode() + b"\r\n" if how == "token" else b""
             head = b"GET " + what.encode() + b" HTTP/1.1\r\nHost: x\r\n" + auth + b"\r\n"
-        got = await _request(a.api, head)
+        got = await _request(handler, head)
         if got != want:
             wrong.append("%s %s: %s, not %s" % (how, what, got, want))
     return wrong
@@ -251,19 +284,20 @@ async def _sample(run_ms, before, board, logs, served=None):
 
 async def whole_app():
     # The firmware's application on the simulated board, every task running,
-    # the REST routes built and two requests served: the heap after boot.
-    # Then (cfg "features") every feature used once, and the heap again. No
-    # socket is opened (no network stack in the VM) and the radio stays WiFi
-    # (no aioble).
+    # its HTTP server started as on a board (the listening socket stood in
+    # for) and two requests served: the heap after boot. Then (cfg
+    # "features") every feature used once, and the heap again. The radio
+    # stays WiFi (no aioble in the VM).
     import asyncio
 
     from simulator import board as simboard
     from simulator import stbus_model
 
     _sha1_stand_in()
-    board = simboard.SimBoard("/proj/state", servos=(1, 2, 3, 4))
+    listener = _listen()
+    board = simboard.SimBoard("/proj/state", servos=(1, 2, 3))
     board.factory_settings = {"radio_mode": "wifi", "wifi_ssid": "simulated"}
-    board.stbus = stbus_model.VirtualBus((1, 2, 3, 4), clock=board.clock.ticks_ms)
+    board.stbus = stbus_model.VirtualBus((1, 2, 3), clock=board.clock.ticks_ms)
     board.console_io = simboard.SimUart0()
     logs = []
     before = await used()
@@ -276,28 +310,21 @@ async def whole_app():
     a.boot = boot
     served = []
 
-    def start_http():
-        from esp32motor import http_api
+    async def two_requests():
+        while listener.handler is None:
+            await asyncio.sleep_ms(10)
+        for path in (b"/motors?a=10&b=-10", b"/state"):
+            served.append(await _request(listener.handler, b"GET " + path + b" HTTP/1.1\r\nHost: x\r\n\r\n"))
 
-        api = http_api.create_app(a)
-
-        async def two_requests():
-            for path in (b"/motors?a=10&b=-10", b"/state"):
-                served.append(await _request(api, b"GET " + path + b" HTTP/1.1\r\nHost: x\r\n\r\n"))
-
-        a.api = api
-        a.spawn(two_requests)
-        a.booted("radio")  # as the server does once it listens
-        a.serving()
-
-    a.start_http = start_http
     task = asyncio.create_task(a.run())
+    client = asyncio.create_task(two_requests())
     run_ms = cfg.get("run_ms", 1500)
     heap = await _sample(run_ms, before, board, logs, served) or {}
+    client.cancel()
     out = {"loaded": [k for k in sys.modules if k.startswith("esp32motor")], "app": heap.get("median"),
            "low": heap.get("low"), "high": heap.get("high"), "served": served}
     if cfg.get("features") and heap and not task.done():
-        out["wrong"] = await use_every_feature(a, board)
+        out["wrong"] = await use_every_feature(listener.handler, board)
         out["n_features"] = len(FEATURES)
         heap = await _sample(run_ms, before, board, logs)
         out["features"] = heap["median"]
