@@ -88,10 +88,16 @@ def unix_app(lib):
     raise RuntimeError("the unix port printed no result:\n" + r.stdout + r.stderr)
 
 
-def _app(libs, run_ms, rom=False):
+def _app(libs, run_ms, per, rom=False):
+    # The whole app's figures; the package modules the simulated board
+    # imported before the app (the board interface, which a board's own
+    # Board loads too) are added with their import figure from `per`.
     app = vm.run(SCRIPT, {"mode": "app", "run_ms": run_ms, "features": True, "rom": rom}, libs)[0]
     if app.get("failure") or app.get("app") is None or app.get("features") is None:
         raise RuntimeError("the app failed in the VM: %s" % app.get("failure"))
+    pre = sum(r.get("bytes", 0) for r in per if r["module"] in app["preloaded"])
+    for k in ("app", "low", "high", "features", "features_low", "features_high"):
+        app[k] += pre
     if app.get("wrong"):
         notes.append("heap: features answered other than expected%s: %s"
                       % (" (ROM image)" if rom else "", "; ".join(app["wrong"])))
@@ -101,10 +107,12 @@ def _app(libs, run_ms, rom=False):
 def run(quick=False):
     lib = vm.compile_tree("mpy")
     run_ms = 300 if quick else 3000
-    app = _app([lib], run_ms)
+    per = per_module(list(vm.MICRODOT_MODULES) + vm.import_order(), [lib])
+    app = _app([lib], run_ms, per)
     bare = vm.run(SCRIPT, {"mode": "bare"}, [lib])[0]["bare"]
     rom = rom_image(lib)
-    rom_app = _app([rom], run_ms, rom=True)
+    rom_per = per_module(vm.import_order(), [rom], rom=True)
+    rom_app = _app([rom], run_ms, rom_per, rom=True)
     rows = [
         Row(SECTION, "whole app after boot (incl. microdot), .mpy in RAM, KiB", app["app"] / KIB, "",
             "bare microdot app", bare / KIB).at_most(BOOT_BUDGET / KIB, "64 KiB"),
@@ -115,7 +123,6 @@ def run(quick=False):
         Row(SECTION, "whole app after every feature, bytecode in flash, KiB", rom_app["features"] / KIB, "",
             ".mpy in RAM", app["features"] / KIB),
     ]
-    per = per_module(list(vm.MICRODOT_MODULES) + vm.import_order(), [lib])
     mods = [r for r in per if "bytes" in r and r["module"].startswith(vm.PACKAGE)]
     md = sum(r["bytes"] for r in per if "bytes" in r and not r["module"].startswith(vm.PACKAGE))
     pkg = sum(r["bytes"] for r in mods)
@@ -136,6 +143,10 @@ def run(quick=False):
         at_boot = sum(1 for r in got if r["module"] in app["loaded"])
         rows.append(Row(SECTION, "  %s (%d modules, %d at boot), KiB" % (label, len(got), at_boot),
                         sum(r["bytes"] for r in got) / KIB, "", "share of package", pkg / KIB))
+    pre = app["preloaded"]
+    if pre:
+        notes.append("heap: imported by the simulated board before the app, added with their import figure: %s"
+                     % ", ".join(pre))
     never = sorted(set(vm.package_sources()) - set(app["features_loaded"]))
     notes.append("heap: not loaded by any feature used (hardware, BLE, MQTT, the bridge, an update's receiver, "
                  "boot paths): %s" % ", ".join(m[len(vm.PACKAGE) + 1:] or m for m in never))
@@ -145,7 +156,7 @@ def run(quick=False):
     notes.append("heap: unix port = median of 9 samples after boot and 2 requests over loopback, %.1f-%.1f KiB "
                  "(a 64-bit heap of %d KiB: pointers twice a board's)" % (unix["low"] / KIB, unix["high"] / KIB,
                                                                          unix["heap"] // 1024))
-    rom_mods = [r for r in per_module(vm.import_order(), [rom], rom=True) if "bytes" in r]
+    rom_mods = [r for r in rom_per if "bytes" in r]
     rows.append(Row(SECTION, "%s imported, every module, bytecode in flash, KiB" % vm.PACKAGE,
                     sum(r["bytes"] for r in rom_mods) / KIB, "", "loaded into RAM", pkg / KIB))
     for r in vm.run(SCRIPT, {"mode": "upload", "kib": 64 if quick else 256}, [lib]):

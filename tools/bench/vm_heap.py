@@ -300,6 +300,9 @@ async def whole_app():
     board.stbus = stbus_model.VirtualBus((1, 2, 3), clock=board.clock.ticks_ms)
     board.console_io = simboard.SimUart0()
     logs = []
+    # what the simulated board imported of the package (the board interface):
+    # a board loads it too, so the host adds its import figure
+    preloaded = [k for k in sys.modules if k.startswith("esp32motor")]
     before = await used()
     from esp32motor import app as app_mod
     from esp32motor.safety import Boot
@@ -321,7 +324,8 @@ async def whole_app():
     run_ms = cfg.get("run_ms", 1500)
     heap = await _sample(run_ms, before, board, logs, served) or {}
     client.cancel()
-    out = {"loaded": [k for k in sys.modules if k.startswith("esp32motor")], "app": heap.get("median"),
+    out = {"preloaded": preloaded, "loaded": [k for k in sys.modules if k.startswith("esp32motor")],
+           "app": heap.get("median"),
            "low": heap.get("low"), "high": heap.get("high"), "served": served}
     if cfg.get("features") and heap and not task.done():
         out["wrong"] = await use_every_feature(listener.handler, board)
