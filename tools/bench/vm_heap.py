@@ -377,14 +377,16 @@ async def upload():
 
     from simulator import board as simboard
     from esp32motor import app as app_mod
-    from esp32motor import http_api
     from esp32motor.ota.format import build, hexlify
 
+    listener = _listen()
     board = simboard.SimBoard("/proj/state", servos=())
     a = app_mod.App(board, log=lambda *x: None)
     a.settings.update({"ota_key": "bench"})
     a.commands.reboot_hook = lambda why: None
-    api = http_api.create_app(a)
+    a.start_http()  # the app's own server start (the listening socket stood in for)
+    while listener.handler is None:
+        await asyncio.sleep_ms(10)
     board.app_flash()
     piece = bytes(range(256)) * 4
     n = cfg.get("kib", 256)
@@ -416,7 +418,7 @@ async def upload():
 
         base = await used()
         w = _Writer()
-        await asyncio.create_task(api.handle_request(up, w))
+        await asyncio.create_task(listener.handler(up, w))
         emit(kind=kind, kib=n, peak=up.peak - base, answer=w.n, result=a.ota_last)
 
 
