@@ -151,17 +151,17 @@ class FourMotorTest(Base):
         await self.rejected("help nope", "error: unknown command 'nope' (usage: help [<command>])")
         await self.rejected("help m m", "error: too many arguments (usage: help [<command>])")
 
-    def test_help_texts_match_the_table(self):
-        # console/help.py repeats the st usages (console/st.py USAGE) and lists every built-in.
-        from esp32motor.console import help, st
-
-        rows = [r.rsplit("|", 1)[0] for r in help._TEXT.split("\n")]
-        self.assertEqual([r for r in rows if " " in r], st.USAGE.split("\n"))
-        listed = []
-        for r in rows:
-            if r.split()[0] not in listed:
-                listed.append(r.split()[0])
-        self.assertEqual(listed, [line.split()[0] for line in table._BUILTIN.strip().split("\n")])
+    async def test_help_lists_the_table(self):
+        # help prints each entry's usage and text once, in the table's order;
+        # help <verb> the same rows (for st, each st verb).
+        rows = [e for e in table.VERBS if e[table.HELP] is not None]
+        lines = (await self.say("help"))[1:]
+        self.assertEqual(len(lines), len(rows))
+        for line, e in zip(lines, rows):
+            self.assertEqual(line, "  %-38s %s" % (table.usage(e), e[table.HELP]))
+        st = [e for e in rows if e[table.NAME].split()[0] == "st"]
+        self.assertEqual(await self.say("help st"), ["%-38s %s" % (table.usage(e), e[table.HELP]) for e in st])
+        self.assertEqual(len({table.usage(e) for e in table.VERBS}), len(table.VERBS))  # each usage once
 
     async def test_status(self):
         await self.say("ma 20")
@@ -195,21 +195,22 @@ class FourMotorTest(Base):
         self.assertTrue(r[0].startswith("error: command failed ("), r)
         self.assertTrue("usage" not in r[0], r)  # a fault, not a typing mistake
 
-    async def test_table_can_grow(self):
-        def hello(app, args):
-            table._n(args, 1)
-            return "hello " + args[0]
+    def test_every_entry_names_its_function(self):
+        # the table is the dispatch: each entry's part has the function it names
+        for e in table.VERBS:
+            self.assertTrue(callable(table.function(e)), e[table.NAME])
+            fewest, most = e[table.FEWEST], e[table.MOST]
+            if fewest is None:  # the function counts the words itself
+                self.assertEqual(most, None, e)
+            elif most is not None:
+                self.assertTrue(0 <= fewest <= most, e)
 
-        table.add("hello", hello, "hello <name>", "say hello", secret=2)
-        try:
-            self.assertEqual(await self.say("hello you"), ["hello you"])
-            self.assertEqual(await self.say("hello"), ["error: missing argument (usage: hello <name>)"])
-            self.assertTrue("  hello <name>" in "\n".join(await self.say("help")))
-            self.assertEqual(session.secret_from(b"hello a b"), 8)
-        finally:
-            del table.TABLE["hello"]
-            table.ORDER.remove("hello")
-            del session.SECRET["hello"]
+    def test_secret_words_come_from_the_table(self):
+        secret = [(e[table.NAME], e[table.SECRET]) for e in table.VERBS if e[table.SECRET]]
+        self.assertEqual(sorted(secret), [("set", 2), ("wifi", 2)])
+        for name, k in secret:
+            self.assertEqual(session.secret_from(name.encode() + b" a b c"), len(name) + 3)
+            self.assertEqual(session.secret_from(name.encode() + b" a"), -1)
 
 
 class TwoMotorTest(Base):

@@ -3,14 +3,11 @@
 # the parsed flags, then the firmware's own run loop on it. Imported after
 # appslot.select has chosen which app the package comes from.
 from esp32motor.console import table
-from esp32motor.errors import CommandError
 from .board import SimBoard
 
 
 def show_screen(app, args):
     # The console's `screen` (simulator only): the OLED as it is now.
-    if args:
-        raise CommandError("too many arguments")
     oled = app.board.oled
     if oled is None or app.display is None:
         return "screen: no display"
@@ -53,7 +50,8 @@ def run(board, con, out, trial):
     from esp32motor.ota import appslot
 
     board.console_io = con
-    table.add("screen", show_screen, "screen", "the simulated OLED's screen (simulator only)")
+    if table.entry("screen") is None:  # the simulator's own verb, listed last by help
+        table.VERBS.append(("screen", None, show_screen, 0, 0, "", "the simulated OLED's screen (simulator only)", 0))
 
     def log(*a):
         print(*a, file=out)

@@ -1,7 +1,7 @@
 # The serial console. This face: the app's log and the console task, which
 # only polls until the first byte typed. Its parts load on first use:
 #   session.py  the line editor and the session feeding it, with the first byte
-#   table.py    the verb table and the common verbs, with the first line
+#   table.py    the verb table and the common verbs, with the first word
 #   st.py, setup.py, help.py, ota.py  the `st`, setup, `help` and `ota` verbs,
 #               with the first of them typed
 # A console nobody uses costs little heap. The board gives the byte stream:
@@ -9,7 +9,7 @@
 from ..compat import const
 
 MAX_LINE = const(256)   # bytes; longer lines are rejected whole
-_POLL_MS = const(20)
+POLL_MS = const(20)     # ms between looks for a byte while none is waiting
 TOO_LONG = -1           # LineEditor.feed() result for an overlong line
 
 PROMPT = b"> "
@@ -64,7 +64,7 @@ async def run(app):
             guard.draw(True)
         c = io.getc()
         while c is None:
-            await app.board.sleep_ms(_POLL_MS)
+            await app.board.sleep_ms(POLL_MS)
             c = io.getc()
         if c >= 0:
             from .session import Console  # loaded with the first byte typed

@@ -1,9 +1,9 @@
-# The console's `ota` verbs (table.py loads this on first use): the
-# update status and a forced rollback, through the same calls as HTTP.
+# The console's `ota` verbs (loaded with the first `ota` typed): the update
+# status and a forced rollback, through the same calls as HTTP.
 from ..errors import CommandError
 
 
-def run(app, name, args):
+def run(app, args):
     from ..ota import status as ota
 
     if len(args) != 1 or args[0] not in ("status", "rollback"):

@@ -1,13 +1,13 @@
 # The console's line editor: bytes in, finished lines out, with echo,
 # backspace, history and '*' for secret words; and the console session that
-# feeds it and runs each line. Loaded with the first byte typed on the console.
+# feeds it and runs each line (table.execute). Loaded with the first byte
+# typed on the console.
 import asyncio
 
 from ..compat import const
-from . import ERASE, MAX_LINE, PROMPT, TOO_LONG
+from . import ERASE, MAX_LINE, POLL_MS, PROMPT, TOO_LONG
 
 _HISTORY = const(8)
-_POLL_MS = const(20)
 _BURST = const(64)      # bytes handled before yielding to other tasks
 _RUBOUT = b"\x08 \x08"
 
@@ -17,13 +17,9 @@ def _lead(c):
     return (c & 0xC0) != 0x80
 
 
-# Words shown as '*' while typed and kept out of the history:
-# name -> index of the first secret word (0 is the command itself).
-SECRET = {"wifi": 2, "set": 2}
-
-
 def secret_from(buf):
-    # Byte offset in a typed line from which it is secret, or -1.
+    # Byte offset in a typed line from which it is secret, or -1: the verb
+    # table says which word of a verb is the first secret one (wifi, set).
     i = 0
     n = len(buf)
     word = 0
@@ -40,9 +36,12 @@ def secret_from(buf):
             j += 1
         if word == 0:
             try:
-                limit = SECRET.get(bytes(buf[i:j]).decode(), -1)
+                verb = bytes(buf[i:j]).decode()
             except UnicodeError:
                 return -1
+            from . import table  # the verb table loads with the first word typed
+
+            limit = table.secret(verb)
             if limit < 0:
                 return -1
         word += 1
@@ -279,7 +278,7 @@ class Console:
         while True:
             if c is None:
                 n = 0
-                await self.app.board.sleep_ms(_POLL_MS)
+                await self.app.board.sleep_ms(POLL_MS)
             elif c < 0:
                 return
             else:

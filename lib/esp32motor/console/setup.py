@@ -1,72 +1,82 @@
 # The console's setup verbs (wifi, wifi-forget, wi, ble, get, set, reboot,
-# factory-reset, bridge), loaded with the first of them typed.
+# factory-reset, bridge), loaded with the first of them typed; table.py has
+# their entries (usage, help, how many words).
 from ..commands import AT_BOOT
 from ..errors import CommandError
 from ..settings_text import shown
-from .table import _n
 
 
-def run(app, name, args):
-    c = app.commands
-    if name == "wifi":
-        if len(args) > 2:
-            raise CommandError("SSID and password cannot contain spaces here; use the BLE WiFi Config characteristic")
-        _n(args, 1, 2)
-        ssid = c.set_wifi(args[0], args[1] if len(args) > 1 else "")
-        return "wifi: credentials saved for '%s'%s; wi connects" % (ssid, "" if len(args) > 1 else " (open network)")
-    if name == "get":
-        _n(args, 0, 1)
-        pub = c.get_settings(args[0] if args else None)
-        out = [] if args else ["settings:"]
-        for k in sorted(pub):
-            out.append("%s%s = %s" % ("" if args else "  ", k, shown(k, pub[k])))
-        return out
-    if name == "set":
-        # No value sets the empty text (clears api_token, for example).
-        _n(args, 1, 2)
-        k = args[0]
-        pub = c.set_setting(k, args[1] if len(args) > 1 else "")
-        return "settings: %s = %s%s" % (k, shown(k, pub[k]), " (takes effect after reboot)" if k in AT_BOOT else "")
-    if name == "factory-reset":
-        _n(args, 0, 1)
-        if not args:
-            return ("factory-reset: erases every setting (WiFi credentials, API token, radio mode, timeouts, ...); "
-                    "the firmware and motor_mode/board stay. To do it: factory-reset yes")
-        if args[0] != "yes":
-            raise CommandError("confirm with: factory-reset yes")
-        kept = c.factory_reset(app.boot)
-        return "factory-reset: every setting is back to its default%s, rebooting" % (
-            (" (kept " + ", ".join(kept) + ")") if kept else "")
-    if name == "bridge":
-        return _bridge(app, args)
-    _n(args, 0)
-    if name == "wifi-forget":
-        had = app.settings.get("wifi_ssid")
-        c.forget_wifi()
-        if not had:
-            return "wifi: no credentials were stored"
-        return "wifi: credentials for '%s' erased%s" % (
-            had, "; the next boot has none (BLE fallback)" if app.settings.get("radio_mode") == "wifi" else "")
-    if name == "reboot":
-        c.reboot("console")
-        return "rebooting"
-    mode = "wifi" if name == "wi" else "ble"
+def wifi(app, args):
+    if len(args) > 2:
+        raise CommandError("SSID and password cannot contain spaces here; use the BLE WiFi Config characteristic")
+    ssid = app.commands.set_wifi(args[0], args[1] if len(args) > 1 else "")
+    return "wifi: credentials saved for '%s'%s; wi connects" % (ssid, "" if len(args) > 1 else " (open network)")
+
+
+def wifi_forget(app, args):
+    had = app.settings.get("wifi_ssid")
+    app.commands.forget_wifi()
+    if not had:
+        return "wifi: no credentials were stored"
+    return "wifi: credentials for '%s' erased%s" % (
+        had, "; the next boot has none (BLE fallback)" if app.settings.get("radio_mode") == "wifi" else "")
+
+
+def wi(app, args):
     note = ""
-    if mode == "wifi" and not app.settings.get("wifi_ssid"):
+    if not app.settings.get("wifi_ssid"):
         note = " (no WiFi credentials stored: that boot falls back to BLE at once)"
-    c.set_radio_mode(mode)
+    return _radio(app, "wifi", note)
+
+
+def ble(app, args):
+    return _radio(app, "ble", "")
+
+
+def _radio(app, mode, note):
+    app.commands.set_radio_mode(mode)
     return "radio: %s boot mode stored, rebooting%s" % (mode, note)
 
 
-async def _bridge(app, args):
+def get_setting(app, args):
+    pub = app.commands.get_settings(args[0] if args else None)
+    out = [] if args else ["settings:"]
+    for k in sorted(pub):
+        out.append("%s%s = %s" % ("" if args else "  ", k, shown(k, pub[k])))
+    return out
+
+
+def set_setting(app, args):
+    # No value sets the empty text (clears api_token, for example).
+    k = args[0]
+    pub = app.commands.set_setting(k, args[1] if len(args) > 1 else "")
+    return "settings: %s = %s%s" % (k, shown(k, pub[k]), " (takes effect after reboot)" if k in AT_BOOT else "")
+
+
+def reboot(app, args):
+    app.commands.reboot("console")
+    return "rebooting"
+
+
+def factory_reset(app, args):
+    if not args:
+        return ("factory-reset: erases every setting (WiFi credentials, API token, radio mode, timeouts, ...); "
+                "the firmware and motor_mode/board stay. To do it: factory-reset yes")
+    if args[0] != "yes":
+        raise CommandError("confirm with: factory-reset yes")
+    kept = app.commands.factory_reset(app.boot)
+    return "factory-reset: every setting is back to its default%s, rebooting" % (
+        (" (kept " + ", ".join(kept) + ")") if kept else "")
+
+
+async def bridge(app, args):
     # bridge usb [<baud>]: the confirmation line, then the console task hands
     # its byte stream to the bridge (app.takeover, see session.py) until it ends.
-    _n(args, 1, 2)
     if args[0] != "usb":
         raise CommandError("unknown bridge '%s' (the TCP bridge is the setting bridge_port)" % args[0])
     baud = await app.commands.bridge_begin("usb", args[1] if len(args) > 1 else None)
-    from .. import bridge
+    from .. import bridge as front
 
-    app.takeover = lambda io: bridge.usb(app, io, baud)
+    app.takeover = lambda io: front.usb(app, io, baud)
     return ("bridge: servo bus on USB at %d baud, motors stopped; the console is gone until a reset, "
             "the BOOT button or a held break" % baud)

@@ -1,111 +1,183 @@
-# The console's command table: each name's usage and who runs it. The
-# common verbs run here; `st`, the setup verbs, `ota` and `help` live in
-# st.py, setup.py, ota.py and help.py, loaded on first
-# use. A handler turns words into command-layer calls and the result into one line (or a short block);
-# values are validated only by the command layer. Extend with add().
+# The console's verbs: one entry each in VERBS, which execute() looks up for
+# every line, and the common verbs' functions. An entry, in the order `help`
+# lists them:
+#   name      the verb; in "st <id> pos" a word in <> stands for any word,
+#             which the function gets first in its args
+#   part      who has the function: "table" (this module) or one of the parts
+#             console/st.py, setup.py, help.py, ota.py (loaded on first use);
+#             None: the function itself, a verb from outside the package (the
+#             simulator's `screen`, tools/simstart.py)
+#   function  its name there; function(app, args) -> a line, lines, or a
+#             coroutine giving them
+#   fewest, most   how many words may follow the name (most None: any; both
+#             None: the function checks them, saying something more useful)
+#   usage     the words after the name, as errors and help print them
+#   help      help's text (None: help does not list it)
+#   secret    the first word shown as '*' while typed and kept out of the
+#             history (0: none; the verb is word 0)
+# A function turns words into command-layer calls and the result into text;
+# values are validated only by the command layer.
 from ..compat import const
 from ..errors import CommandError
 
-# Secret words live in session.py (the editor needs them before this module
-# loads); the same dict and function, here for add() and old callers.
-from .session import SECRET, secret_from  # noqa: F401
+NAME = const(0)
+PART = const(1)
+FUNCTION = const(2)
+FEWEST = const(3)
+MOST = const(4)
+USAGE = const(5)
+HELP = const(6)
+SECRET = const(7)
 
-_CORE = const(0)   # _run below
-_ST = const(1)     # st.py
-_SETUP = const(2)  # setup.py
-_HELP = const(3)   # help.py
-_OTA = const(4)    # ota.py
+_ST = "list | st scan [<from> <to>] | st all <id>=<pos> ... | st torque <0|1> | st <id> pos|torque|setid|ping|state ..."
 
-# The built-in commands, one a line: name, who runs it (the digit of _CORE..
-# _HELP above), the usage's words after the name. One text, not a dict of
-# tuples: every object costs heap.
-_BUILTIN = """
-help 3 [<command>]
-status 0
-wifi 2 <ssid> [<password>]
-wifi-forget 2
-wi 2
-ble 2
-m 0 <power>
-ma 0 <power>
-mb 0 <power>
-mc 0 <power>
-md 0 <power>
-servo 0 <angle>
-battery 0
-config 0
-st 1 list | st scan [<from> <to>] | st all <id>=<pos> ... | st torque <0|1> | st <id> pos|torque|setid|ping|state ...
-bridge 2 usb [<baud>]
-get 2 [<name>]
-set 2 <name> [<value>]
-reboot 2
-factory-reset 2 [yes]
-version 0
-ota 4 status|rollback
-"""
-TABLE = {}  # add()ed: name -> (handler, usage, help); these win over the built-ins
-ORDER = []  # the add()ed names, listed by help after the built-ins
-
-
-def add(name, handler, usage, help_text, secret=None):
-    # handler(app, args) -> a line, lines, or a coroutine giving them.
-    if name not in TABLE:
-        ORDER.append(name)
-    TABLE[name] = (handler, usage, help_text)
-    if secret is not None:
-        SECRET[name] = secret
+VERBS = [
+    ("help", "help", "run", 0, 1, "[<command>]", "list the commands", 0),
+    ("status", "table", "status", 0, 0, "", "radio, IP, motors, servo, battery, ST", 0),
+    ("wifi", "setup", "wifi", 1, None, "<ssid> [<password>]", "save WiFi; no password: open network", 2),
+    ("wifi-forget", "setup", "wifi_forget", 0, 0, "", "erase the stored WiFi credentials", 0),
+    ("wi", "setup", "wi", 0, 0, "", "store WiFi boot mode and reboot", 0),
+    ("ble", "setup", "ble", 0, 0, "", "store BLE boot mode and reboot", 0),
+    ("m", "table", "m", 1, 1, "<power>", "set all motors (-100..100)", 0),
+    # ma..md check their words: a motor the build lacks says so first
+    ("ma", "table", "ma", None, None, "<power>", "set motor A", 0),
+    ("mb", "table", "mb", None, None, "<power>", "set motor B", 0),
+    ("mc", "table", "mc", None, None, "<power>", "set motor C (four_motor)", 0),
+    ("md", "table", "md", None, None, "<power>", "set motor D (four_motor)", 0),
+    ("servo", "table", "servo", 1, 1, "<angle>", "set the PWM servo (0..180)", 0),
+    ("battery", "table", "battery", 0, 0, "", "battery voltage and percentage", 0),
+    ("config", "table", "config", 0, 0, "", "motor configuration of this build", 0),
+    ("st list", "st", "list_ids", 0, 0, "", "rescan ids 1-20, print the ids", 0),
+    ("st scan", "st", "scan", 0, 2, "[<from> <to>]", "rescan an id range (default 1-20)", 0),
+    ("st all", "st", "move_all", 0, None, "<id>=<pos> ... [speed <s>] [acc <a>]", "move discovered servos together", 0),
+    ("st torque", "st", "torque_all", 1, 1, "<0|1>", "torque off/on for all discovered", 0),
+    ("st telemetry", "st", "telemetry", 0, None, "[<hz>|off] [ids <id>,...|all]",
+     "state of servos at a rate (SYNC_READ)", 0),
+    ("st <id> pos", "st", "move", 1, None, "<v> [speed <s>] [acc <a>]", "move one servo (0-4095)", 0),
+    ("st <id> torque", "st", "torque", 1, 1, "<0|1>", "torque off/on for one servo", 0),
+    ("st <id> setid", "st", "setid", 1, 1, "<new>", "change a servo's id, then rescan", 0),
+    ("st <id> ping", "st", "ping", 0, 0, "", "ping one servo", 0),
+    ("st <id> state", "st", "state", 0, 0, "", "position, load, voltage, temperature", 0),
+    ("st", "st", "unknown", 0, None, _ST, None, 0),  # any other st line: says what is wrong
+    ("bridge", "setup", "bridge", 1, 2, "usb [<baud>]", "servo bus to USB: the board as a bus adapter", 0),
+    ("get", "setup", "get_setting", 0, 1, "[<name>]", "show the settings (secrets masked)", 0),
+    ("set", "setup", "set_setting", 1, 2, "<name> [<value>]", "change a setting (no value: empty)", 2),
+    ("reboot", "setup", "reboot", 0, 0, "", "restart the firmware", 0),
+    ("factory-reset", "setup", "factory_reset", 0, 1, "[yes]", "every setting to its default (asks first)", 0),
+    ("version", "table", "version", 0, 0, "", "the firmware version", 0),
+    ("ota", "ota", "run", None, None, "status|rollback", "update status; rollback: back to before the last update", 0),
+]
 
 
 def entry(name):
-    # -> (who runs it, usage), or None for an unknown command.
-    e = TABLE.get(name)
-    if e:
-        return e
-    i = _BUILTIN.find("\n%s " % name)
-    if i < 0:
-        return None
-    i += len(name) + 2
-    return int(_BUILTIN[i]), name + _BUILTIN[i + 1:_BUILTIN.find("\n", i)]
+    # The entry of that name, or None.
+    for e in VERBS:
+        if e[NAME] == name:
+            return e
+    return None
 
 
-def _n(args, lo, hi=None):
-    # Exactly lo..hi words after the command.
-    if len(args) < lo:
+def usage(e):
+    # An entry's usage as errors and help print it.
+    return e[NAME] + " " + e[USAGE] if e[USAGE] else e[NAME]
+
+
+def secret(verb):
+    # The index of the first secret word of a line starting with verb, or -1.
+    e = entry(verb)
+    return e[SECRET] if e and e[SECRET] else -1
+
+
+def find(words):
+    # A line's words -> (entry, the words in <> of its name, the words after
+    # it), or None; the first entry that matches wins.
+    w0 = words[0]
+    for e in VERBS:
+        name = e[NAME]
+        if not name.startswith(w0):
+            continue
+        pattern = name.split()
+        n = len(pattern)
+        if len(words) < n:
+            continue
+        held = []
+        for i in range(n):
+            p = pattern[i]
+            if p[0] == "<":
+                held.append(words[i])
+            elif p != words[i]:
+                break
+        else:
+            return e, held, words[n:]
+    return None
+
+
+def function(e):
+    # The function an entry names; a part loads with the first of its verbs.
+    part = e[PART]
+    if part is None:
+        return e[FUNCTION]
+    if part == "table":
+        return globals()[e[FUNCTION]]
+    if part == "st":
+        from . import st as m
+    elif part == "setup":
+        from . import setup as m
+    elif part == "help":
+        from . import help as m
+    elif part == "ota":
+        from . import ota as m
+    else:
+        raise ValueError(part)
+    return getattr(m, e[FUNCTION])
+
+
+def _count(args, fewest, most):
+    if len(args) < fewest:
         raise CommandError("missing argument")
-    if len(args) > (lo if hi is None else hi):
+    if most is not None and len(args) > most:
         raise CommandError("too many arguments")
 
 
-def _run(app, name, args):
-    # The common verbs, one function (each def costs heap).
+async def execute(app, line):
+    # One line (bytes) -> list of answer lines.
+    try:
+        words = line.decode().split()
+    except UnicodeError:
+        return ["error: line is not valid UTF-8 text"]
+    if not words:
+        return []
+    found = find(words)
+    if found is None:
+        return ["error: unknown command '%s' (try help)" % words[0]]
+    e, held, args = found
     c = app.commands
-    if name == "servo":
-        _n(args, 1)
-        return "servo: %d" % c.set_servo(args[0])
-    if name[0] == "m":
-        mid = name[1:]
-        if mid:
-            c.motor_index(mid)  # in two_motor, mc/md say why first
-        _n(args, 1)
-        if mid:
-            return "motor %s: %d" % (mid, c.set_motor(mid, args[0], "console"))
-        c.set_all_motors(args[0], "console")
-        st = app.state
-        s = "motors:"
-        for i, m in enumerate(st.motor_ids):
-            s += " %s=%d" % (m, st.motors[i])
-        return s
-    _n(args, 0)
-    if name == "version":
-        return "version: " + c.version()
-    if name == "config":
-        d = c.config()
-        return "config: %s, %d motors (%s)" % (d["motor_mode"], d["motor_count"], ", ".join(d["motors"]))
-    s = None if name == "battery" else c.snapshot()  # status: the same snapshot as GET /state
-    b = c.battery() if s is None else s["battery"]
-    b = "%s V (%d mV), %d%%" % (b["voltage"], b["voltage_mv"], b["percentage"])
-    if s is None:
-        return "battery: " + b
+    try:
+        c.console_busy = True
+        if e[FEWEST] is not None:
+            _count(args, e[FEWEST], e[MOST])
+        r = function(e)(app, held + args if held else args)
+        c.console_busy = False  # what the coroutine does meanwhile, other fronts do too
+        if hasattr(r, "send"):
+            r = await r
+    except CommandError as x:
+        c.console_busy = False
+        # The usage helps only with what was typed (400), not with a state
+        # that refuses (409) or a servo that does not answer (502/504).
+        if x.status != 400:
+            return ["error: " + x.message]
+        return ["error: %s (usage: %s)" % (x.message, usage(e))]
+    except Exception as x:  # a fault (flash, bus) must not end the console
+        c.console_busy = False
+        return ["error: command failed (%s)" % x]
+    return [r] if isinstance(r, str) else list(r)
+
+
+# --- the common verbs -------------------------------------------------------
+
+def status(app, args):
+    # The same snapshot as GET /state.
+    s = app.commands.snapshot()
     r = s["radio"]
     st = s["st"]
     v = s["servo"]["angle"]
@@ -123,57 +195,61 @@ def _run(app, name, args):
         "  radio: boot mode %s, active %s, %s" % (r["mode"], r["active"] or "none", net),
         m,
         "  servo: %s" % ("released" if v is None else v),
-        "  battery: " + b + (", LOW: motors refused" if s["low_battery"] else ""),
+        "  battery: " + _battery(s["battery"]) + (", LOW: motors refused" if s["low_battery"] else ""),
         "  st3215: ids %s, bus %s" % (ids, bus),
         "  last stop: %s" % (s["last_stop"] or "none"),
         "  firmware: esp32motor %s%s" % (s["version"], " (on probation after an update)" if s["probation"] else ""),
     ]
 
 
-async def execute(app, line):
-    # One line (bytes) -> list of answer lines.
-    try:
-        words = line.decode().split()
-    except UnicodeError:
-        return ["error: line is not valid UTF-8 text"]
-    if not words:
-        return []
-    name = words[0]
-    e = entry(name)
-    if e is None:
-        return ["error: unknown command '%s' (try help)" % name]
-    h, usage = e[0], e[1]
-    args = words[1:]
-    c = app.commands
-    try:
-        c.console_busy = True
-        if h == _CORE:
-            r = _run(app, name, args)
-        elif callable(h):
-            r = h(app, args)
-        else:
-            if h == _ST:
-                from . import st as m  # loaded on first use: the st verbs, ~3 KiB of heap
+def _battery(b):
+    return "%s V (%d mV), %d%%" % (b["voltage"], b["voltage_mv"], b["percentage"])
 
-                name, usage, args = m.resolve(args)  # the sub-command picks the usage
-            elif h == _SETUP:
-                from . import setup as m  # loaded on first use: settings, WiFi, radio, ~2 KiB
-            elif h == _OTA:
-                from . import ota as m  # loaded on first use: over-the-air updates
-            else:
-                from . import help as m  # loaded on first use: the help texts, ~2 KiB
-            r = m.run(app, name, args)
-        c.console_busy = False  # what the coroutine does meanwhile, other fronts do too
-        if hasattr(r, "send"):
-            r = await r
-    except CommandError as e:
-        c.console_busy = False
-        # The usage helps only with what was typed (400), not with a state
-        # that refuses (409) or a servo that does not answer (502/504).
-        if e.status != 400:
-            return ["error: " + e.message]
-        return ["error: %s (usage: %s)" % (e.message, usage)]
-    except Exception as e:  # a fault (flash, bus) must not end the console
-        c.console_busy = False
-        return ["error: command failed (%s)" % e]
-    return [r] if isinstance(r, str) else list(r)
+
+def battery(app, args):
+    return "battery: " + _battery(app.commands.battery())
+
+
+def config(app, args):
+    d = app.commands.config()
+    return "config: %s, %d motors (%s)" % (d["motor_mode"], d["motor_count"], ", ".join(d["motors"]))
+
+
+def version(app, args):
+    return "version: " + app.commands.version()
+
+
+def servo(app, args):
+    return "servo: %d" % app.commands.set_servo(args[0])
+
+
+def m(app, args):
+    app.commands.set_all_motors(args[0], "console")
+    st = app.state
+    s = "motors:"
+    for i, mid in enumerate(st.motor_ids):
+        s += " %s=%d" % (mid, st.motors[i])
+    return s
+
+
+def _motor(app, mid, args):
+    c = app.commands
+    c.motor_index(mid)  # in two_motor, mc/md say why before the words are counted
+    _count(args, 1, 1)
+    return "motor %s: %d" % (mid, c.set_motor(mid, args[0], "console"))
+
+
+def ma(app, args):
+    return _motor(app, "a", args)
+
+
+def mb(app, args):
+    return _motor(app, "b", args)
+
+
+def mc(app, args):
+    return _motor(app, "c", args)
+
+
+def md(app, args):
+    return _motor(app, "d", args)
