@@ -321,12 +321,6 @@ def _first_import(first, modules, imports):
 KNOWN = {
     # bridge: drain and the token check move to the core (after the http room's move)
     "esp32motor.bridge: front end bridge imports front end http",
-    # console: `bridge usb` hands the console's stream over through the app;
-    # the argument check becomes public
-    "esp32motor.console.setup: front end console imports front end bridge",
-    "esp32motor.console.help: imports the private name _n from esp32motor.console.table",
-    "esp32motor.console.setup: imports the private name _n from esp32motor.console.table",
-    "esp32motor.console.st: imports the private name _n from esp32motor.console.table",
     # core room: the faces of hw/ and st3215/ name their parts
     "esp32motor.hw: the face's opening comment does not name its part device",
     "esp32motor.st3215: the face's opening comment does not name its part admin",

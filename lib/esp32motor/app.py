@@ -273,6 +273,13 @@ class App:
 
             self.spawn(bridge.serve_tcp, self)
 
+    def bridge_usb(self, baud):
+        # `bridge usb` on the console: once its answer is out, the console task
+        # hands its byte stream to the servo-bus bridge until that ends.
+        from . import bridge
+
+        self.takeover = lambda io: bridge.usb(self, io, baud)
+
     def start_mqtt(self):
         # With WiFi up: MQTT runs once a broker is set, now or later (no
         # reboot); mqtt/ loads only then (a board without a broker pays nothing).

@@ -133,7 +133,7 @@ class ConsoleTest(AsyncTestCase):
         # log lines go to the same stream, as print() does on UART0
         self.app.log.out = lambda *a: self.uart.write((" ".join(str(x) for x in a) + "\r\n").encode())
         self.con = Console(self.app, self.uart)
-        self.app.log.guard = self.con
+        self.app.log.guard = self.con.draw
         return self.con
 
     async def test_pipe_one_answer_line_per_command(self):

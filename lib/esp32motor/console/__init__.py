@@ -17,8 +17,9 @@ ERASE = b"\r\x1b[K"      # to column 0, clear to end of line
 
 
 class Log:
-    # The app's log. The console sets `guard` so a log line printed while
-    # someone types hides the prompt and partial line, then redraws them.
+    # The app's log. The console sets `guard`, a function draw(on), so a log
+    # line printed while someone types hides the prompt and partial line
+    # (draw(False)), then redraws them (draw(True)).
     def __init__(self, out):
         self.out = out
         self.guard = None
@@ -26,22 +27,12 @@ class Log:
     def __call__(self, *args, **kw):
         g = self.guard
         if g is not None:
-            g.draw(False)
+            g(False)
         try:
             self.out(*args, **kw)
         finally:
             if g is not None:
-                g.draw(True)
-
-
-class _Prompt:
-    # The Log guard until the first byte typed: the empty editor's drawing.
-    def __init__(self, io):
-        self.io = io
-
-    def draw(self, on):
-        if self.io.interactive:
-            self.io.write(PROMPT if on else ERASE)
+                g(True)
 
 
 async def run(app):
@@ -52,7 +43,11 @@ async def run(app):
     io = make() if make else None
     if io is None:
         return
-    guard = _Prompt(io)
+    def guard(on):
+        # until the first byte typed: the empty editor's drawing
+        if io.interactive:
+            io.write(PROMPT if on else ERASE)
+
     log = app.log
     guarded = isinstance(log, Log)
     if guarded:
@@ -61,7 +56,7 @@ async def run(app):
         if io.interactive:
             # a terminal on UART0 needs CRLF; a host tty adds the CR itself
             io.write(b"console ready, type help" + getattr(io, "newline", b"\r\n"))
-            guard.draw(True)
+            guard(True)
         c = io.getc()
         while c is None:
             await app.board.sleep_ms(POLL_MS)
@@ -71,7 +66,7 @@ async def run(app):
 
             con = Console(app, io)
             if guarded and log.guard is guard:
-                log.guard = guard = con
+                log.guard = guard = con.draw
             await con.serve(c)
     finally:
         if guarded and log.guard is guard:

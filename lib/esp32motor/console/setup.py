@@ -71,12 +71,10 @@ def factory_reset(app, args):
 
 async def bridge(app, args):
     # bridge usb [<baud>]: the confirmation line, then the console task hands
-    # its byte stream to the bridge (app.takeover, see session.py) until it ends.
+    # its byte stream to the bridge (app.bridge_usb, see session.py) until it ends.
     if args[0] != "usb":
         raise CommandError("unknown bridge '%s' (the TCP bridge is the setting bridge_port)" % args[0])
     baud = await app.commands.bridge_begin("usb", args[1] if len(args) > 1 else None)
-    from .. import bridge as front
-
-    app.takeover = lambda io: front.usb(app, io, baud)
+    app.bridge_usb(baud)
     return ("bridge: servo bus on USB at %d baud, motors stopped; the console is gone until a reset, "
             "the BOOT button or a held break" % baud)
