@@ -72,7 +72,7 @@ def pytest_terminal_summary(terminalreporter):
            if r.when == "call" and re.search(r"[\[-]micropython[\]-]", r.nodeid)]
     terminalreporter.write_line("MicroPython unix port: %d end-to-end tests ran, %d skipped (cannot run there)"
                                 % (len(ran), len(skipped)))
-    for r in skipped:
+    for r in sorted(skipped, key=lambda r: r.nodeid):  # parallel workers report in any order
         terminalreporter.write_line("  skipped on MicroPython: %s (%s)" % (r.nodeid, r.longrepr[2]))
 
 

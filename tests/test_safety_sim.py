@@ -4,9 +4,12 @@ import json
 import signal
 import time
 
+import pytest
+
 from support.sim_proc import Sim
 
 
+@pytest.mark.serial("heartbeats 200 ms apart keep a 400 ms timeout: parallel tests' load stretches the gaps (conftest.py)")
 def test_motor_timeout_and_heartbeat(tmp_path, runtime):
     sim = Sim(tmp_path, runtime=runtime)
     try:
