@@ -13,7 +13,7 @@ from hypothesis import strategies as s
 
 import gen_stbus_vectors as gv
 import stbus_ccodec
-from esp32motor.st3215 import protocol as p
+from esp32motor.st3215 import api as p
 from esp32motor.st3215.bus import Bus
 from esp32motor.st3215.driver import Driver
 from simulator.stbus_model import VirtualBus, VirtualStream, packet

@@ -4,7 +4,7 @@
 from hypothesis import given, settings
 from hypothesis import strategies as s
 
-from esp32motor.st3215 import protocol as p
+from esp32motor.st3215 import api as p
 from simulator.stbus_model import packet  # an independent status-packet builder
 
 ids = s.integers(0, p.MAX_ID)

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as s
 
-from esp32motor.st3215 import protocol as p
+from esp32motor.st3215 import api as p
 from simulator.stbus_model import packet
 from test_stbus_core_c import BUILD, Core, make
 

@@ -80,7 +80,7 @@ def test_factory_reset_asks_first_then_the_board_boots_as_new(tmp_path, runtime)
 def test_factory_reset_keeps_what_describes_the_hardware(tmp_path):
     (tmp_path / "settings.json").write_text(json.dumps(
         {"motor_mode": "two_motor", "board": {"st_echo": True}, "api_token": "x", "radio_mode": "wifi"}))
-    from esp32motor.factory import reset
+    from esp32motor.commands.factory import reset
     from esp32motor.safety import Boot
     from esp32motor.settings import Settings
 

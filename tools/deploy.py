@@ -24,7 +24,7 @@ import frozen  # noqa: E402
 from esp32motor import VERSION  # noqa: E402
 from esp32motor.commands import Commands  # noqa: E402
 from esp32motor.errors import CommandError  # noqa: E402
-from esp32motor.settings import SECRETS, from_text  # noqa: E402
+from esp32motor.settings.text import SECRETS, from_text  # noqa: E402
 
 # What stock MicroPython lacks, installed with mip from micropython-lib: the
 # aioble roles in use and the OLED driver, at the releases MicroPython v1.28.0's

@@ -127,7 +127,7 @@ def prepare(args, argv):
     from esp32motor.safety import Boot
 
     if args.factory_reset:
-        from esp32motor.factory import reset
+        from esp32motor.commands.factory import reset
         from esp32motor.settings import Settings
 
         reset(Settings(args.state_dir), Boot(args.state_dir))

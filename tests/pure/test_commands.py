@@ -165,15 +165,72 @@ class FourMotorBatteryTest(unittest.TestCase):
         self.assertEqual(app.commands.battery(), {"voltage": "0.00", "voltage_mv": 0, "percentage": 0})
 
 
+# The parts the faces load on demand (commands, settings, the ST3215 driver).
+PARTS = ("esp32motor.commands.st", "esp32motor.commands.setup", "esp32motor.commands.bridge",
+         "esp32motor.commands.factory", "esp32motor.settings.text", "esp32motor.st3215.ops",
+         "esp32motor.st3215.admin")
+
+
+def forget(names):
+    # Drops the modules (as a fresh boot: none loaded yet); -> what to put back.
+    import sys
+
+    old = {}
+    for name in names:
+        mod = sys.modules.pop(name, None)
+        if mod is not None:
+            old[name] = mod
+            pkg, _, leaf = name.rpartition(".")
+            delattr(sys.modules[pkg], leaf)
+    return old
+
+
+def restore(old):
+    import sys
+
+    for name, mod in old.items():
+        sys.modules[name] = mod
+        pkg, _, leaf = name.rpartition(".")
+        setattr(sys.modules[pkg], leaf, mod)
+
+
+def loaded(names):
+    import sys
+
+    return [n for n in names if n in sys.modules]
+
+
 class OnDemandCommandsTest(unittest.TestCase):
-    # The rarely used commands come from modules loaded on first use
-    # (Commands.__getattr__): any other name stays an AttributeError.
+    # The rarely used commands come from modules loaded on first use, each
+    # through a forwarding stub of the face: any other name stays an
+    # AttributeError.
     def test_rare_commands_and_unknown_names(self):
         cmd = make_app("two_motor").commands
         timeout = cmd.settings.get("motor_timeout_ms")
         self.assertEqual(cmd.get_settings("motor_timeout_ms"), {"motor_timeout_ms": timeout})
         for name in ("no_such_command", "st_no_such_verb", "_private", "__deepcopy__"):
             self.assertFalse(hasattr(cmd, name), name)
+
+    def test_a_typo_fails_where_it_is_made_and_loads_no_part(self):
+        # cmd.stop_motor (for stop_motors) raises AttributeError at once: no
+        # part of commands, settings or the driver is loaded to look for it.
+        from esp32motor.st3215.driver import Driver
+
+        old = forget(PARTS)
+        try:
+            cmd = make_app("two_motor").commands
+            drv = Driver(None, log=lambda *a: None)
+            for obj, name in ((cmd, "stop_motor"), (cmd, "st_pingg"), (cmd, "set_settting"), (cmd, "bridge_start"),
+                              (cmd.settings, "updates"), (cmd.settings, "from_text"), (drv, "pingg"),
+                              (drv, "set_modes")):
+                with self.assertRaises(AttributeError):
+                    getattr(obj, name)
+            self.assertEqual(loaded(PARTS), [])
+            self.assertEqual(cmd.get_settings("motor_timeout_ms"), {"motor_timeout_ms": 0})  # a stub loads its part
+            self.assertEqual(loaded(PARTS), ["esp32motor.commands.setup", "esp32motor.settings.text"])
+        finally:
+            forget(PARTS)
+            restore(old)
 
     def test_motor_id_checked_before_power(self):
         cmd = make_app("two_motor").commands

@@ -2,7 +2,8 @@
 import unittest
 
 from esp32motor.errors import CommandError
-from esp32motor.settings import Settings, from_text
+from esp32motor.settings import Settings
+from esp32motor.settings.text import from_text
 from helpers import tempdir
 
 
@@ -14,9 +15,9 @@ class CutSettings(Settings):
     # Loses power after `cut` bytes of the next file write.
     cut = None
 
-    def _write_file(self, path, text):
+    def write_file(self, path, text):
         if self.cut is None:
-            return Settings._write_file(self, path, text)
+            return Settings.write_file(self, path, text)
         with open(path, "w") as f:
             f.write(text[: self.cut])
         raise PowerLoss()
@@ -45,7 +46,7 @@ class SettingsTest(unittest.TestCase):
         new = {"wifi_ssid": "new-network", "wifi_password": "new-password", "radio_mode": "wifi"}
         import json
 
-        size = len(json.dumps(dict(s._values, **new)))
+        size = len(json.dumps(dict(s.stored, **new)))
         for cut in range(size + 1):
             s.cut = cut
             with self.assertRaises(PowerLoss):
@@ -61,7 +62,7 @@ class SettingsTest(unittest.TestCase):
         # FAT path: old file removed, power lost before the rename.
         s = self.open()
         s.update({"wifi_ssid": "a"})
-        s._write_file(s._tmp, '{"wifi_ssid": "b"}')
+        s.write_file(s.tmp_path, '{"wifi_ssid": "b"}')
         import os
 
         os.remove(s.path)

@@ -6,7 +6,7 @@
 # parity with the gcc-built core is tests/test_st3215_codec_parity.py).
 import unittest
 
-from esp32motor.st3215 import protocol as p
+from esp32motor.st3215 import api as p
 from simulator.stbus_model import VirtualBus, VirtualStream, packet
 from helpers import AsyncTestCase
 

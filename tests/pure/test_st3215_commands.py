@@ -2,7 +2,7 @@
 # table for every front end), results, device state and the app wiring.
 import asyncio
 
-from esp32motor import commands_st as CS
+from esp32motor.commands import st as CS
 from esp32motor.errors import CommandError
 from helpers import AsyncTestCase, make_app
 

@@ -5,7 +5,7 @@ import asyncio
 import unittest
 
 from esp32motor.errors import CommandError
-from esp32motor.st3215 import protocol as p
+from esp32motor.st3215 import api as p
 from esp32motor.st3215.bus import Bus
 from esp32motor.st3215.driver import Driver
 from simulator.stbus_model import VirtualBus, VirtualStream, packet
@@ -160,9 +160,9 @@ class DriverTest(AsyncTestCase):
 
     async def test_eeprom_needs_the_unlock(self):
         # Written without the unlock, the id stays: the model honours the lock.
-        n = p.build_write_u8(self.drv._tx, 1, p.ID, 9)
+        n = p.build_write_u8(self.drv.tx, 1, p.ID, 9)
         async with self.drv.lock:
-            await self.drv._request(1, n)
+            await self.drv.request(1, n)
         self.assertEqual(sorted(self.vbus.servos), [1, 2, 3])
 
     async def test_mode_and_calibration(self):
@@ -258,20 +258,7 @@ class LazyLoadTest(AsyncTestCase):
         # protocol.py only; the everyday operations (ops.py) load with the
         # first such verb, the setup ones (admin.py) with the first of theirs,
         # and the public API (api.py) never loads on the firmware.
-        from esp32motor.st3215.driver import Driver as D
-
-        names = ("ping", "state", "move", "move_many", "mode", "read", "torque", "torque_many",
-                 "calibrate", "set_mode", "set_id", "_ack")
-        saved = {}
-
-        def unbind():  # as a fresh boot: no verb has run yet
-            for n in names:
-                if n in D.__dict__:
-                    saved.setdefault(n, D.__dict__[n])
-                    delattr(D, n)
-
-        unbind()
-        old = self.forget(("ops", "admin", "api"))
+        old = self.forget(("ops", "admin", "api"))  # as a fresh boot: no verb has run yet
         try:
             drv, vbus, stream, clock = rig()
             self.assertEqual(await drv.scan(1, 5), [1, 2, 3])
@@ -289,9 +276,6 @@ class LazyLoadTest(AsyncTestCase):
             self.assertEqual((await drv.read(2, 33, 1))[1], b"\x00")
             self.assertEqual([self.loaded(m) for m in ("ops", "admin", "api")], [True, True, False])
         finally:
-            unbind()
-            for n, f in saved.items():
-                setattr(D, n, f)
             self.restore(old)
 
 

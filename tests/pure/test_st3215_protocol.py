@@ -3,7 +3,7 @@
 import json
 import unittest
 
-from esp32motor.st3215 import protocol as p
+from esp32motor.st3215 import api as p
 from helpers import DATA
 
 with open(DATA + "/st3215_vectors.json") as _f:

@@ -2,7 +2,7 @@
 # rules, REG_WRITE/ACTION, the EEPROM lock, read-only registers, bad requests.
 import unittest
 
-from esp32motor.st3215 import protocol as p
+from esp32motor.st3215 import api as p
 from simulator.stbus_model import VirtualBus, VirtualStream, packet
 
 

@@ -15,7 +15,7 @@ from common import ROOT, Row
 sys.path.insert(0, os.path.join(ROOT, "lib"))
 sys.path.insert(0, os.path.join(ROOT, "tools"))
 
-from esp32motor.st3215 import protocol as p  # noqa: E402
+from esp32motor.st3215 import api as p  # noqa: E402
 from esp32motor.st3215.bus import Bus  # noqa: E402
 from esp32motor.st3215.driver import Driver  # noqa: E402
 from simulator.stbus_model import VirtualBus, VirtualStream  # noqa: E402

@@ -12,7 +12,7 @@ from common import ROOT, Row
 
 sys.path.insert(0, os.path.join(ROOT, "lib"))
 
-from esp32motor.st3215 import protocol as p  # noqa: E402
+from esp32motor.st3215 import api as p  # noqa: E402
 
 SECTION = "codec"
 C_BENCH = os.path.join(ROOT, "build", "c", "stbus_core_bench")

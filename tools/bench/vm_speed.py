@@ -15,7 +15,7 @@ async def main():
     import cases
     from simulator.stbus_model import VirtualBus, VirtualStream
 
-    from esp32motor.st3215 import protocol as p
+    from esp32motor.st3215 import api as p
     from esp32motor.st3215.bus import Bus
     from esp32motor.st3215.driver import Driver
 

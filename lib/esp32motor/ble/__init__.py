@@ -139,7 +139,7 @@ class Gatt:
                     p = []
                     for b in data[:n]:
                         p.append(b - 256 if b > 127 else b)
-                    self.commands.set_motor_list(p, True, "ble")
+                    self.commands.set_motors(p, True, "ble")
                 elif key == WIFI or key == ST_CMD:
                     await admin.apply(self, key, data)
                 else:

@@ -3,7 +3,7 @@
 # their entries (usage, help, how many words).
 from ..commands import AT_BOOT
 from ..errors import CommandError
-from ..settings_text import shown
+from ..settings.text import shown
 
 
 def wifi(app, args):

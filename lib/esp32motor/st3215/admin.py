@@ -1,5 +1,5 @@
 # The driver's setup operations (calibration, mode and id changes, raw register
-# reads), loaded on first use: Driver.__getattr__ takes the methods from Ops.
+# reads), loaded by the first of them through the Driver's forwarding stubs.
 from ..compat import const
 from ..errors import CommandError
 
@@ -14,8 +14,8 @@ _NO_REPLY = const(504)
 
 async def _eeprom_u8(drv, sid, addr, value, new_id=None):
     # Unlock, write, lock again (at the new id after an id change).
-    w = drv._request
-    tx = drv._tx
+    w = drv.request
+    tx = drv.tx
     build = drv.codec.build_write_u8
     await w(sid, build(tx, sid, _LOCK, 0))
     await w(sid, build(tx, sid, addr, value), 0, None if new_id is None else (sid, new_id))
@@ -23,34 +23,35 @@ async def _eeprom_u8(drv, sid, addr, value, new_id=None):
     await w(at, build(tx, at, _LOCK, 1))
 
 
-class Ops:
-    # Methods of Driver, copied onto it by Driver.__getattr__ on first use.
-    async def read(self, sid, addr, count):
-        if count < 1 or count > len(self._rx) - _STATUS:
-            raise CommandError("ST3215 read of 1-%d bytes only" % (len(self._rx) - _STATUS))
-        async with self.lock:
-            o = await self._request(sid, self.codec.build_read(self._tx, sid, addr, count), count)
-            return self._st[2], bytes(self._rx[o:o + count])
+async def read(drv, sid, addr, count):
+    if count < 1 or count > len(drv.rx) - _STATUS:
+        raise CommandError("ST3215 read of 1-%d bytes only" % (len(drv.rx) - _STATUS))
+    async with drv.lock:
+        o = await drv.request(sid, drv.codec.build_read(drv.tx, sid, addr, count), count)
+        return drv.status[2], bytes(drv.rx[o:o + count])
 
-    def calibrate(self, sid):
-        return self._ack(self.codec.build_write_u8, sid, _TORQUE, _CALIBRATE)
 
-    async def set_mode(self, sid, mode):
-        async with self.lock:
-            self.modes.pop(sid, None)
-            await _eeprom_u8(self, sid, _MODE, mode)
-            self.modes[sid] = mode
+def calibrate(drv, sid):
+    return drv.ack(drv.codec.build_write_u8, sid, _TORQUE, _CALIBRATE)
 
-    async def set_id(self, old, new):
-        async with self.lock:
-            ping = self.codec.build_ping
-            if await self._request(new, ping(self._tx, new), quiet=True) > 0:
-                raise CommandError("ST3215 id %d is already in use" % new, 409)
-            await self._request(old, ping(self._tx, old))
-            await _eeprom_u8(self, old, _ID, new, new)
-            if old in self.modes:
-                self.modes[new] = self.modes.pop(old)
-            try:
-                await self._request(new, ping(self._tx, new))
-            except CommandError:
-                raise CommandError("ST3215 id %d: no reply at the new id %d" % (old, new), _NO_REPLY)
+
+async def set_mode(drv, sid, mode):
+    async with drv.lock:
+        drv.modes.pop(sid, None)
+        await _eeprom_u8(drv, sid, _MODE, mode)
+        drv.modes[sid] = mode
+
+
+async def set_id(drv, old, new):
+    async with drv.lock:
+        ping = drv.codec.build_ping
+        if await drv.request(new, ping(drv.tx, new), quiet=True) > 0:
+            raise CommandError("ST3215 id %d is already in use" % new, 409)
+        await drv.request(old, ping(drv.tx, old))
+        await _eeprom_u8(drv, old, _ID, new, new)
+        if old in drv.modes:
+            drv.modes[new] = drv.modes.pop(old)
+        try:
+            await drv.request(new, ping(drv.tx, new))
+        except CommandError:
+            raise CommandError("ST3215 id %d: no reply at the new id %d" % (old, new), _NO_REPLY)

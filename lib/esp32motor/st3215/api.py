@@ -1,10 +1,12 @@
-# The codec's public API, which protocol.py serves as its own on first use:
-# its names (instructions, E_* codes, sizes, the control table), Status and
-# the builders the firmware never sends (those of the st verbs are in ops.py).
-# Hosts and tests use it; the firmware itself never loads it.
+# The codec's public API in one module: its names (instructions, E_* codes,
+# sizes, the control table), Status, every builder and parser (protocol.py's,
+# ops.py's and the ones the firmware never sends). Hosts and tests use it; the
+# firmware itself never loads it.
 from ..compat import const
 from . import protocol as p
 from .ops import build_move, build_sync_move, build_sync_write, build_write_u8, move_payload, sm_encode  # noqa: F401
+from .protocol import (build_ping, build_read, build_sync_read, checksum, get_u16,  # noqa: F401
+                       parse_status, parse_sync_offsets, parse_sync_read, sm_decode)
 
 BROADCAST = const(0xFE)
 MAX_ID = const(0xFD)         # highest id a servo answers from
@@ -74,11 +76,11 @@ def put_u16(buf, off, v):
 
 
 def build(buf, sid, inst, params=b""):
-    n = p._begin(buf, sid, inst, len(params))
+    n = p.begin(buf, sid, inst, len(params))
     if n > 0:
         for i in range(len(params)):
             buf[5 + i] = params[i]
-    return p._finish(buf, n)
+    return p.finish(buf, n)
 
 
 def build_action(buf, sid=BROADCAST):
@@ -88,12 +90,12 @@ def build_action(buf, sid=BROADCAST):
 def build_write(buf, sid, addr, data, inst=WRITE):
     if len(data) > _MAX_PARAMS - 1:
         return E_ARG
-    n = p._begin(buf, sid, inst, len(data) + 1)
+    n = p.begin(buf, sid, inst, len(data) + 1)
     if n > 0:
         buf[5] = addr
         for i in range(len(data)):
             buf[6 + i] = data[i]
-    return p._finish(buf, n)
+    return p.finish(buf, n)
 
 
 def build_reg_write(buf, sid, addr, data):

@@ -7,8 +7,12 @@
 # and results. The buffers are the driver's own, allocated once: a transaction
 # allocates no packet, slice or list, only the result it returns (and the
 # coroutine frames of the calls, which every async call costs).
-# Here: what the running app uses (the boot scan, the telemetry); the st verbs'
-# operations are in ops.py (ping, state, moves, torque) and admin.py (setup).
+# Parts, each loaded by the first call of one of its operations (the forwarding
+# stubs at the end of Driver):
+#   driver  what the running app uses: one transaction, the boot scan, the
+#           telemetry (always loaded)
+#   ops     the st verbs' everyday operations: ping, state, moves, torque, mode
+#   admin   the setup operations: raw reads, calibration, mode and id changes
 import asyncio
 
 from ..compat import const, ticks_diff, ticks_ms
@@ -57,10 +61,10 @@ class Driver:
         self.echoed = False  # a reply was our own request: said once
         self.codec = p if codec is None else codec
         self.lock = asyncio.Lock()
-        self._tx = memoryview(bytearray(_MAX_PACKET))  # builders fill it, the bus sends slices
-        self._txv = {}  # packet length -> the slice of _tx sent, made once per length
-        self._rx = bytearray(_CHUNK * (_STATUS + _STATE_LEN))
-        self._st = [0] * 5  # parse_status's [start, id, error, params offset, count]
+        self.tx = memoryview(bytearray(_MAX_PACKET))  # builders fill it, the bus sends slices
+        self._txv = {}  # packet length -> the slice of tx sent, made once per length
+        self.rx = bytearray(_CHUNK * (_STATUS + _STATE_LEN))
+        self.status = [0] * 5  # parse_status's [start, id, error, params offset, count]
         self._offs = [-1] * _CHUNK  # parse_sync_offsets' output
         self._ids = None  # the last id list sync_state read, and its chunks as bytes
         self._chunks = ()
@@ -69,30 +73,24 @@ class Driver:
         self.scan_ms = None
         self.modes = {}  # id -> MODE register, learnt by scans and set_mode
 
-    def __getattr__(self, name):
-        # loaded on first use: the st verbs' everyday operations (ops.Ops, ~2 KiB
-        # of heap), else the setup ones (admin.Ops, ~1 KiB); each becomes a
-        # method of Driver, so this runs once per name.
-        from . import ops
+    # --- one transaction (called with the lock held, but ack) ---------------
+    async def ack(self, build, sid, *args):
+        # One request built by build(tx, sid, *args) (a function of the
+        # codec), under the lock; the reply's status error byte (0 = healthy).
+        # Raises if the servo does not answer.
+        async with self.lock:
+            await self.request(sid, build(self.tx, sid, *args))
+            return self.status[2]
 
-        f = getattr(ops.Ops, name, None)
-        if f is None:
-            from . import admin
-
-            f = getattr(admin.Ops, name)
-        setattr(Driver, name, f)
-        return getattr(self, name)
-
-    # --- one transaction (called with the lock held) -----------------------
-    async def _io(self, ntx, n=-1):
-        # ntx bytes of _tx out, then up to n reply bytes into _rx (n -1: a
+    async def exchange(self, ntx, n=-1):
+        # ntx bytes of tx out, then up to n reply bytes into rx (n -1: a
         # broadcast, no reply; the bus drops the echo). Returns the count read.
         if ntx <= 0:  # a builder's E_* code must never become a slice of the last packet
             raise CommandError("ST3215 packet not built (%s)" % ("too big" if ntx == _E_SPACE else "bad arguments"))
         self.stats["transactions"] += 1
         tx = self._txv.get(ntx)
         if tx is None:
-            tx = self._txv[ntx] = self._tx[:ntx]
+            tx = self._txv[ntx] = self.tx[:ntx]
         return await self._xfer(tx, n if n > 0 else 0)
 
     async def _xfer(self, tx, n):
@@ -101,7 +99,7 @@ class Driver:
         # holds the loop (README "Nothing blocks the loop").
         bus = self.bus
         try:
-            bus.start(tx, self._rx, n)
+            bus.start(tx, self.rx, n)
             try:
                 while True:
                     r = bus.poll(_SLICE_US)
@@ -115,12 +113,12 @@ class Driver:
         except OSError as e:
             raise CommandError("ST3215 bus error (%s)" % e, _BAD_REPLY)
 
-    async def _request(self, sid, ntx, nparams=0, accept=None, quiet=False):
-        # Request + status reply, one retry. Returns the params offset in _rx.
+    async def request(self, sid, ntx, nparams=0, accept=None, quiet=False):
+        # Request + status reply, one retry. Returns the params offset in rx.
         # quiet: silence is an answer (scans), not an error to count or raise.
         # The loop runs before every transaction, so none follows another unbroken.
         stats = self.stats
-        st = self._st
+        st = self.status
         for retry in (0, 1):
             if retry:
                 if not quiet:  # a scan's silent ids are answers, not faults (counted below if saved)
@@ -128,12 +126,12 @@ class Driver:
                 if n and not quiet:
                     await asyncio.sleep(0)
                     try:  # let a late or broken reply die out before retrying
-                        await self._xfer(b"", len(self._rx))
+                        await self._xfer(b"", len(self.rx))
                     except CommandError:
                         pass
             await asyncio.sleep(0)
-            n = await self._io(ntx, _STATUS + nparams)
-            r = self.codec.parse_status(self._rx, n, sid if accept is None else -1, nparams, st)
+            n = await self.exchange(ntx, _STATUS + nparams)
+            r = self.codec.parse_status(self.rx, n, sid if accept is None else -1, nparams, st)
             if r >= 0 and accept is not None and st[1] not in accept:
                 r = _E_ID
             if r >= 0:
@@ -160,7 +158,7 @@ class Driver:
         # every id seems to answer. Said once, with the fix.
         if n < ntx:
             return
-        tx, rx = self._tx, self._rx
+        tx, rx = self.tx, self.rx
         for i in range(ntx):
             if tx[i] != rx[i]:
                 return
@@ -177,13 +175,13 @@ class Driver:
         c = self.codec
         for sid in range(frm, to + 1):
             async with self.lock:
-                if await self._request(sid, c.build_ping(self._tx, sid), quiet=True) < 0:
+                if await self.request(sid, c.build_ping(self.tx, sid), quiet=True) < 0:
                     self.modes.pop(sid, None)
                 else:
                     found.append(sid)
-                    o = await self._request(sid, c.build_read(self._tx, sid, _MODE, 1), 1, quiet=True)
+                    o = await self.request(sid, c.build_read(self.tx, sid, _MODE, 1), 1, quiet=True)
                     if o > 0:
-                        self.modes[sid] = self._rx[o]
+                        self.modes[sid] = self.rx[o]
             await asyncio.sleep(0)
         self.scan_ms = ticks_diff(ticks_ms(), t0)
         return found
@@ -197,12 +195,12 @@ class Driver:
             self._chunks = [bytes(ids[k:k + _CHUNK]) for k in range(0, len(ids), _CHUNK)]
         out = {}
         c = self.codec
-        rx = self._rx
+        rx = self.rx
         offs = self._offs
         for chunk in self._chunks:
             async with self.lock:
                 await asyncio.sleep(0)
-                got = await self._io(c.build_sync_read(self._tx, _STATE_ADDR, _STATE_LEN, chunk),
+                got = await self.exchange(c.build_sync_read(self.tx, _STATE_ADDR, _STATE_LEN, chunk),
                                len(chunk) * (_STATUS + _STATE_LEN))
                 c.parse_sync_offsets(rx, got, chunk, _STATE_LEN, offs)
                 for j in range(len(chunk)):
@@ -214,3 +212,48 @@ class Driver:
                         out[chunk[j]] = decode_state(rx, o, rx[o - 1])
             await asyncio.sleep(0)
         return out
+
+    # --- on demand: the forwarding stubs of ops.py and admin.py -------------
+    def ping(self, sid):
+        from .ops import ping
+        return ping(self, sid)
+
+    def move(self, sid, pos, speed, acc):
+        from .ops import move
+        return move(self, sid, pos, speed, acc)
+
+    def torque(self, sid, on):
+        from .ops import torque
+        return torque(self, sid, on)
+
+    def move_many(self, moves):
+        from .ops import move_many
+        return move_many(self, moves)
+
+    def torque_many(self, ids, on):
+        from .ops import torque_many
+        return torque_many(self, ids, on)
+
+    def state(self, sid):
+        from .ops import state
+        return state(self, sid)
+
+    def mode(self, sid):
+        from .ops import mode
+        return mode(self, sid)
+
+    def read(self, sid, addr, count):
+        from .admin import read
+        return read(self, sid, addr, count)
+
+    def calibrate(self, sid):
+        from .admin import calibrate
+        return calibrate(self, sid)
+
+    def set_mode(self, sid, mode):
+        from .admin import set_mode
+        return set_mode(self, sid, mode)
+
+    def set_id(self, old, new):
+        from .admin import set_id
+        return set_id(self, old, new)

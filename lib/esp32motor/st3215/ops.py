@@ -1,6 +1,6 @@
 # The driver's everyday operations (ping, state, moves, torque, the mode check)
-# and the builders only they use, loaded with the first such st verb:
-# Driver.__getattr__ takes the methods from Ops. The boot scan and the
+# and the builders only they use, loaded with the first such st verb through
+# the Driver's (and the codec's) forwarding stubs. The boot scan and the
 # telemetry never need them; the setup operations are in admin.py.
 import asyncio
 
@@ -44,11 +44,11 @@ def move_payload(buf, off, pos, speed, acc):
 
 def build_move(buf, sid, pos, speed, acc, inst=_WRITE):
     # The SDK's WritePosEx (inst=REG_WRITE: RegWritePosEx).
-    n = p._begin(buf, sid, inst, _MOVE_LEN + 1)
+    n = p.begin(buf, sid, inst, _MOVE_LEN + 1)
     if n > 0:
         buf[5] = _ACC
         move_payload(buf, 6, pos, speed, acc)
-    return p._finish(buf, n)
+    return p.finish(buf, n)
 
 
 def build_sync_move(buf, moves):
@@ -56,7 +56,7 @@ def build_sync_move(buf, moves):
     k = len(moves)
     if k == 0 or k > (_MAX_PARAMS - 2) // (_MOVE_LEN + 1):
         return _E_ARG
-    n = p._begin(buf, _BROADCAST, _SYNC_WRITE, 2 + k * (_MOVE_LEN + 1))
+    n = p.begin(buf, _BROADCAST, _SYNC_WRITE, 2 + k * (_MOVE_LEN + 1))
     if n < 0:
         return n
     buf[5] = _ACC
@@ -68,16 +68,16 @@ def build_sync_move(buf, moves):
         buf[w] = sid
         move_payload(buf, w + 1, pos, speed, acc)
         w += _MOVE_LEN + 1
-    return p._finish(buf, n)
+    return p.finish(buf, n)
 
 
 def build_write_u8(buf, sid, addr, value):
     # One-byte WRITE without a data object (torque, lock, id, mode).
-    n = p._begin(buf, sid, _WRITE, 2)
+    n = p.begin(buf, sid, _WRITE, 2)
     if n > 0:
         buf[5] = addr
         buf[6] = value & 0xFF
-    return p._finish(buf, n)
+    return p.finish(buf, n)
 
 
 def build_sync_write(buf, addr, dlen, ids, data):
@@ -85,7 +85,7 @@ def build_sync_write(buf, addr, dlen, ids, data):
     k = len(ids)
     if k == 0 or dlen == 0 or k > (_MAX_PARAMS - 2) // (dlen + 1) or len(data) != k * dlen:
         return _E_ARG
-    n = p._begin(buf, _BROADCAST, _SYNC_WRITE, 2 + k * (dlen + 1))
+    n = p.begin(buf, _BROADCAST, _SYNC_WRITE, 2 + k * (dlen + 1))
     if n < 0:
         return n
     buf[5] = addr
@@ -99,51 +99,47 @@ def build_sync_write(buf, addr, dlen, ids, data):
         for i in range(dlen):
             buf[w] = data[j * dlen + i]
             w += 1
-    return p._finish(buf, n)
+    return p.finish(buf, n)
 
 
-# --- driver operations (called as Driver methods) -------------------------------
-class Ops:
-    # Methods of Driver, copied onto it by Driver.__getattr__ on first use.
-    async def _ack(self, build, sid, *args):
-        # One request built by build(_tx, sid, *args) (a function of the
-        # codec); the reply's status error byte (0 = healthy). Raises if the
-        # servo does not answer.
-        async with self.lock:
-            await self._request(sid, build(self._tx, sid, *args))
-            return self._st[2]
+# --- driver operations (drv: the Driver, whose stubs call these) ---------------
+def ping(drv, sid):
+    return drv.ack(drv.codec.build_ping, sid)
 
-    def ping(self, sid):
-        return self._ack(self.codec.build_ping, sid)
 
-    def move(self, sid, pos, speed, acc):
-        return self._ack(self.codec.build_move, sid, pos, speed, acc)
+def move(drv, sid, pos, speed, acc):
+    return drv.ack(drv.codec.build_move, sid, pos, speed, acc)
 
-    def torque(self, sid, on):
-        return self._ack(self.codec.build_write_u8, sid, _TORQUE, 1 if on else 0)
 
-    async def move_many(self, moves):
-        # moves: [(id, pos, speed, acc), ...] in one SYNC_WRITE: they start together.
-        async with self.lock:
-            await asyncio.sleep(0)
-            await self._io(self.codec.build_sync_move(self._tx, moves))
+def torque(drv, sid, on):
+    return drv.ack(drv.codec.build_write_u8, sid, _TORQUE, 1 if on else 0)
 
-    async def torque_many(self, ids, on):
-        async with self.lock:
-            v = 1 if on else 0
-            await asyncio.sleep(0)
-            await self._io(self.codec.build_sync_write(self._tx, _TORQUE, 1, ids, bytes([v] * len(ids))))
 
-    async def state(self, sid):
-        async with self.lock:
-            o = await self._request(sid, self.codec.build_read(self._tx, sid, _STATE_ADDR, _STATE_LEN), _STATE_LEN)
-            d = decode_state(self._rx, o, self._st[2])
-            d["position_raw"] = p.get_u16(self._rx, o)
-            d["load_raw"] = p.get_u16(self._rx, o + 4)
-            return d
+async def move_many(drv, moves):
+    # moves: [(id, pos, speed, acc), ...] in one SYNC_WRITE: they start together.
+    async with drv.lock:
+        await asyncio.sleep(0)
+        await drv.exchange(drv.codec.build_sync_move(drv.tx, moves))
 
-    async def mode(self, sid):
-        # The MODE register, from the cache (scans fill it) or read now.
-        if sid not in self.modes:
-            self.modes[sid] = (await self.read(sid, _MODE, 1))[1][0]
-        return self.modes[sid]
+
+async def torque_many(drv, ids, on):
+    async with drv.lock:
+        v = 1 if on else 0
+        await asyncio.sleep(0)
+        await drv.exchange(drv.codec.build_sync_write(drv.tx, _TORQUE, 1, ids, bytes([v] * len(ids))))
+
+
+async def state(drv, sid):
+    async with drv.lock:
+        o = await drv.request(sid, drv.codec.build_read(drv.tx, sid, _STATE_ADDR, _STATE_LEN), _STATE_LEN)
+        d = decode_state(drv.rx, o, drv.status[2])
+        d["position_raw"] = p.get_u16(drv.rx, o)
+        d["load_raw"] = p.get_u16(drv.rx, o + 4)
+        return d
+
+
+async def mode(drv, sid):
+    # The MODE register, from the cache (scans fill it) or read now.
+    if sid not in drv.modes:
+        drv.modes[sid] = (await drv.read(sid, _MODE, 1))[1][0]
+    return drv.modes[sid]

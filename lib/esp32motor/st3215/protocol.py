@@ -3,8 +3,9 @@
 # a caller's buffer and parsed in place, so the device path allocates nothing
 # per packet beyond the reply. This module holds what the boot scan and the
 # telemetry use (ping, read, SYNC_READ) with private constants; the st verbs'
-# builders are in ops.py, and the public API (MAX_PACKET, E_*, Status, every
-# builder, the control table's names) in api.py, served from here on first use.
+# builders are in ops.py (reached through the forwarding stubs below), and the
+# public API for hosts and tests (MAX_PACKET, E_*, Status, every builder, the
+# control table's names) is api.py, which the firmware never loads.
 from ..compat import const
 
 _BROADCAST = const(0xFE)
@@ -13,6 +14,7 @@ _MAX_PARAMS = const(253)      # LEN byte = params + 2
 
 _PING = const(0x01)
 _READ = const(0x02)
+_WRITE = const(0x03)
 _SYNC_READ = const(0x82)
 
 # Parser failures, ordered like the C core: more negative = more specific.
@@ -27,19 +29,26 @@ _E_CHECKSUM = const(-7)
 
 # This module is the Python codec object the driver builds and parses with
 # (the C module's stbus.codec has the same functions): the hot ones here, the
-# st verbs' builders in ops.py, both served through this module.
-_OPS = ("build_move", "build_sync_move", "build_write_u8", "build_sync_write")
+# st verbs' builders in ops.py, loaded by the first of them (which the first
+# st verb loads anyway) through these stubs.
+def build_move(buf, sid, pos, speed, acc, inst=_WRITE):
+    from .ops import build_move
+    return build_move(buf, sid, pos, speed, acc, inst)
 
 
-def __getattr__(name):
-    # loaded on first use: the st verbs' builders (ops.py, which the first st
-    # verb loads anyway), else the public API for hosts and tests (api.py);
-    # the firmware itself never asks for the latter
-    if name in _OPS:
-        from . import ops as m
-    else:
-        from . import api as m
-    return getattr(m, name)
+def build_sync_move(buf, moves):
+    from .ops import build_sync_move
+    return build_sync_move(buf, moves)
+
+
+def build_write_u8(buf, sid, addr, value):
+    from .ops import build_write_u8
+    return build_write_u8(buf, sid, addr, value)
+
+
+def build_sync_write(buf, addr, dlen, ids, data):
+    from .ops import build_sync_write
+    return build_sync_write(buf, addr, dlen, ids, data)
 
 
 def checksum(buf, start, end):
@@ -60,9 +69,9 @@ def get_u16(buf, off):
 
 
 # --- building: each returns the packet length, or E_ARG / E_SPACE ----------
-# _begin writes the header; the builder fills the params only if it succeeded
-# and _finish adds the checksum (it passes an E_* code through).
-def _begin(buf, sid, inst, n_params):
+# begin writes the header; the builder fills the params only if it succeeded
+# and finish adds the checksum (it passes an E_* code through).
+def begin(buf, sid, inst, n_params):
     if sid < 0 or sid > _BROADCAST or n_params < 0 or n_params > _MAX_PARAMS:
         return _E_ARG
     if len(buf) < n_params + 6:
@@ -75,29 +84,29 @@ def _begin(buf, sid, inst, n_params):
     return n_params + 6
 
 
-def _finish(buf, n):
+def finish(buf, n):
     if n > 0:
         buf[n - 1] = checksum(buf, 2, n - 1)
     return n
 
 
 def build_ping(buf, sid):
-    return _finish(buf, _begin(buf, sid, _PING, 0))
+    return finish(buf, begin(buf, sid, _PING, 0))
 
 
 def build_read(buf, sid, addr, count):
-    n = _begin(buf, sid, _READ, 2)
+    n = begin(buf, sid, _READ, 2)
     if n > 0:
         buf[5] = addr
         buf[6] = count
-    return _finish(buf, n)
+    return finish(buf, n)
 
 
 def build_sync_read(buf, addr, dlen, ids):
     k = len(ids)
     if k == 0 or dlen == 0 or k > _MAX_PARAMS - 2:
         return _E_ARG
-    n = _begin(buf, _BROADCAST, _SYNC_READ, 2 + k)
+    n = begin(buf, _BROADCAST, _SYNC_READ, 2 + k)
     if n < 0:
         return n
     buf[5] = addr
@@ -106,7 +115,7 @@ def build_sync_read(buf, addr, dlen, ids):
         if ids[j] < 0 or ids[j] > _MAX_ID:
             return _E_ARG
         buf[7 + j] = ids[j]
-    return _finish(buf, n)
+    return finish(buf, n)
 
 
 # --- parsing ------------------------------------------------------------------

@@ -1,9 +1,9 @@
 # The ST3215 bus-servo verbs (ping, move, torque, id, state, mode, wheel,
-# calibrate): loaded on first use, as methods of Commands (see its
-# __getattr__). The scan and the telemetry the app runs stay in commands.
-from .commands import number, st_id
-from .errors import CommandError
-from .parse import id_list
+# calibrate, telemetry settings): loaded by the first of them, through the
+# Commands stubs. The scan and the telemetry the app runs stay in the face.
+from ..errors import CommandError
+from ..parse import id_list
+from . import number, st_id
 
 ST_SPEED_DEFAULT = 1000  # steps/s when a move gives none
 ST_ACC_DEFAULT = 50      # x100 steps/s^2, as the seed's app examples
@@ -19,7 +19,7 @@ def st_list(self):
 
 async def st_ping(self, sid):
     sid = st_id(sid)
-    err = await self._st().ping(sid)
+    err = await self.st_driver().ping(sid)
     _error(self, sid, err)
     return {"id": sid, "ok": True, "error": err}
 
@@ -29,7 +29,7 @@ async def st_move(self, sid, pos, speed=None, acc=None):
     pos = number(pos, "u16", 0, 4095, "Position")
     speed, acc = _speed_acc(speed, acc)
     _not_wheel(self, [sid])
-    _error(self, sid, await self._st().move(sid, pos, speed, acc))
+    _error(self, sid, await self.st_driver().move(sid, pos, speed, acc))
     return {"id": sid, "position": pos, "speed": speed, "acc": acc}
 
 
@@ -51,7 +51,7 @@ async def st_move_all(self, targets, speed=None, acc=None):
             raise CommandError("ST3215 id %d is not discovered (scan first)" % sid, 409)
     moves.sort()
     _not_wheel(self, seen)
-    await self._st().move_many(moves)
+    await self.st_driver().move_many(moves)
     return {"moved": [m[0] for m in moves], "positions": [m[1] for m in moves], "speed": speed, "acc": acc}
 
 
@@ -60,7 +60,7 @@ async def st_move_discovered(self, pos, speed=None, acc=None):
     speed, acc = _speed_acc(speed, acc)
     ids = _discovered(self)
     _not_wheel(self, ids)
-    await self._st().move_many([(sid, pos, speed, acc) for sid in ids])
+    await self.st_driver().move_many([(sid, pos, speed, acc) for sid in ids])
     return {"moved": ids, "position": pos, "speed": speed, "acc": acc}
 
 
@@ -69,10 +69,10 @@ async def st_torque(self, sid, on):
     on = _flag(on, "Torque must be 0 or 1")
     if sid is None:
         ids = _discovered(self)
-        await self._st().torque_many(ids, on)
+        await self.st_driver().torque_many(ids, on)
         return {"ids": ids, "torque": on}
     sid = st_id(sid)
-    _error(self, sid, await self._st().torque(sid, on))
+    _error(self, sid, await self.st_driver().torque(sid, on))
     return {"id": sid, "torque": on}
 
 
@@ -81,7 +81,7 @@ async def st_setid(self, sid, new):
     new = number(new, "u8", 1, 253, "New ST3215 id")
     if new == sid:
         raise CommandError("New ST3215 id must differ from the current one")
-    await self._st().set_id(sid, new)
+    await self.st_driver().set_id(sid, new)
     self.log("st: id %d is now %d" % (sid, new))
     found = await self.st_scan()
     if new not in found:  # outside the default range, but it answered
@@ -94,7 +94,7 @@ async def st_setid(self, sid, new):
 async def st_state(self, sid):
     sid = st_id(sid)
     try:
-        d = await self._st().state(sid)
+        d = await self.st_driver().state(sid)
     except CommandError:
         self.state.st_state = (sid, 0xFF, 0, 0, 0, 0)
         self.state.notify("st_state")
@@ -113,7 +113,7 @@ async def st_mode(self, sid, mode):
     elif mode in ("wheel", "speed"):
         mode = 1
     m = _flag(mode, "Mode must be servo (0) or wheel (1)")
-    await self._st().set_mode(sid, 1 if m else 0)
+    await self.st_driver().set_mode(sid, 1 if m else 0)
     return {"id": sid, "mode": "wheel" if m else "servo"}
 
 
@@ -122,7 +122,7 @@ async def st_wheel(self, sid, speed, acc=None):
     sid = st_id(sid)
     speed = number(speed, "i16", -4095, 4095, "Wheel speed")
     acc = _acc(acc)
-    drv = self._st()
+    drv = self.st_driver()
     if await drv.mode(sid) != 1:
         raise CommandError("ST3215 id %d is in servo mode: set wheel mode first" % sid, 409)
     _error(self, sid, await drv.move(sid, 0, speed, acc))
@@ -132,20 +132,20 @@ async def st_wheel(self, sid, speed, acc=None):
 async def st_calibrate(self, sid):
     # The present position becomes the middle (2048).
     sid = st_id(sid)
-    _error(self, sid, await self._st().calibrate(sid))
+    _error(self, sid, await self.st_driver().calibrate(sid))
     return {"id": sid, "position": 2048}
 
 
 def _not_wheel(self, ids):
     # A position written in wheel mode would make the servo turn on and on.
-    modes = self._st().modes
+    modes = self.st_driver().modes
     for sid in ids:
         if modes.get(sid) == 1:
             raise CommandError("ST3215 id %d is in wheel mode: use st_wheel or set servo mode" % sid, 409)
 
 
 def _discovered(self):
-    self._st()  # a missing or bridged bus is the first thing to say
+    self.st_driver()  # a missing or bridged bus is the first thing to say
     if not self.state.st_ids:
         raise CommandError("No ST3215 servos discovered (scan first)", 409)
     return list(self.state.st_ids)
@@ -205,7 +205,7 @@ def st_telemetry(self, hz=None, ids=None, ms=None):
                 raise CommandError("ST3215 id %d is not discovered (scan first)" % i, 409)
         new["st_telemetry_ids"] = ",".join([str(i) for i in got])
     if new:
-        self._st()
+        self.st_driver()
         self.settings.update(new)
         self.log("st: telemetry every %d ms for %s" % (
             self.settings.get("st_telemetry_ms"), self.settings.get("st_telemetry_ids") or "every discovered servo"))

@@ -1,13 +1,13 @@
 # The settings as the commands that change or show them see them: parsed
 # from text, checked with each rule as a message, written, secrets masked.
-# Loaded on first use (settings.py); update and public become methods of
-# Settings.
+# Loaded by the first change or show: the Settings stubs (update, public,
+# reset) and the settings commands (from_text, shown, SECRETS).
 import json
 import os
 
-from .errors import CommandError
-from .parse import parse_int
-from .settings import SCHEMA, valid
+from ..errors import CommandError
+from ..parse import parse_int
+from . import SCHEMA, valid
 
 SECRETS = ("wifi_password", "api_token", "ota_key", "mqtt_password")
 _MASK = "********"
@@ -84,16 +84,31 @@ def public(self):
 
 def update(self, values):
     # All or nothing: validate every value, write, then take them.
-    new = dict(self._values)
+    new = dict(self.stored)
     for name, v in values.items():
         if not valid(name, v):
             reject(name)
         new[name] = v
-    self._write_file(self._tmp, json.dumps(new))
+    _write(self, new)
+
+
+def reset(self, keep):
+    # Every setting back to its default (the board's, if it has one) but the
+    # stored ones named in keep, in one write; -> the names kept.
+    kept = {}
+    for name in keep:
+        if name in self.stored:
+            kept[name] = self.stored[name]
+    _write(self, kept)
+    return sorted(kept)
+
+
+def _write(self, new):
+    self.write_file(self.tmp_path, json.dumps(new))
     try:
-        os.rename(self._tmp, self.path)
+        os.rename(self.tmp_path, self.path)
     except OSError:
-        # FAT cannot rename over a file; load() falls back to the tmp copy.
+        # FAT cannot rename over a file; loading falls back to the tmp copy.
         os.remove(self.path)
-        os.rename(self._tmp, self.path)
-    self._values = new
+        os.rename(self.tmp_path, self.path)
+    self.stored = new

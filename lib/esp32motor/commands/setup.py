@@ -1,8 +1,7 @@
 # The settings, WiFi, radio-mode and reboot commands and the servo's release
-# (no front end's): loaded on first use, as methods of Commands (see its
-# __getattr__).
-from . import settings as settings_mod
-from .errors import CommandError
+# (no front end's): loaded by the first of them, through the Commands stubs.
+from ..errors import CommandError
+from ..settings.text import from_text, shown
 
 # Settings with a command of their own, whose rules (an SSID of 1-32 bytes, a
 # reboot into the new radio mode) must not be bypassed by `set`.
@@ -30,22 +29,18 @@ def set_settings(self, texts):
     for name, text in texts.items():
         if name in OWN_COMMAND:
             raise CommandError("%s is set with: %s" % (name, OWN_COMMAND[name]))
-        values[name] = settings_mod.from_text(name, text)
+        values[name] = from_text(name, text)
     if not values:
         raise CommandError("No setting given")
     token = self.settings.get("api_token")
     self.settings.update(values)
     if not self.console_busy:  # the console's answer says the same
         for name in values:
-            self.log("settings: %s = %s" % (name, settings_mod.shown(name, values[name])))
+            self.log("settings: %s = %s" % (name, shown(name, values[name])))
     self.state.notify("settings")
     if self.settings.get("api_token") != token:
         self.state.notify("api_token")  # open WebSockets close (ws.Hub)
     return get_settings(self)
-
-
-def set_setting(self, name, text):
-    return set_settings(self, {name: text})
 
 
 def set_wifi(self, ssid, password=""):
@@ -71,7 +66,7 @@ def forget_wifi(self):
 
 
 def factory_reset(self, boot=None):
-    # Every setting back to its default, then a reboot (factory.py).
+    # Every setting back to its default, then a reboot (commands/factory.py).
     from .factory import reset  # loaded on first use
 
     kept = reset(self.settings, boot)

@@ -1,11 +1,14 @@
 # Settings in flash: one JSON file replaced atomically (write a temporary file,
 # then rename), so a write cut at any byte leaves the old or the new settings.
-# Changing and showing them (update, public, the settings commands' text
-# parsing and rules) is in settings_text, loaded on first use (__getattr__).
+# Parts:
+#   __init__  the schema, the rules (valid) and reading the store (always loaded)
+#   text      changing and showing them: update, public and reset (through the
+#             Settings stubs), the settings commands' text parsing, the rules
+#             as messages, the secrets' mask; loaded by the first change or show
 import json
 import os
 
-from .parse import id_list
+from ..parse import id_list
 
 # name: (default, rule). The rule is what a value must be: a type (bool,
 # or dict or None), a tuple of choices, or a maximum: of a number when the
@@ -43,14 +46,6 @@ SCHEMA = {
 _ID_CHARS = "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789-_"
 
 
-def __getattr__(name):
-    # loaded on first use: from_text, describe, SECRETS, ... (settings_text,
-    # ~1.5 KiB of heap), which only the settings commands need
-    from . import settings_text
-
-    return getattr(settings_text, name)
-
-
 def valid(name, value):
     # True if `value` is a valid value of the setting `name`.
     if name not in SCHEMA:
@@ -84,7 +79,7 @@ class Settings:
     def __init__(self, folder, log=print, defaults=None):
         self._defaults = defaults or ()  # a board's factory defaults
         self.path = path = folder.rstrip("/") + "/settings.json"
-        self._tmp = tmp = path + ".tmp"
+        self.tmp_path = tmp = path + ".tmp"
         # A rename that could not replace the file leaves only the new one.
         for name in (path, tmp):
             try:
@@ -103,7 +98,7 @@ class Settings:
                     continue
                 log("settings: store unreadable, using defaults")
                 break
-        self._values = clean = {}
+        self.stored = clean = {}  # what the store holds, without defaults
         for name, v in values.items():
             if valid(name, v):
                 clean[name] = v
@@ -111,22 +106,29 @@ class Settings:
                 log("settings: ignoring invalid " + name)
 
     def get(self, name):
-        if name in self._values:
-            return self._values[name]
+        if name in self.stored:
+            return self.stored[name]
         if name in self._defaults:
             return self._defaults[name]
         return SCHEMA[name][0]
 
-    def __getattr__(self, name):
-        # loaded on first use: update and public (settings_text, ~0.5 KiB),
-        # which only the commands that change or show settings call
-        if name not in ("update", "public"):
-            raise AttributeError(name)
-        from . import settings_text
-
-        setattr(Settings, name, getattr(settings_text, name))
-        return getattr(self, name)
-
-    def _write_file(self, path, text):
+    def write_file(self, path, text):
+        # The one place the store's bytes are written (tests cut it short).
         with open(path, "w") as f:
             f.write(text)
+
+    # --- on demand: settings/text.py ---------------------------------------
+    def update(self, values):
+        # {name: value}: all valid, then one atomic write; else nothing changes.
+        from .text import update
+        return update(self, values)
+
+    def public(self):
+        # Every setting, secrets masked when set.
+        from .text import public
+        return public(self)
+
+    def reset(self, keep):
+        # Every setting back to its default but those named in keep; -> their names.
+        from .text import reset
+        return reset(self, keep)

@@ -1,11 +1,17 @@
 # The command layer: every front end (HTTP, WebSocket, BLE, console) calls
 # these, and validation lives only here. A rejected command changes nothing.
-# What the running app uses all the time is here; the rarely used commands
-# are in commands_st and commands_setup, loaded on first use (__getattr__).
-from . import VERSION, battery
-from .compat import const, mem_free, ticks_diff, ticks_ms
-from .errors import CommandError
-from .parse import id_list, parse_int
+# Parts, each loaded by the first call of one of its commands (the forwarding
+# stubs at the end of Commands):
+#   __init__  the hot verbs: motors, control, PWM servo, snapshot, the ST3215
+#             boot scan and telemetry (always loaded)
+#   st        the ST3215 verbs (ping, move, torque, id, state, telemetry settings)
+#   setup     settings, WiFi, radio mode, reboot, factory reset
+#   bridge    whether the servo bus may be bridged, and the state while it is
+#   factory   the factory reset's store rewrite (loaded by setup's factory_reset)
+from .. import VERSION, battery
+from ..compat import const, mem_free, ticks_diff, ticks_ms
+from ..errors import CommandError
+from ..parse import id_list, parse_int
 
 _ST_SCAN_FROM = const(1)
 _ST_SCAN_TO = const(20)
@@ -55,27 +61,6 @@ class Commands:
         self.last_control_ms = self.ticks()  # the holder's last motor command or heartbeat
         self.lease_ms = 0        # timeout the holder asked for (heartbeat), not stored
 
-    def __getattr__(self, name):
-        # Called only for a name not found: a rarely used command, whose
-        # module is loaded on first use (ST3215 verbs ~3 KiB, settings and
-        # radio ~2 KiB of heap) and its function made a method of the class.
-        if name.startswith("_"):
-            raise AttributeError(name)
-        if name.startswith("st_"):
-            from . import commands_st as m
-        elif name.startswith("bridge_"):
-            from . import commands_bridge as m  # the servo-bus bridge, ~1 KiB
-        else:
-            from . import commands_setup as m
-        setattr(Commands, name, getattr(m, name))
-        return getattr(self, name)
-
-    def set_wifi(self, ssid, password=""):
-        # A real method: tools/deploy.py checks credentials with Commands.set_wifi.
-        from .commands_setup import set_wifi
-
-        return set_wifi(self, ssid, password)
-
     # --- motors -------------------------------------------------------
     def motor_index(self, mid):
         ids = self.state.motor_ids
@@ -118,8 +103,6 @@ class Commands:
         if changed:
             st.notify("motors")
         return new
-
-    set_motor_list = set_motors
 
     def set_named_motors(self, msg, who=LOCAL):
         # A JSON object's motors (WebSocket, MQTT), as /motors: only the ids
@@ -251,15 +234,17 @@ class Commands:
                 "max_hz": self.cfg.st_baud // (10 * wire) if n else 0}
 
     # True while the console runs a command's synchronous part: the log
-    # lines that only repeat its answer are left out (commands_setup).
+    # lines that only repeat its answer are left out (commands/setup.py).
     console_busy = False
+    bridge_lock = False  # the bridge holds the driver's lock (commands/bridge.py)
 
     # --- ST3215 bus servos: discovery and telemetry -------------------
     # self.st is the driver (st3215.driver.Driver), set by the app; None
     # when the bus could not be opened.
     st = None
 
-    def _st(self):
+    def st_driver(self):
+        # The driver, when the bus is there and not bridged (the st verbs' first check).
         if self.st is None:
             raise CommandError("ST3215 bus is not available", 409)
         if self.state.bridge:
@@ -273,7 +258,7 @@ class Commands:
         hi = _ST_SCAN_TO if to is None else st_id(to)
         if lo > hi:
             raise CommandError("Scan range must run from the lower id to the higher")
-        drv = self._st()
+        drv = self.st_driver()
         found = await drv.scan(lo, hi)
         self.state.st_ids = found
         self.state.notify("st_ids")
@@ -338,3 +323,112 @@ class Commands:
 
     _poll_found = _poll_want = None
     _poll_ids = ()
+
+    # --- on demand: the forwarding stubs of the parts ----------------------
+    # commands/st.py: the ST3215 verbs
+    def st_ids(self):
+        from .st import st_ids
+        return st_ids(self)
+
+    def st_list(self):
+        from .st import st_list
+        return st_list(self)
+
+    def st_ping(self, sid):
+        from .st import st_ping
+        return st_ping(self, sid)
+
+    def st_move(self, sid, pos, speed=None, acc=None):
+        from .st import st_move
+        return st_move(self, sid, pos, speed, acc)
+
+    def st_move_all(self, targets, speed=None, acc=None):
+        from .st import st_move_all
+        return st_move_all(self, targets, speed, acc)
+
+    def st_move_discovered(self, pos, speed=None, acc=None):
+        from .st import st_move_discovered
+        return st_move_discovered(self, pos, speed, acc)
+
+    def st_torque(self, sid, on):
+        from .st import st_torque
+        return st_torque(self, sid, on)
+
+    def st_setid(self, sid, new):
+        from .st import st_setid
+        return st_setid(self, sid, new)
+
+    def st_state(self, sid):
+        from .st import st_state
+        return st_state(self, sid)
+
+    def st_mode(self, sid, mode):
+        from .st import st_mode
+        return st_mode(self, sid, mode)
+
+    def st_wheel(self, sid, speed, acc=None):
+        from .st import st_wheel
+        return st_wheel(self, sid, speed, acc)
+
+    def st_calibrate(self, sid):
+        from .st import st_calibrate
+        return st_calibrate(self, sid)
+
+    def st_telemetry(self, hz=None, ids=None, ms=None):
+        from .st import st_telemetry
+        return st_telemetry(self, hz, ids, ms)
+
+    # commands/setup.py: settings, WiFi, radio mode, reboot
+    def get_settings(self, name=None):
+        from .setup import get_settings
+        return get_settings(self, name)
+
+    def set_settings(self, texts):
+        from .setup import set_settings
+        return set_settings(self, texts)
+
+    def set_setting(self, name, text):
+        from .setup import set_settings
+        return set_settings(self, {name: text})
+
+    def set_wifi(self, ssid, password=""):
+        # (tools/deploy.py checks credentials with Commands.set_wifi too)
+        from .setup import set_wifi
+        return set_wifi(self, ssid, password)
+
+    def forget_wifi(self):
+        from .setup import forget_wifi
+        return forget_wifi(self)
+
+    def factory_reset(self, boot=None):
+        from .setup import factory_reset
+        return factory_reset(self, boot)
+
+    def set_radio_mode(self, mode, reboot=True):
+        from .setup import set_radio_mode
+        return set_radio_mode(self, mode, reboot)
+
+    def reboot(self, why="requested"):
+        from .setup import reboot
+        return reboot(self, why)
+
+    def release_servo(self):
+        from .setup import release_servo
+        return release_servo(self)
+
+    def flash(self, message):
+        from .setup import flash
+        return flash(self, message)
+
+    # commands/bridge.py: the servo-bus bridge's checks and state
+    def bridge_check(self, kind, baud=None):
+        from .bridge import bridge_check
+        return bridge_check(self, kind, baud)
+
+    def bridge_begin(self, kind, baud=None):
+        from .bridge import bridge_begin
+        return bridge_begin(self, kind, baud)
+
+    def bridge_end(self, why):
+        from .bridge import bridge_end
+        return bridge_end(self, why)

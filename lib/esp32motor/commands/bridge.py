@@ -1,10 +1,10 @@
 # The bridge's part of the command layer (README "Use the board as a servo
 # adapter"): whether the servo bus may be bridged, and the state while it is.
-# Loaded on first use, as methods of Commands (see its __getattr__). The
-# forwarding itself is in bridge.py; servo commands are refused by Commands._st
-# while state.bridge is set.
-from .commands import number
-from .errors import CommandError
+# Loaded by the first of them, through the Commands stubs. The forwarding
+# itself is in esp32motor/bridge.py; servo commands are refused by
+# Commands.st_driver while state.bridge is set.
+from ..errors import CommandError
+from . import number
 
 # What Feetech's tools offer for the bus; the host picks one for the USB side.
 BAUDS = (1000000, 500000, 250000, 115200, 76800, 57600, 38400, 19200, 9600)
@@ -36,7 +36,7 @@ async def bridge_begin(self, kind, baud=None):
     st.bridge = kind  # from here servo commands are refused
     st.notify("bridge")
     await self.st.lock.acquire()
-    self._bridge_lock = True
+    self.bridge_lock = True
     self.log("bridge: servo bus bridged to %s%s" % (kind, " at %d baud" % baud if kind == "usb" else ""))
     return baud
 
@@ -47,8 +47,8 @@ def bridge_end(self, why):
     if not kind:
         return
     st.bridge = None
-    if getattr(self, "_bridge_lock", False):
-        self._bridge_lock = False
+    if self.bridge_lock:
+        self.bridge_lock = False
         self.st.lock.release()
     st.notify("bridge")
     self.log("bridge: %s bridge ended (%s); the firmware's servo tasks resume" % (kind, why))
