@@ -1,7 +1,7 @@
 # What a custom firmware image freezes: a MicroPython manifest, read by the
 # esp32 port's build (see README "Getting firmware on a board"). Relative paths
 # are from this file. `make firmware` fills build/deps/ (the pinned microdot
-# release, `make frozen-deps`) and build/gen/ (tools/gen_frozen.py) first.
+# release, `make frozen-deps`) and build/gen/ (`tools/frozen.py gen`) first.
 # tools/deploy.py puts the same modules on stock MicroPython; tests/test_manifest.py
 # keeps the two in step.
 

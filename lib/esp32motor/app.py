@@ -33,7 +33,7 @@ class App:
     def __init__(self, board, log=print):
         self.board = board
         self.log = log = console.Log(log)  # the console redraws its line around log lines
-        self.settings = s = Settings(board.storage, log, getattr(board, "factory_settings", None))
+        self.settings = s = Settings(board.storage, log, board.factory_settings)
         try:
             cfg = from_settings(s, board.motor_mode)
         except (ValueError, TypeError) as e:  # e.g. a hand-edited "board" of the wrong shape
@@ -44,7 +44,7 @@ class App:
         self.state = st = DeviceState(cfg.motor_ids)
         st.log = log
         st.radio_mode = s.get("radio_mode")
-        # the app is the command layer's motors (apply) and servo (set_angle, release)
+        # the app is the command layer's motors (apply) and servo (set_angle)
         self._bank = board.motor_bank(cfg)  # hw motor bank: apply(levels), enable(on), deinit()
         self._servo = board.servo_output(cfg)  # hw servo output: pulse_us(us), 0 releases
         self.commands = c = Commands(st, cfg, self, self, s, log)
@@ -153,7 +153,8 @@ class App:
             self._done.set()
 
     def _request_reboot(self, why):
-        # loaded on first use: the app stops shortly after (reboot.py)
+        # The command layer's reboot_hook(why): why is logged there (and tests
+        # record it). Loaded on first use: the app stops shortly after (reboot.py)
         from .reboot import later
 
         asyncio.create_task(later(self))
@@ -325,8 +326,8 @@ class App:
 
         self.st_bus = bus
         c = self.commands
-        # the C module's codec, or None: the Python one (a board without st_codec has none)
-        codec = self.board.st_codec() if hasattr(self.board, "st_codec") else None
+        # the C module's codec, or None: the Python one
+        codec = self.board.st_codec()
         c.st = Driver(bus, self.log, codec)
         st = self.state
         st.st_impl = impl
@@ -345,6 +346,22 @@ class App:
             await poll(self)
 
 
+def _boot_cfg(board):
+    # The configuration the BOOT button is read with before an app starts
+    # (its boot_pin): the stored one, else the defaults, since a broken store
+    # must not keep the board from reaching safe mode.
+    try:
+        return from_settings(Settings(board.storage, _quiet, board.factory_settings), board.motor_mode)
+    except Exception:
+        from .board import BoardConfig
+
+        return BoardConfig()
+
+
+def _quiet(*args):
+    pass  # the app's own read of the store reports what is wrong with it
+
+
 def run(board, log=print):
     # The loop main.py and the simulator share: run, always leave outputs
     # safe, and restart on a requested reboot. Early crashes count towards
@@ -353,7 +370,7 @@ def run(board, log=print):
 
     boot = Boot(board.storage, log)
     while True:
-        button = board.boot_button()
+        button = board.boot_button(_boot_cfg(board))
         why = boot.start(board.reset_cause(), button)
         if why:
             # loaded on first use: safe mode's outputs off and explanation

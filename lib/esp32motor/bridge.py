@@ -85,7 +85,7 @@ async def _watch(app, engine, boot, token=None):
         why = engine.end()
         if why:
             return why
-        if boot and board.boot_button():
+        if boot and board.boot_button(app.cfg):
             engine.stop()
             return "BOOT button"
         if token is not None and app.settings.get("api_token") != token:
@@ -113,12 +113,11 @@ async def usb(app, io, baud):
     out, guard = log.out, log.guard
     held = log.out = _Held()
     log.guard = None
-    setb = getattr(app.board, "console_baud", None)
+    setb = app.board.console_baud
     why = engine = None
     n = (0, 0)
     try:
-        if setb is not None:
-            setb(baud)
+        setb(baud)
         engine = _engine(app, "usb", io, _ConsoleHost(io, app.board.sleep_ms), baud)
         why = await _watch(app, engine, True)
         n = engine.counts()
@@ -127,8 +126,7 @@ async def usb(app, io, baud):
     finally:
         if engine is not None:
             engine.stop()  # ended already, or the app is stopping
-        if setb is not None:
-            setb(0)  # the console's own rate again
+        setb(0)  # the console's own rate again
         log.out, log.guard = out, guard
         app.commands.bridge_end(why or "stopped")
     for line in held.lines:

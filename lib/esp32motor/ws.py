@@ -46,8 +46,8 @@ class Hub:
 
     async def _watch(self):
         board = self.app.board
-        # the simulator's --ws-idle-ms shortens it for tests; a real board has no such attribute
-        limit = getattr(board, "ws_idle_ms", None) or IDLE_MS
+        # the simulator's --ws-idle-ms shortens it for tests; None on a real board
+        limit = board.ws_idle_ms or IDLE_MS
         try:
             while self.clients:
                 await board.sleep_ms(min(_WATCH_MS, limit // 4))

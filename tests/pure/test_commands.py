@@ -85,9 +85,6 @@ class FourMotorTest(unittest.TestCase):
         self.assertEqual(pins.get(pin, "freq"), 50)
         for bad in ("181", "-1", "-0", "1.5", "", "abc", 181, -1):
             self.assertRejected(self.cmd.set_servo, bad, message=ANGLE_ERROR)
-        self.cmd.release_servo()
-        self.assertEqual(pins.get(pin, "pulse_us"), 0)
-        self.assertIsNone(self.st.servo_angle)
 
     def test_config(self):
         self.assertEqual(

@@ -1,7 +1,10 @@
-# The simulated board: a peer of hw.device.Board that records every output
-# (duty, direction, STBY, pulse width) so tests assert on pins, not on the
-# model. Written in MicroPython-compatible Python: it also runs in the VM.
+# The simulated board: a peer of hw.device.Board (both implement the board
+# interface, esp32motor.hw.Board) that records every output (duty, direction,
+# STBY, pulse width) so tests assert on pins, not on the model. Written in
+# MicroPython-compatible Python: it also runs in the VM.
 import asyncio
+
+from esp32motor.hw import Board
 
 try:
     from time import ticks_ms as _ticks_ms
@@ -146,10 +149,6 @@ class SimOLED:
         self.shown = list(self._rows)
         self.shows += 1
 
-    def poweroff(self):
-        self.screen = []
-        self.shown = []
-
     shown = ()  # (y, x, text) of the last show()
 
     def render(self):
@@ -284,9 +283,7 @@ class SimUart0:
         return t
 
 
-class SimBoard:
-    name = "sim"
-
+class SimBoard(Board):
     def __init__(self, storage, motor_mode="four_motor", clock=None, wifi_fail=False,
                  battery_mv=11720, ina219=True, oled=True, http_port=8080, servos=(1, 2, 3), stbus=None):
         self.storage = storage
@@ -397,7 +394,7 @@ class SimBoard:
     def console(self):
         return self.console_io
 
-    def boot_button(self):
+    def boot_button(self, cfg):
         return self.boot_held
 
     def watchdog(self, seconds):

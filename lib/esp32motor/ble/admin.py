@@ -3,14 +3,20 @@
 # write, so a session that only drives the motors never pays for it).
 from binascii import hexlify
 
-from . import WIFI
+from ..commands import ST_SCAN_FROM, ST_SCAN_TO
 from ..compat import const
 from ..errors import CommandError
+from . import CHARACTERISTICS, WIFI
 
-_WIFI_MAX = const(97)  # 32 SSID + separator + 64 password
 _ST_CMD_LEN = const(6)
-_SCAN_FROM = const(1)  # opcode 0x06 defaults for a 0 byte
-_SCAN_TO = const(20)
+
+
+def _wifi_max():
+    # WiFi Config's length in the table (97: a 32-byte SSID, the separator
+    # and a 64-byte password, the settings' limits)
+    for row in CHARACTERISTICS:
+        if row[0] == WIFI:
+            return row[4]
 
 
 def log_bytes(key, data):
@@ -29,8 +35,9 @@ def decode_wifi(data):
     # SSID\0PASSWORD -> (ssid, password) bytes; trailing NULs are padding,
     # no separator means an empty password. Sizes and UTF-8 are checked by
     # the command layer.
-    if len(data) > _WIFI_MAX:
-        raise CommandError("WiFi Config write is %d bytes, at most %d" % (len(data), _WIFI_MAX))
+    most = _wifi_max()
+    if len(data) > most:
+        raise CommandError("WiFi Config write is %d bytes, at most %d" % (len(data), most))
     data = bytes(data)
     end = len(data)
     while end and data[end - 1] == 0:
@@ -62,7 +69,7 @@ def decode_st_cmd(data):
     if op == 0x05:
         return "st_state", (a,), "state %d" % a
     if op == 0x06:
-        a, b = a or _SCAN_FROM, b or _SCAN_TO
+        a, b = a or ST_SCAN_FROM, b or ST_SCAN_TO
         return "st_scan", (a, b), "scan %d-%d" % (a, b)
     if op == 0x07:
         a, b = a | b << 8, c | d << 8

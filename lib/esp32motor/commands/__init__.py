@@ -13,8 +13,8 @@ from ..compat import const, mem_free, ticks_diff, ticks_ms
 from ..errors import CommandError
 from ..parse import id_list, parse_int
 
-_ST_SCAN_FROM = const(1)
-_ST_SCAN_TO = const(20)
+ST_SCAN_FROM = const(1)  # the scan range when none is given (BLE's 0 bytes too)
+ST_SCAN_TO = const(20)
 _TELEMETRY_GAP_MS = const(2)  # the least idle time after each telemetry cycle
 # Settings read only at boot; the rest (motor_timeout_ms, low_battery_mv,
 # ble_disconnect_stop, api_token, ...) apply at once.
@@ -254,8 +254,8 @@ class Commands:
 
     async def st_scan(self, frm=None, to=None):
         # The discovered list becomes what this scan found.
-        lo = _ST_SCAN_FROM if frm is None else st_id(frm)
-        hi = _ST_SCAN_TO if to is None else st_id(to)
+        lo = ST_SCAN_FROM if frm is None else st_id(frm)
+        hi = ST_SCAN_TO if to is None else st_id(to)
         if lo > hi:
             raise CommandError("Scan range must run from the lower id to the higher")
         drv = self.st_driver()
@@ -411,10 +411,6 @@ class Commands:
     def reboot(self, why="requested"):
         from .setup import reboot
         return reboot(self, why)
-
-    def release_servo(self):
-        from .setup import release_servo
-        return release_servo(self)
 
     def flash(self, message):
         from .setup import flash

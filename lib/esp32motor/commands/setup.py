@@ -1,6 +1,7 @@
-# The settings, WiFi, radio-mode and reboot commands and the servo's release
-# (no front end's): loaded by the first of them, through the Commands stubs.
+# The settings, WiFi, radio-mode and reboot commands: loaded by the first of
+# them, through the Commands stubs.
 from ..errors import CommandError
+from ..settings import SCHEMA
 from ..settings.text import from_text, shown
 
 # Settings with a command of their own, whose rules (an SSID of 1-32 bytes, a
@@ -47,11 +48,12 @@ def set_wifi(self, ssid, password=""):
     # ssid/password as str (console) or bytes (BLE); limits in bytes.
     ssid = _text(ssid, "SSID")
     password = _text(password, "Password")
-    n = len(ssid.encode())
-    if n < 1 or n > 32:
-        raise CommandError("SSID must be 1-32 bytes")
-    if len(password.encode()) > 64:
-        raise CommandError("Password must be at most 64 bytes")
+    n, most = len(ssid.encode()), SCHEMA["wifi_ssid"][1]
+    if n < 1 or n > most:
+        raise CommandError("SSID must be 1-%d bytes" % most)
+    most = SCHEMA["wifi_password"][1]
+    if len(password.encode()) > most:
+        raise CommandError("Password must be at most %d bytes" % most)
     self.settings.update({"wifi_ssid": ssid, "wifi_password": password})
     if not self.console_busy:  # the console's answer says the same
         self.log("wifi: credentials saved for '%s'" % ssid)
@@ -91,12 +93,6 @@ def reboot(self, why="requested"):
     self.log("rebooting: " + why)
     if self.reboot_hook:
         self.reboot_hook(why)
-
-
-def release_servo(self):
-    self.servo.release()
-    self.state.servo_angle = None
-    self.state.notify("servo")
 
 
 def flash(self, message):

@@ -39,8 +39,7 @@ async def run(app):
     # The app's console task; ends when the board has none or input closes.
     # It only polls until the first byte: the session (session.Console)
     # loads then.
-    make = getattr(app.board, "console", None)
-    io = make() if make else None
+    io = app.board.console()
     if io is None:
         return
     def guard(on):

@@ -1,33 +1,136 @@
-# Hardware layer: the only code that touches machine, network, bluetooth,
-# esp32 or the C module. Two peers implement the same Board interface:
-#   hw.device.Board         the ESP32 (this package)
-#   simulator.board.SimBoard  a simulated board (tools/simulator/, host and VM only)
-#
-# Board(storage_dir)
-#   .name                    "device" or "sim"
-#   .storage                 folder of the settings store
-#   .motor_bank(cfg)         -> .count, .apply([(duty_u16, in1, in2), ...]), .enable(on) (TB6612 STBY high = driver on), .deinit()
-#   .servo_output(cfg)       -> .pulse_us(us) (0 releases the output), .deinit()
-#   .i2c(cfg)                -> machine.I2C-like: readfrom_mem, writeto_mem, scan
-#   .display(cfg, i2c)       -> framebuf-like: fill, text, show, poweroff; None if absent
-#   .st_bus(cfg)             -> (bus, "c" | "python"): the ST3215 transport
-#   .c_bridge(bus, kind, host, baud, echo) -> the C servo-bus bridge (.end(), .stop(), .counts())
-#                            or None: the Python twin runs (st3215/bridge.py)
-#   .console_baud(baud)      optional: the console UART at the bridge's rate (0: back)
-#   .wlan()                  -> network.WLAN(STA_IF)-like
-#   .set_hostname(name)
-#   .unique_id()             -> bytes that no other board has, the same every boot (MQTT client id)
-#   .ble(binding)            -> the BLE binding: binding(bluetooth.UUID) (see ble/)
-#   .boot_button()           -> True while the BOOT button is held
-#   .watchdog(seconds)       -> .feed()
-#   .console()               -> the serial console: .interactive, .getc(), .write(b); None if none
-#   .reset()                 reboot (the simulator restarts the app in-process,
-#                            or its process when an update changed the code)
-#   .app_partitions()        -> (running, boot, next update) partition labels, next None
-#                            with one app partition; None without partitions (ota_*.py)
-#   .partition_size(label)   -> bytes
-#   .write_block(label, n, buf) / .read_block(label, n, buf)   4 KiB block n (a write erases first)
-#   .set_boot(label)         the partition the next reset boots (OSError: not a valid image)
-#   .confirm_firmware()      the running firmware is kept (cancels the bootloader's rollback)
-#   .reset_cause()           "power", "hard", "watchdog", "soft", "deepsleep" or "other"
-#   .ticks_ms()              the clock every timeout uses
+# The hardware layer: the only code that touches machine, network, bluetooth,
+# esp32 or the C module. Parts:
+#   __init__  Board, the board interface as code: every member the
+#             application uses of a board (loaded with either board)
+#   device    the ESP32's Board (main.py loads it; the simulator never does)
+# The simulated board (simulator.board.SimBoard in tools/, host and VM only)
+# is its peer.
+# Both subclass Board and implement every method that raises here;
+# tests/test_board_interface.py checks that they provide the same members with
+# the same signatures, and that the application uses no member not listed here.
+# A board may set the plain attributes below; the methods with a body are
+# what a board without that part does.
+
+
+class Board:
+    # --- what a board is -------------------------------------------------
+    storage = "/"         # folder of the settings store, the boot record and updates
+    motor_mode = None     # the image's motor mode, None: board.default_mode()
+    factory_settings = None  # {name: value}: settings a fresh store starts from (the simulator's)
+    http_host = "0.0.0.0"  # where the REST API and the bridge's TCP port listen
+    http_port = 80
+    ws_idle_ms = None     # a WebSocket's idle limit, None: the firmware's (ws.IDLE_MS)
+    leave_hint = None     # how to leave safe mode on this board, None: the REPL's way
+    release_hint = None   # what to do about a BOOT button held at boot, None: release it
+    app = None            # the App running on it (set by app.run; the simulator stops it)
+
+    # --- time --------------------------------------------------------------
+    def ticks_ms(self):
+        # -> the clock every timeout uses (ms, wraps as time.ticks_ms)
+        raise NotImplementedError
+
+    async def sleep_ms(self, ms):
+        # every wait of the app's tasks
+        raise NotImplementedError
+
+    # --- outputs and buses ------------------------------------------------------
+    def motor_bank(self, cfg):
+        # -> .count, .apply([(duty_u16, in1, in2), ...]), .enable(on) (TB6612
+        #    STBY high = driver on), .deinit()
+        raise NotImplementedError
+
+    def servo_output(self, cfg):
+        # -> .pulse_us(us) (0 releases the output), .deinit()
+        raise NotImplementedError
+
+    def i2c(self, cfg):
+        # -> machine.I2C-like: readfrom_mem, writeto_mem, scan
+        raise NotImplementedError
+
+    def display(self, cfg, i2c):
+        # -> framebuf-like (fill, text, show), or None when there is no display
+        raise NotImplementedError
+
+    def st_bus(self, cfg):
+        # -> (bus, "c" | "python"): the ST3215 transport (stbus.Bus or st3215.bus.Bus)
+        raise NotImplementedError
+
+    def st_codec(self):
+        # -> the ST3215 packet codec of the C module, or None: the Python one
+        return None
+
+    def c_bridge(self, bus, kind, host, baud, echo):
+        # -> the servo-bus bridge in C (.end(), .stop(), .counts()), or None:
+        #    the Python twin runs (st3215/bridge.py)
+        return None
+
+    def console_baud(self, baud):
+        # the console's UART at the bridge's rate (0: back to the REPL's)
+        return None
+
+    # --- radio -------------------------------------------------------------------
+    def wlan(self):
+        # -> network.WLAN(STA_IF)-like
+        raise NotImplementedError
+
+    def set_hostname(self, name):
+        raise NotImplementedError
+
+    def unique_id(self):
+        # -> bytes no other board has, the same every boot (the MQTT client id)
+        raise NotImplementedError
+
+    def ble(self, binding):
+        # -> the BLE binding that serves the ble face's table (.run(gatt)):
+        #    binding(bluetooth.UUID) on the device, where binding is the front
+        #    end's constructor handed in by the ble face (this layer imports
+        #    nothing above it); the simulator's own (Bumble) elsewhere
+        raise NotImplementedError
+
+    # --- the rest of the board ----------------------------------------------------
+    def boot_button(self, cfg):
+        # -> True while the BOOT button (cfg.boot_pin) is held
+        raise NotImplementedError
+
+    def watchdog(self, seconds):
+        # -> an armed watchdog: .feed()
+        raise NotImplementedError
+
+    def console(self):
+        # -> the serial console: .interactive, .getc(), .write(b); or None
+        return None
+
+    # The app partitions, for firmware updates (ota_firmware.py, ota_status.py),
+    # each named by its label ("ota_0", "ota_1"); OSError is the port's.
+    def app_partitions(self):
+        # -> (running, boot, next update) labels, next None with one app
+        #    partition; None: the board has none (updates of the app only)
+        return None
+
+    def partition_size(self, label):
+        # -> bytes
+        raise NotImplementedError
+
+    def write_block(self, label, block, buf):
+        # 4 KiB block number `block`: erased, then written
+        raise NotImplementedError
+
+    def read_block(self, label, block, buf):
+        raise NotImplementedError
+
+    def set_boot(self, label):
+        # the partition the next reset boots, on probation (OSError: not a valid image)
+        raise NotImplementedError
+
+    def confirm_firmware(self):
+        # the running firmware is kept (cancels the bootloader's rollback)
+        return None
+
+    def reset_cause(self):
+        # -> "power", "hard", "watchdog", "soft", "deepsleep" or "other"
+        raise NotImplementedError
+
+    def reset(self):
+        # reboot (the simulator restarts the app in-process, or its process
+        # when an update changed the code)
+        raise NotImplementedError

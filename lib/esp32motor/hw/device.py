@@ -1,9 +1,10 @@
-# The ESP32 implementation of the hardware layer.
+# The ESP32's Board (the interface and what each member does: hw/__init__.py).
 import asyncio
 
 import machine
 
 from ..compat import ticks_ms
+from . import Board as BoardInterface
 
 try:
     import stbus as _c  # the C user module, when the firmware has it
@@ -111,14 +112,9 @@ class _Uart0:
         self._out.write(data)
 
 
-class Board:
-    name = "device"
-    http_host = "0.0.0.0"
-    http_port = 80
-
+class Board(BoardInterface):
     def __init__(self, storage="/"):
         self.storage = storage
-        self.motor_mode = None  # the image's default, see board.default_mode
 
     async def sleep_ms(self, ms):
         await asyncio.sleep_ms(ms)
@@ -198,8 +194,8 @@ class Board:
 
         return binding(bluetooth.UUID)
 
-    def boot_button(self):
-        return machine.Pin(0, machine.Pin.IN, machine.Pin.PULL_UP).value() == 0
+    def boot_button(self, cfg):
+        return machine.Pin(cfg.boot_pin, machine.Pin.IN, machine.Pin.PULL_UP).value() == 0
 
     def watchdog(self, seconds):
         return machine.WDT(timeout=seconds * 1000)

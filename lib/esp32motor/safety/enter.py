@@ -32,7 +32,7 @@ def enter(board, log, why, button=False):
         board.motor_bank(from_settings(Settings(board.storage, log), board.motor_mode)).deinit()
     except Exception as e:  # the configuration may be what crashes the app
         log("safe mode: motor pins left at reset state (%s)" % e)
-    hint = getattr(board, "release_hint", RELEASE_HINT) if button else getattr(board, "leave_hint", LEAVE_HINT)
+    hint = (board.release_hint or RELEASE_HINT) if button else (board.leave_hint or LEAVE_HINT)
     for line in explain(why, hint, button):
         log(line)
     return "safe-mode"

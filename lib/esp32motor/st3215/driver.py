@@ -167,7 +167,7 @@ class Driver:
                  "st_echo (tools/deploy.py --board with {\"st_echo\": true}; simulator: --st-echo)")
 
     # --- the boot scan and the telemetry ------------------------------------
-    async def scan(self, frm=1, to=20):
+    async def scan(self, frm, to):
         # Ping each id in turn (its mode is read too, for mode checks),
         # yielding between ids so nothing else starves.
         t0 = ticks_ms()
