@@ -346,7 +346,7 @@ class App:
             await poll(self)
 
 
-def _boot_cfg(board):
+def boot_config(board):
     # The configuration the BOOT button is read with before an app starts
     # (its boot_pin): the stored one, else the defaults, since a broken store
     # must not keep the board from reaching safe mode.
@@ -370,7 +370,7 @@ def run(board, log=print):
 
     boot = Boot(board.storage, log)
     while True:
-        button = board.boot_button(_boot_cfg(board))
+        button = board.boot_button(boot_config(board))
         why = boot.start(board.reset_cause(), button)
         if why:
             # loaded on first use: safe mode's outputs off and explanation

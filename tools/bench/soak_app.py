@@ -618,7 +618,7 @@ async def main(config):
     boots = [0]
 
     async def start():
-        boot.start(board.reset_cause(), board.boot_button())
+        boot.start(board.reset_cause(), board.boot_button(app_mod.boot_config(board)))
         a = app_mod.App(board, log=log)
         a.boot = boot
         a.start_http = lambda: a.booted("radio")  # the clients call the server's handle_request themselves

@@ -308,7 +308,7 @@ async def whole_app():
     from esp32motor.safety import Boot
 
     boot = Boot(board.storage, logs.append)
-    boot.start(board.reset_cause(), board.boot_button())
+    boot.start(board.reset_cause(), board.boot_button(app_mod.boot_config(board)))
     a = app_mod.App(board, log=logs.append)
     a.boot = boot
     served = []
