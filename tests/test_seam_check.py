@@ -33,7 +33,8 @@ def test_the_device_package_calls_the_port_api_as_published():
     ("hw/device.py", "duty_u16=0),", "duty_u17=0),", 'Unexpected keyword argument "duty_u17" for "PWM"'),
     ("hw/device.py", "machine.WDT(timeout=", "machine.WDT(timeout_ms=", 'Unexpected keyword argument "timeout_ms" for "WDT"'),
     ("hw/device.py", "network.WLAN(network.STA_IF)", "network.WLAN(network.STA_IFF)", 'no attribute "STA_IFF"'),
-    ("hw/device.py", "machine.Pin(0, machine.Pin.IN", "machine.Pinn(0, machine.Pin.IN", 'no attribute "Pinn"'),
+    ("hw/device.py", "machine.Pin(cfg.boot_pin, machine.Pin.IN", "machine.Pinn(cfg.boot_pin, machine.Pin.IN",
+         'no attribute "Pinn"'),
     ("hw/device.py", "select.POLLIN)", "select.POLLINN)", 'no attribute "POLLINN"'),
     # esp32.Partition, the firmware updates' flash (Board.app_partitions ... confirm_firmware)
     ("hw/device.py", "Partition(label).writeblocks(block, buf)", "Partition(label).writeblocks(buf)",

@@ -10,7 +10,7 @@ import tempfile
 import vm
 from common import ROOT, Row, bare_server, free_port, sim_server
 
-sys.path.insert(0, os.path.join(ROOT, "tools"))
+sys.path[:0] = [os.path.join(ROOT, "lib"), os.path.join(ROOT, "tools")]
 
 from simulator.board import SimWLAN  # noqa: E402
 
