@@ -41,13 +41,11 @@ LAYERS = (
     ("front ends", ("http", "console", "ble", "mqtt", "bridge", "display")),
     ("root", ("app", "main")),
 )
-# Until the http, console and core rooms have moved their flat modules into
+# Until the http room has moved its flat modules into
 # subpackages: which unit each flat module belongs to.
 LEGACY = {
     "http_api": "http", "http_admin": "http", "http_errors": "http", "http_ota": "http", "http_st": "http",
     "http_token": "http", "ws": "http", "ws_frames": "http",
-    "commands_bridge": "commands", "commands_setup": "commands", "commands_st": "commands", "factory": "commands",
-    "settings_text": "settings",
 }
 # Modules whose layer is not their folder's: the boot record and the app
 # slot's choice imports nothing of the package (it runs before the package is
