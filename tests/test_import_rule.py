@@ -319,15 +319,6 @@ def _first_import(first, modules, imports):
 KNOWN = {
     # bridge: drain and the token check move to the core (after the http room's move)
     "esp32motor.bridge: front end bridge imports front end http",
-    # core room: the faces of hw/ and st3215/ name their parts
-    "esp32motor.hw: the face's opening comment does not name its part device",
-    "esp32motor.st3215: the face's opening comment does not name its part admin",
-    "esp32motor.st3215: the face's opening comment does not name its part api",
-    "esp32motor.st3215: the face's opening comment does not name its part bridge",
-    "esp32motor.st3215: the face's opening comment does not name its part bus",
-    "esp32motor.st3215: the face's opening comment does not name its part driver",
-    "esp32motor.st3215: the face's opening comment does not name its part ops",
-    "esp32motor.st3215: the face's opening comment does not name its part protocol",
     # http room: the parts use public names of the face
     "esp32motor.http_admin: imports the private name _JSON from esp32motor.http_api",
     "esp32motor.http_errors: imports the private name _text from esp32motor.http_api",

@@ -1,13 +1,12 @@
 # The command layer: every front end (HTTP, WebSocket, BLE, console) calls
 # these, and validation lives only here. A rejected command changes nothing.
-# Parts, each loaded by the first call of one of its commands (the forwarding
-# stubs at the end of Commands):
-#   __init__  the hot verbs: motors, control, PWM servo, snapshot, the ST3215
-#             boot scan and telemetry (always loaded)
-#   st        the ST3215 verbs (ping, move, torque, id, state, telemetry settings)
-#   setup     settings, WiFi, radio mode, reboot, factory reset
-#   bridge    whether the servo bus may be bridged, and the state while it is
-#   factory   the factory reset's store rewrite (loaded by setup's factory_reset)
+# This face holds the hot verbs (motors, control, PWM servo, snapshot, the
+# ST3215 boot scan and telemetry). Parts, each loaded by the first call of one
+# of its commands (the forwarding stubs at the end of Commands):
+#   st.py       the ST3215 verbs (ping, move, torque, id, state, telemetry settings)
+#   setup.py    settings, WiFi, radio mode, reboot, factory reset
+#   bridge.py   whether the servo bus may be bridged, and the state while it is
+#   factory.py  the factory reset's store rewrite (loaded by setup.py's factory_reset)
 from .. import VERSION, battery
 from ..compat import const, mem_free, ticks_diff, ticks_ms
 from ..errors import CommandError

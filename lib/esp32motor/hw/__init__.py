@@ -1,8 +1,8 @@
 # The hardware layer: the only code that touches machine, network, bluetooth,
-# esp32 or the C module. Parts:
-#   __init__  Board, the board interface as code: every member the
-#             application uses of a board (loaded with either board)
-#   device    the ESP32's Board (main.py loads it; the simulator never does)
+# esp32 or the C module. This face is Board, the board interface as code:
+# every member the application uses of a board (loaded with either board).
+# Part:
+#   device.py  the ESP32's Board (main.py loads it; the simulator never does)
 # The simulated board (simulator.board.SimBoard in tools/, host and VM only)
 # is its peer.
 # Both subclass Board and implement every method that raises here;

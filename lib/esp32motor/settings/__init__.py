@@ -1,10 +1,9 @@
 # Settings in flash: one JSON file replaced atomically (write a temporary file,
 # then rename), so a write cut at any byte leaves the old or the new settings.
-# Parts:
-#   __init__  the schema, the rules (valid) and reading the store (always loaded)
-#   text      changing and showing them: update, public and reset (through the
-#             Settings stubs), the settings commands' text parsing, the rules
-#             as messages, the secrets' mask; loaded by the first change or show
+# This face holds the schema, the rules (valid) and reading the store. Part:
+#   text.py  changing and showing them: update, public and reset (through the
+#            Settings stubs), the settings commands' text parsing, the rules as
+#            messages, the secrets' mask; loaded by the first change or show
 import json
 import os
 
