@@ -61,9 +61,11 @@ test-vm: node venv
 	  node tests/vm/run.mjs
 
 # The heap soak (docs/performance.md, soak): the whole app on the simulated
-# board at the ESP32's 56 KiB starting heap in the MicroPython VM, 20 000
-# mixed operations; prints its figures, exits 1 on a fault, a leak or a
-# missed budget. SOAK_ARGS=--ops N for another length.
+# board, 20 000 mixed operations, twice: in the MicroPython VM from the
+# ESP32's 56 KiB starting heap, and on the unix port under a hard cap of
+# 112 000 bytes scaled by the app's 64-bit/32-bit heap ratio (measured first);
+# prints its figures, exits 1 on a fault, a leak or a missed budget.
+# SOAK_ARGS="--ops N" for another length, "--only vm|unix" for one run.
 SOAK_ARGS ?=
 .PHONY: soak
 soak: venv node

@@ -61,9 +61,10 @@ def rom_image(lib):
     return path
 
 
-def unix_app(lib):
+def unix_app(lib, rom=None):
     # The whole app under the MicroPython unix port (64-bit), from the same
-    # .mpy tree, serving real requests over loopback (tools/bench/unix_heap.py).
+    # .mpy tree (or ROM image), serving real requests over loopback
+    # (tools/bench/unix_heap.py).
     import os
     import subprocess
     import sys
@@ -77,7 +78,8 @@ def unix_app(lib):
     tools = os.path.join(ROOT, "tools")
     env = dict(os.environ, MICROPYPATH=":".join([".frozen", lib, tools]))
     with tempfile.TemporaryDirectory(prefix="bench-unix-") as state:
-        r = subprocess.run(micropython_command() + [os.path.join(HERE, "unix_heap.py"), str(free_port()), state],
+        r = subprocess.run(micropython_command() + [os.path.join(HERE, "unix_heap.py"), str(free_port()), state]
+                           + ([rom] if rom else []),
                            env=env, capture_output=True, text=True, timeout=120)
     for line in r.stdout.splitlines():
         if line.startswith("BENCH "):

@@ -1,18 +1,20 @@
 # The soak, run inside MicroPython (the WebAssembly VM through
-# tests/vm/bench.mjs, or the unix port): the whole application on the
-# simulated board with 16 virtual servos, driven by clients the way a robot
-# uses it, at the board's heap size. tools/bench/soak.py starts it and reads
-# its "SOAK <json>" lines.
-#   CONFIG = {"ops": n, "paths": [...], "gc_js_ms": n, "mem_info_ms": n, "state": dir}
+# tests/vm/bench.mjs and vm_soak.py, or the unix port through unix_soak.py):
+# the whole application on the simulated board with 16 virtual servos,
+# driven by clients the way a robot uses it, at the board's heap size.
+# tools/bench/soak.py starts it and reads its "SOAK <json>" line.
+#   config = {"ops": n, "state": dir, "runtime": bytes, "first_area": bytes,
+#             "gc_js_ms": n (VM), "collect_ms": n (unix port), "probe": bool}
 # The clients talk to the application's own entry points, as the board's
 # network stack and radios would: HTTP and the WebSocket through the server's
 # handle_request (microdot's per-connection call) on in-memory streams, the
 # console through its UART, BLE through the stack-independent GATT service.
-# Phases: boot, warm-up (every kind of operation once, so every module loaded
-# on first use is in), the first half, a reboot (as the console's `reboot`),
-# the second half, idle. Heap: the GC heap's total (it grows on demand) and
-# free space are sampled every few ms; the live heap after collecting is
-# taken after warm-up and after the workload (a leak shows as the difference).
+# Phases: boot, warm-up (every kind of operation twice, so every module
+# loaded on first use is in), the first half, a reboot (as the console's
+# `reboot`), a warm-up again, the second half, idle. Heap: the total (it
+# grows on demand in the VM), the live heap just after each collection (its
+# peak, and the least free then), and the live heap after collecting at the
+# ends of each half (a leak shows as growth over a half).
 import asyncio
 import gc
 import json
@@ -63,9 +65,12 @@ _SPLIT = 128 * 1024 * 1024 if js is not None else 0
 
 
 class Heap:
-    # Peak total (what the heap grew to), minimum free and the phase that
-    # held each; on the unix port mem_info's largest free block too (the
-    # host reads those lines).
+    # What the heap grew to (its total; the phase and the operations running
+    # at each growth), the live heap at its highest (in use just after a
+    # collection) and the least free then, each with its phase. The VM sees
+    # its collections as they happen (_Timers); on the unix port the sampler
+    # collects every collect_ms itself and prints mem_info() for its largest
+    # free block (the host reads those lines).
     def __init__(self):
         self.phase = "boot"
         self.peak = 0
@@ -76,12 +81,31 @@ class Heap:
         self.samples = 0
         self.growth = []
         self.used = self.low = gc.mem_alloc()
+        self.total = self.used + gc.mem_free() - _SPLIT
         self.collections = self.burst = 0
+        self.live_peak = 0
+        self.live_peak_phase = None
+        self.live_peak_at = ()
         self.burst_at = ()
         self.last = {}  # client -> the operation it ran last
         self.running = True
         self.progress = None  # a function printing progress (config "progress": True)
         self.board = None
+
+    def collected(self, used):
+        # In use just after a collection: what was live then; its peak is
+        # what the heap must hold, wherever the collections fall.
+        self.collections += 1
+        if self.phase == "boot":  # the first imports: the board loads those from flash
+            return
+        if used > self.live_peak:
+            self.live_peak = used
+            self.live_peak_phase = self.phase
+            self.live_peak_at = tuple(self.last.values())
+        free = self.total - used
+        if self.min_free is None or free < self.min_free:
+            self.min_free = free
+            self.min_free_phase = self.phase
 
     def set(self, phase):
         self.phase = phase
@@ -90,9 +114,8 @@ class Heap:
     def sample(self):
         free = gc.mem_free() - _SPLIT
         used = gc.mem_alloc()
-        total = used + free
+        self.total = total = used + free
         if used < self.used:  # collected since the last sample
-            self.collections += 1
             self.low = used
         elif used - self.low > self.burst:
             self.burst = used - self.low  # the most allocated between two collections
@@ -101,18 +124,16 @@ class Heap:
         self.samples += 1
         if total > self.peak:
             if len(self.growth) < 10:  # when it grew, how much was in use, what ran last
-                self.growth.append((self.phase, total, total - free, tuple(self.last.values())))
+                self.growth.append((self.phase, total, used, tuple(self.last.values())))
             self.peak = total
             self.peak_phase = self.phase
-        if self.min_free is None or free < self.min_free:
-            self.min_free = free
-            self.min_free_phase = self.phase
         p = self.by_phase.get(self.phase)
         if p is None or total > p:
             self.by_phase[self.phase] = total
 
     async def run(self):
-        t_js = t_info = t_prog = ticks_ms()
+        t_js = t_gc = t_prog = ticks_ms()
+        every = cfg.get("collect_ms", 100)
         while self.running:
             if ticks_diff(ticks_ms(), t_prog) >= 1000:
                 if self.progress:
@@ -126,12 +147,14 @@ class Heap:
             if _JS_GC is not None and ticks_diff(now, t_js) >= cfg.get("gc_js_ms", 250):
                 _JS_GC()  # as the heap bench: a board's asyncio holds no such objects
                 t_js = now
-            if cfg.get("mem_info_ms") and ticks_diff(now, t_info) >= cfg["mem_info_ms"]:
+            if js is None and ticks_diff(now, t_gc) >= every:
+                gc.collect()
+                self.collected(gc.mem_alloc())
                 import micropython
 
                 print("SOAKPHASE " + self.phase)
-                micropython.mem_info()  # the host parses "max free sz"
-                t_info = now
+                micropython.mem_info()  # the host reads "max free sz", the largest free block
+                t_gc = now
             await asyncio.sleep_ms(5)
 
 
@@ -472,6 +495,7 @@ class Workload:
             self.n += 1
             self.heap.last["http"] = t[0]
             await self.http(*t)
+            await turn()
             # paced, so the runtime has idle time: the VM collects only when
             # control goes back to JavaScript, which it does only when no
             # task is due (a board collects whenever an allocation needs it)
@@ -511,6 +535,7 @@ class Workload:
                 self.heap.last["ws"] = msg
                 conn.feed(ws_frame(msg))
                 s.ops["ws"] += 1
+                await turn()
                 t_next += WS_MS
                 wait = ticks_diff(t_next, ticks_ms())
                 if wait < -200:  # fell behind (a slow runtime): do not burst to catch up
@@ -533,6 +558,7 @@ class Workload:
             io.feed(_CONSOLE[k % len(_CONSOLE)] + b"\r")
             k += 1
             self.stats.ops["console"] += 1
+            await turn()
             await asyncio.sleep_ms(25)
 
     async def ble_client(self, until):
@@ -547,6 +573,7 @@ class Workload:
             else:
                 g.read(key)
             self.stats.ops["ble"] += 1
+            await turn()
             await asyncio.sleep_ms(20)
 
     async def round(self, io, until):
@@ -561,6 +588,83 @@ class Workload:
         if "ble" in on:
             run.append(self.ble_client(until))
         await asyncio.gather(*run)
+
+
+class _Timers:
+    # The VM's asyncio sets a JavaScript timer for every wakeup of every task
+    # (core._schedule_run_iter: js.setTimeout(_run_iter, dt)), and each call
+    # hands JavaScript a new proxy of the Python function and takes back a
+    # proxy of the timer: both stay in the heap, and in the VM's table of
+    # proxies (a list that only grows), until JavaScript's collector has run
+    # and then Python's. A board's asyncio allocates nothing per wakeup.
+    # Here asyncio's two calls go to one JavaScript closure made once, which
+    # takes only the delay: no proxy per wakeup (n counts them).
+    # The VM collects as control returns to JavaScript, so the heap in use
+    # when JavaScript next calls in is exactly what was live at that
+    # collection: entered() keeps the highest such reading.
+    def __init__(self, heap):
+        import asyncio.core as core
+
+        self.n = 0
+        self.heap = heap
+        self.out = None  # in use as the last call from JavaScript returned
+        self._run_iter = core._run_iter
+        self._set = js.eval(
+            "(f) => { let t = null; const run = () => { t = null; f(); };"
+            " return (dt) => { if (t !== null) clearTimeout(t); t = setTimeout(run, dt); }; }")(self.run)
+
+    def entered(self):
+        used = gc.mem_alloc()
+        if self.out is not None and used < self.out:
+            self.heap.collected(used)
+
+    def run(self):
+        self.entered()
+        self._run_iter()
+        self.out = gc.mem_alloc()
+
+    def setTimeout(self, f, dt):  # noqa: N802 (the name asyncio calls)
+        self.n += 1
+        self._set(dt)
+
+    def clearTimeout(self, t):  # noqa: N802
+        pass
+
+
+_turn_ev = None
+_kick = None
+
+
+def _vm_turns(heap):
+    # turn(): the calling task waits until JavaScript's event loop has had
+    # its turn, so the VM's pending collection runs (it collects only when
+    # control returns to JavaScript, which its asyncio does only when no task
+    # is due; a busy soak may go seconds without, and the heap grows instead
+    # where a board would have collected). One closure, made once: a turn
+    # allocates no proxy.
+    global _turn_ev, _kick
+    import asyncio.core as core
+
+    timers = _Timers(heap)
+    core.js = timers
+    _turn_ev = asyncio.Event()
+
+    def kicked():
+        timers.entered()
+        _turn_ev.set()
+        timers.out = gc.mem_alloc()
+
+    _kick = js.eval("(f) => () => setImmediate(f)")(kicked)
+    return timers
+
+
+async def turn():
+    # After each operation of each client (cfg "turn_every" operations): a
+    # board collects whenever an allocation needs it; the VM only here.
+    if _kick is not None:
+        _turn_ev.clear()
+        _kick()
+        await _turn_ev.wait()
 
 
 def _collectable_yields():
@@ -582,15 +686,14 @@ def _collectable_yields():
 async def main(config):
     cfg.update(config)
     sys.path[:0] = cfg.get("paths", ())
+    heap = Heap()
+    timers = _vm_turns(heap) if js is not None and cfg.get("turns", 1) else None
     if js is not None and cfg.get("yield_ms", 1):
         _collectable_yields()
     from simulator import board as simboard
     from simulator import stbus_model
 
-    heap = Heap()
     stats = Stats()
-    base = await live()  # the harness and the runtime, before the app exists
-    sampler = asyncio.create_task(heap.run())
     board = simboard.SimBoard(cfg.get("state", "/proj/state"), servos=SERVOS)
     # telemetry of the 16 servos at 20 Hz: the virtual servos answer in
     # Python on the runtime's own core (a real servo computes on its own), so
@@ -600,6 +703,18 @@ async def main(config):
     heap.board = board
     board.stbus = stbus_model.VirtualBus(SERVOS, clock=board.clock.ticks_ms)
     stbus_model.VirtualStream = replaying_stream(stbus_model.VirtualStream)  # SimBoard.st_bus makes one
+    # The virtual servos integrate their motion in floats every 5 ms of
+    # simulated time (each float a heap object on MicroPython): 16 servos
+    # refreshed once a second made ~100 KB of garbage in one go, the
+    # simulator's, not the app's. Here they step once a second.
+    stbus_model._STEP_MS = cfg.get("servo_step_ms", 1000)
+    # the runtime, the harness and the simulated board with its 16 virtual
+    # servos, before the app exists: base - runtime is what a board has not
+    base = await live()
+    if cfg.get("probe"):  # soak.py sizes the unix port's cap with it
+        emit(base=base, runtime=cfg.get("runtime", 0))
+        return
+    sampler = asyncio.create_task(heap.run())
 
     def log(*a):
         line = " ".join([str(x) for x in a])
@@ -631,57 +746,94 @@ async def main(config):
         load.attach(a)
         return a, task
 
-    a, task = await start()
-    after_start = await live(board)
-    _websocket_hash()
-    heap.set("warm-up")
-    await load.round(io, stats.total() + 2 * (len(_HTTP) + len(_HTTP_RARE) * 9 + len(_CONSOLE) + len(_BLE)))
-    await asyncio.sleep_ms(300)
-    after_boot = await settled(board)
-    warm_ops = stats.total()
-    heap.set("first half")
-    await load.round(io, warm_ops + total // 2)
-    heap.set("reboot")
-    io.feed(b"reboot\r")
-    stats.ops["console"] += 1
-    reason = await task
-    load.detach()
-    a.shutdown(reason or "shutdown")
-    boot.exited(False, 1000, None)
-    board.reset()
-    a, task = await start()
-    heap.set("second half")
-    await load.round(io, warm_ops + total)
-    heap.set("idle")
-    await asyncio.sleep_ms(4000)  # the last connections' ends, the VM's timers
-    after = await settled(board)
-    heap.sample()
-    heap.running = False
-    await sampler
-    import micropython
+    # Each life of the app runs in a coroutine of its own: a MicroPython
+    # frame keeps what its value stack last held in slots above the top
+    # (the collector scans them), so a long-lived frame that once held the
+    # first app kept all of it alive after the reboot, 15-40 KB depending on
+    # the path taken: the "leak" that varied from run to run. A board's
+    # reboot is a reset; here the first life's frame is gone by then.
+    async def warm(phase):
+        # Every kind of operation twice: every module loaded on first use is
+        # in, and what each life of the app makes once (the WebSocket's
+        # session, the console's line editor, ...); then the live heap.
+        heap.set(phase)
+        await load.round(io, stats.total() + 2 * (len(_HTTP) + len(_HTTP_RARE) * 9 + len(_CONSOLE) + len(_BLE)))
+        await asyncio.sleep_ms(300)
+        return await settled(board)
 
-    print("SOAKTOTAL %d" % (gc.mem_alloc() + gc.mem_free() - _SPLIT))
-    micropython.mem_info()  # soak.py compares its "GC: total"
-    hub = load.api.hub
-    held = {"tasks": len(a._tasks), "ws_clients": len(hub.clients) if hub else 0,
-            "conns": len(getattr(load.api, "conns", ())), "observers": len(a.state._observers)}
-    secs = ticks_diff(ticks_ms(), t0) / 1000
-    done = stats.total() - warm_ops
-    emit(ops=done, by_kind=stats.ops, seconds=secs, ops_per_s=done / secs if secs else 0,
-         base=base, after_boot=after_boot, after=after, leak=after - after_boot,
-         peak_total=heap.peak, peak_phase=heap.peak_phase, peak_by_phase=heap.by_phase,
-         collections=heap.collections, burst=heap.burst, burst_at=" | ".join([str(x) for x in heap.burst_at]),
-         min_free=heap.min_free, min_free_phase=heap.min_free_phase, samples=heap.samples,
-         growth=[(g[0], g[1], g[2], " | ".join([str(x) for x in g[3]])) for g in heap.growth],
-         after_start=after_start,
-         pushes=stats.pushes, ws_replies=stats.replies, ble_notifies=load.notified,
-         telemetry_hz=a.state.st_hz, statuses=stats.statuses,
-         unexpected=stats.unexpected[:10], n_unexpected=len(stats.unexpected),
-         faults=stats.faults, failure=repr(a.failure) if a.failure else None,
-         reboot=reason, boots=boots[0], held=held, st_errors=dict(a.state.st_errors))
-    a.stop("shutdown")
-    await task
-    a.shutdown()
+    async def first_life():
+        a, task = await start()
+        r["after_start"] = await live(board)
+        _websocket_hash()
+        r["after_boot"] = await warm("warm-up")
+        r["warm_ops"] = stats.total()
+        heap.set("first half")
+        await load.round(io, r["warm_ops"] + total // 2)
+        r["before_reboot"] = await settled(board)
+        heap.set("reboot")
+        io.feed(b"reboot\r")
+        stats.ops["console"] += 1
+        reason = await task
+        load.detach()
+        a.shutdown(reason or "shutdown")
+        boot.exited(False, 1000, None)
+        board.reset()
+        r["reboot"] = reason
+        r["half_ops"] = stats.total()
+        return _weak(a)
+
+    async def second_life(gone):
+        a, task = await start()
+        r["after_reboot"] = await warm("warm-up again")
+        r["warm_ops"] += stats.total() - r["half_ops"]
+        heap.set("second half")
+        await load.round(io, r["warm_ops"] + total)
+        heap.set("idle")
+        await asyncio.sleep_ms(4000)  # the last connections' ends, the VM's timers
+        r["after"] = after = await settled(board)
+        heap.sample()
+        heap.running = False
+        await sampler
+        import micropython
+
+        print("SOAKTOTAL %d" % (gc.mem_alloc() + gc.mem_free() - _SPLIT))
+        micropython.mem_info()  # soak.py compares its "GC: total"
+        hub = load.api.hub
+        held = {"tasks": len(a._tasks), "ws_clients": len(hub.clients) if hub else 0,
+                "conns": len(getattr(load.api, "conns", ())), "observers": len(a.state._observers)}
+        secs = ticks_diff(ticks_ms(), t0) / 1000
+        done = stats.total() - r["warm_ops"]
+        emit(ops=done, by_kind=stats.ops, seconds=secs, ops_per_s=done / secs if secs else 0,
+             base=base, runtime=cfg.get("runtime", 0), first_area=cfg.get("first_area"), live_peak=heap.live_peak,
+             live_peak_phase=heap.live_peak_phase, live_peak_at=" | ".join([str(x) for x in heap.live_peak_at]),
+             after_boot=r["after_boot"], after=after, before_reboot=r["before_reboot"], after_reboot=r["after_reboot"],
+             leak=max(r["before_reboot"] - r["after_boot"], after - r["after_reboot"]),
+             first_app_freed=None if gone is None else gone() is None,
+             peak_total=heap.peak, peak_phase=heap.peak_phase, peak_by_phase=heap.by_phase,
+             collections=heap.collections, burst=heap.burst, burst_at=" | ".join([str(x) for x in heap.burst_at]),
+             min_free=heap.min_free, min_free_phase=heap.min_free_phase, samples=heap.samples,
+             growth=[(g[0], g[1], g[2], " | ".join([str(x) for x in g[3]])) for g in heap.growth],
+             after_start=r["after_start"], wakeups=timers.n if timers else None,
+             pushes=stats.pushes, ws_replies=stats.replies, ble_notifies=load.notified,
+             telemetry_hz=a.state.st_hz, statuses=stats.statuses,
+             unexpected=stats.unexpected[:10], n_unexpected=len(stats.unexpected),
+             faults=stats.faults, failure=repr(a.failure) if a.failure else None,
+             reboot=r["reboot"], boots=boots[0], held=held, st_errors=dict(a.state.st_errors))
+        a.stop("shutdown")
+        await task
+        a.shutdown()
+
+    r = {}
+    await second_life(await first_life())
+
+
+def _weak(o):
+    # A weak reference where the runtime has them (the VM), else None.
+    try:
+        import weakref
+    except ImportError:
+        return None
+    return weakref.ref(o)
 
 
 if __name__ == "__main__":  # the unix port: micropython -X heapsize=N soak_app.py CONFIG

@@ -3,14 +3,27 @@
 # simulated board, serving two real requests over loopback, then the heap
 # it holds after gc.collect(). 64-bit, so larger than a board's 32-bit heap.
 # Prints one "BENCH <json>" line.
+#   micropython unix_heap.py PORT STATE_DIR [ROM_IMAGE]
+# With ROM_IMAGE (tools/bench/soak.py) the modules come from that ROM
+# filesystem image, run in place as the VM's "bytecode in flash" row does:
+# the port has no ROM partition, so the image is read into the heap before
+# anything is measured, and the figure is the app's objects alone.
 import asyncio
 import gc
 import json
 import sys
 import time
 
-from simulator import board as simboard
-from simulator import stbus_model
+if len(sys.argv) > 3:
+    import vfs
+
+    with open(sys.argv[3], "rb") as f:
+        _IMAGE = f.read()
+    vfs.mount(vfs.VfsRom(_IMAGE), "/rom")
+    sys.path.insert(0, "/rom")
+
+from simulator import board as simboard  # noqa: E402
+from simulator import stbus_model  # noqa: E402
 
 
 async def get(port, path):
