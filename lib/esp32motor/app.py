@@ -12,8 +12,21 @@ from .compat import const, ticks_diff
 from .settings import Settings
 from .state import DeviceState
 
+try:
+    from gc import threshold as _gc_threshold  # MicroPython
+except ImportError:  # CPython (the simulator): its collector works otherwise
+    _gc_threshold = None
+
 _MICROPYTHON = sys.implementation.name == "micropython"
 _SAFETY_MS = const(100)  # resolution of the motor timeout
+# MicroPython collects only when an allocation fails: by then it has swept
+# the whole heap, and what is alive at that moment (requests in flight, the
+# last telemetry states) lies spread over all of it, so the free heap comes
+# in pieces (the soak on the unix port at the board's cap: a 1280-byte
+# module load failed with 72 KB free). Collecting after every 16 KiB
+# allocated keeps that in a narrow band and the rest of the heap in one
+# piece, at a collection (a few ms on an ESP32) per 16 KiB. The soak reads it.
+GC_EVERY = const(16384)
 
 
 class App:
@@ -63,6 +76,8 @@ class App:
     # --- lifecycle ----------------------------------------------------
     async def run(self):
         # Returns "reboot" when a reboot was requested; raises on failure.
+        if _gc_threshold is not None:
+            _gc_threshold(GC_EVERY)
         self._done = asyncio.Event()
         self.up = asyncio.Event()
         self.log(self.commands.version())  # the boot log's first line

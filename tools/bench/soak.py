@@ -81,11 +81,12 @@ def heap_ratio(image):
     # This app's 64-bit/32-bit heap ratio: the heap bench's whole app after
     # boot (tools/bench/vm_heap.py and unix_heap.py: the simulated board, two
     # requests) from the soak's ROM image on both, so both figures are the
-    # app's objects, without bytecode.
+    # app's objects, without bytecode; the VM's asyncio with the soak's timer
+    # (soak_app._Timers), so no proxy of the VM's own is in its figure.
     import heap_bench
 
     lib = vm.compile_tree("mpy")
-    v = vm.run("vm_heap.py", {"mode": "app", "run_ms": 1500, "rom": True}, [image])[0]
+    v = vm.run("vm_heap.py", {"mode": "app", "run_ms": 1500, "rom": True, "timers": True}, [image])[0]
     u = heap_bench.unix_app(lib, rom=image)
     if v.get("failure") or not v.get("app"):
         raise RuntimeError("the app failed in the VM: %s" % v.get("failure"))
@@ -119,7 +120,7 @@ def run_unix(ops, ratio, image, **extra):
     image_bytes = os.path.getsize(image)
     harness = p["base"] - p["runtime"]
     cap = int(BUDGET * ratio) + image_bytes + harness
-    config = {"ops": ops, "collect_ms": 100}
+    config = {"ops": ops, "collect_ms": 100, "ratio": ratio}
     config.update(extra)
     out = _unix(config, image, heapsize=cap)
     lines = out.stdout.splitlines()

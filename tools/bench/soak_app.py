@@ -615,7 +615,7 @@ class _Timers:
 
     def entered(self):
         used = gc.mem_alloc()
-        if self.out is not None and used < self.out:
+        if self.out is not None and used < self.out and self.heap is not None:
             self.heap.collected(used)
 
     def run(self):
@@ -743,6 +743,10 @@ async def main(config):
             await asyncio.sleep_ms(10)
             if a.state.st_ids and a.state.st_telemetry:
                 break
+        if cfg.get("ratio"):
+            # the unix port: its objects are larger by the ratio, so the app's
+            # collection every GC_EVERY bytes comes as often as on a board
+            gc.threshold(int(app_mod.GC_EVERY * cfg["ratio"]))
         load.attach(a)
         return a, task
 

@@ -293,6 +293,13 @@ async def whole_app():
     from simulator import board as simboard
     from simulator import stbus_model
 
+    if cfg.get("timers"):
+        # the soak's (tools/bench/soak_app.py, in its ROM image): asyncio's
+        # wakeups make no proxies, which otherwise sit in the figure until
+        # both collectors have run
+        import soak_app
+
+        soak_app._vm_turns(None)
     _sha1_stand_in()
     listener = _listen()
     board = simboard.SimBoard("/proj/state", servos=(1, 2, 3))
