@@ -154,10 +154,9 @@ class CCodec:
         b = _ids(ids)
         if not 0 <= n <= cap or len(b) > _MAX_PARAMS or len(offs) < len(b):
             raise ValueError("bad arguments")
-        o = self._offs
-        r = self.lib.stbus_parse_sync_offsets(a, n, b, len(b), dlen, o)
-        for j in range(len(b)):
-            offs[j] = o[j]
+        k = len(b)
+        r = self.lib.stbus_parse_sync_offsets(a, n, b, k, dlen, self._offs)
+        offs[:k] = self._offs[:k]  # one copy: a per-element loop was a tenth of the cycle
         return r
 
 

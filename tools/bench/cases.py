@@ -13,6 +13,17 @@ except ImportError:
 
     def elapsed(t0):
         return now() - t0
+try:
+    # CPython: the CPU time of this process, for "CPU per cycle" figures (on
+    # a busy host the wall clock counts other processes' time slices too)
+    from time import process_time as _cpu_now
+
+    def cpu_elapsed(t0):
+        return _cpu_now() - t0
+
+    CPU = (_cpu_now, cpu_elapsed)
+except ImportError:  # MicroPython: its one clock
+    CPU = (now, elapsed)
 
 
 N_SERVOS = 16
@@ -104,18 +115,19 @@ def replay_stream(base):
     return ReplayStream
 
 
-async def per_call(drv, op, seconds, rounds=3):
+async def per_call(drv, op, seconds, rounds=3, clock=None):
     # Seconds per call, best of `rounds`, each timed in bulk (the VM's clock
-    # counts milliseconds).
+    # counts milliseconds); clock: (start, elapsed), the wall clock unless given.
+    start, took = clock or (now, elapsed)
     best = None
     for _ in range(rounds):
         n = 0
-        t0 = now()
+        t0 = start()
         while True:
             for _ in range(10):
                 await op(drv, n)
                 n += 1
-            t = elapsed(t0)
+            t = took(t0)
             if t >= seconds / rounds:
                 break
         if best is None or t / n < best:
@@ -180,12 +192,12 @@ class RecordedBus:
 
 
 async def cycle_time(Driver, Bus, VirtualBus, VirtualStream, codec, seconds):
-    # Seconds per 16-servo telemetry cycle (sync_state) of the driver and its
-    # codec on recorded replies.
+    # CPU seconds per 16-servo telemetry cycle (sync_state) of the driver and
+    # its codec on recorded replies.
     vbus = VirtualBus(range(1, N_SERVOS + 1))
     drv = Driver(RecordedBus(Bus(VirtualStream(vbus))), log=lambda *a: None, codec=codec)
     ids = list(range(1, N_SERVOS + 1))
     r = await drv.sync_state(ids)
     if sum(1 for v in r.values() if v) != N_SERVOS:
         raise RuntimeError("virtual servos did not all answer: %r" % r)
-    return await per_call(drv, lambda d, i: d.sync_state(ids), seconds)
+    return await per_call(drv, lambda d, i: d.sync_state(ids), seconds, clock=CPU)

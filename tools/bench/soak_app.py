@@ -224,6 +224,14 @@ class Pipe:
         self.buf += data
         self.ev.set()
 
+    async def drained(self, ms=2000):
+        # Until the server has read all that was sent (at most ms): a client
+        # that runs ahead of a slow runtime would queue its frames here, in
+        # the heap, where a board's TCP window holds them outside it.
+        t0 = ticks_ms()
+        while self.buf and ticks_diff(ticks_ms(), t0) < ms:
+            await asyncio.sleep_ms(2)
+
     def close(self):
         self.eof = True
         self.ev.set()
@@ -329,6 +337,13 @@ class ConsoleIO:
             self.inb = bytearray()
             self.i = 0
         self.inb += line
+
+    async def drained(self, ms=2000):
+        # Until the console has read the last line (at most ms): a board's
+        # UART ring is a fixed buffer outside the heap.
+        t0 = ticks_ms()
+        while self.i < len(self.inb) and ticks_diff(ticks_ms(), t0) < ms:
+            await asyncio.sleep_ms(2)
 
     def getc(self):
         if self.i < len(self.inb):
@@ -533,6 +548,7 @@ class Workload:
                     msg = '{"cmd": "motors", "a": %d, "b": %d, "id": %d}' % (v, -v, k)
                 k += 1
                 self.heap.last["ws"] = msg
+                await conn.drained()
                 conn.feed(ws_frame(msg))
                 s.ops["ws"] += 1
                 await turn()
@@ -555,6 +571,7 @@ class Workload:
         k = 0
         while self.stats.total() < until:
             self.heap.last["console"] = _CONSOLE[k % len(_CONSOLE)]
+            await io.drained()
             io.feed(_CONSOLE[k % len(_CONSOLE)] + b"\r")
             k += 1
             self.stats.ops["console"] += 1
