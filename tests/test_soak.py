@@ -1,12 +1,13 @@
-# The short soak (tools/bench/soak.py --short --only vm): the whole
-# application on the simulated board in the MicroPython VM at the board's
-# 56 KiB starting heap, a few thousand mixed operations (HTTP incl. refusals
+# The short soak (tools/bench/soak.py --short): the whole application on
+# the simulated board, a few thousand mixed operations (HTTP incl. refusals
 # and the page, the WebSocket at 50 Hz, console lines, BLE GATT writes and
-# reads, telemetry of 16 servos, settings changes, a reboot). A functional
-# check: it fails on a MemoryError or any fault, an answer that is not the
-# expected one, or a leak (the live heap growing more than 1 KiB over either
-# half of the workload, after collecting); never on a time or the heap's
-# peak (`make soak` reports those, and runs the unix port's half too).
+# reads, telemetry of 16 servos, settings changes, a reboot), in the
+# MicroPython VM at the board's 56 KiB starting heap and on the unix port
+# under the board's scaled hard cap. A functional check: it fails on a
+# MemoryError or any fault, an answer that is not the expected one, or a
+# leak (the live heap growing more than 1 KiB over either half of the
+# workload, after collecting); never on a time or the heap's figures
+# (`make soak` reports and judges those over 20 000 operations).
 import os
 import subprocess
 import sys
@@ -21,12 +22,13 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 def test_short_soak_has_no_fault_and_no_leak():
     if not os.path.isdir(os.path.join(ROOT, "tests", "vm", "node_modules")):
         pytest.skip("the MicroPython VM is not installed (make node)")
-    out = subprocess.run([sys.executable, os.path.join(ROOT, "tools", "bench", "soak.py"), "--short", "--only", "vm"],
+    out = subprocess.run([sys.executable, os.path.join(ROOT, "tools", "bench", "soak.py"), "--short"],
                          capture_output=True, text=True, cwd=ROOT, timeout=900)
     assert out.returncode == 0, out.stdout + out.stderr
     assert "soak: passed" in out.stdout
-    assert "operations in" in out.stdout
-    assert "after the second half" in out.stdout  # the leak's figures were taken
+    for where in ("soak (VM", "soak (unix port"):  # both runs, each with the leak's figures
+        assert where in out.stdout
+    assert out.stdout.count("after the second half") == 2
 
 
 def _result(**kw):

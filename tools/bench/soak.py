@@ -95,7 +95,7 @@ def heap_ratio(image):
 
 def _unix(config, image, heapsize=None):
     sys.path.insert(0, os.path.join(ROOT, "tools"))
-    from sim_unix import micropython_command, micropython_path
+    from simulator.unix import micropython_command, micropython_path
 
     with tempfile.TemporaryDirectory(prefix="soak-unix-") as state:
         config = dict(config, state=state)
