@@ -36,8 +36,8 @@ def soak_image():
     # soak_app compiled (.mpy) and the page, as a ROM filesystem image (made
     # by mpremote's builder): their bytecode runs in place as a frozen
     # firmware's does from flash, so the heap holds what the app makes, not
-    # the code (the package's .mpy files alone take 77 KiB of RAM; see README
-    # "Performance", heap).
+    # the code (the package's .mpy files alone take 77 KiB of RAM; see
+    # docs/performance.md, heap).
     import heap_bench
 
     tree = os.path.join(OUT, "tree")
