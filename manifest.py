@@ -25,5 +25,5 @@ package(
 # The firmware package, every module of it.
 package("esp32motor", base_path="lib")
 
-# The controller page as bytes in flash, generated from lib/esp32motor/ui.html.
+# The controller page as bytes in flash, generated from lib/esp32motor/http/ui.html.
 module("esp32motor_ui.py", base_path="build/gen")

@@ -264,10 +264,10 @@ def test_package_json_lists_every_file_of_the_package():
 
 
 def test_package_json_generator_lists_every_file_it_is_given(tmp_path, monkeypatch):
-    monkeypatch.setattr(deploy, "_tracked_files", lambda folder: ["lib/esp32motor/a.py", "lib/esp32motor/ui.html"])
+    monkeypatch.setattr(deploy, "_tracked_files", lambda folder: ["lib/esp32motor/a.py", "lib/esp32motor/http/ui.html"])
     pj = json.loads(deploy.package_json_text())
     assert pj["urls"][:2] == [["lib/esp32motor/a.py", "lib/esp32motor/a.py"],
-                              ["lib/esp32motor/ui.html", "lib/esp32motor/ui.html"]]
+                              ["lib/esp32motor/http/ui.html", "lib/esp32motor/http/ui.html"]]
     assert pj["urls"][-2:] == [["boot.py", "boot.py"], ["main.py", "main.py"]]
 
 

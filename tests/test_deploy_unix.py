@@ -75,7 +75,7 @@ def test_deploy_into_the_unix_port_then_serve_from_the_deployed_tree(repl, tmp_p
         for n in names:
             if n.endswith(".mpy"):
                 want[os.path.join("lib", os.path.relpath(os.path.join(d, n), build))] = _sha(os.path.join(d, n))
-    want["lib/esp32motor/ui.html"] = _sha(os.path.join(ROOT, "lib", "esp32motor", "ui.html"))
+    want["lib/esp32motor/http/ui.html"] = _sha(os.path.join(ROOT, "lib", "esp32motor", "http", "ui.html"))
     assert got == want
     assert not [p for p in got if p.endswith(".py") and p.startswith("lib/")]  # compiled, no source
     assert json.loads((root / "settings.json").read_text())["motor_mode"] == "two_motor"

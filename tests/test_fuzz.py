@@ -11,7 +11,7 @@ import re
 from hypothesis import given, strategies as st
 from microdot import AsyncBytesIO
 
-from esp32motor import ble, http_api
+from esp32motor import ble, http
 from esp32motor.console.session import Console
 from esp32motor.errors import CommandError
 from esp32motor.st3215.driver import Driver
@@ -143,7 +143,7 @@ def _http_app(token):
         app = fresh()
         if token:
             app.commands.set_setting("api_token", token)
-        _HTTP[token] = (app, http_api.create_app(app))
+        _HTTP[token] = (app, http.create_app(app))
     return _HTTP[token]
 
 
@@ -366,7 +366,7 @@ def test_servo_replies(faults, op, sid):
 # fragmented one, split at every byte boundary: the reader's verdict (the
 # messages, then the close code or the end of the stream) never depends on
 # how TCP cut the bytes, and follows RFC 6455.
-from esp32motor import ws_frames as wf  # noqa: E402
+from esp32motor.http import ws_frames as wf  # noqa: E402
 from helpers import ws_frame  # noqa: E402
 
 _frame = st.builds(

@@ -5,7 +5,8 @@ import asyncio
 import contextlib
 import json
 
-from esp32motor import http_api
+from esp32motor import http
+from esp32motor.http import server
 from helpers import make_app
 from support.api_server import listening, stop
 from support.half_sent import body_never_sent, stalled_head, whole
@@ -18,7 +19,7 @@ async def _listening():
 
 
 def test_stalled_head_is_dropped(monkeypatch):
-    monkeypatch.setattr(http_api, "_HEAD_TIMEOUT_S", 0.3)
+    monkeypatch.setattr(server, "_HEAD_TIMEOUT_S", 0.3)
 
     async def main():
         app, api, port, task = await _listening()
@@ -37,7 +38,7 @@ def test_stalled_head_is_dropped(monkeypatch):
 def test_head_timeout_spares_connections_past_their_head(monkeypatch):
     # One sweep closes the stalled connection; a WebSocket opened before it
     # (its head long done) still answers after several sweeps.
-    monkeypatch.setattr(http_api, "_HEAD_TIMEOUT_S", 0.3)
+    monkeypatch.setattr(server, "_HEAD_TIMEOUT_S", 0.3)
 
     async def main():
         app, api, port, task = await _listening()
@@ -69,7 +70,7 @@ def test_serve_prints_one_line_and_frees_the_port():
         lines = []
         app.log = lines.append
         app.board.http_port = port = free_port()
-        task = asyncio.create_task(http_api.serve(app))
+        task = asyncio.create_task(http.serve(app))
         for _ in range(300):
             if lines:
                 break
@@ -99,7 +100,7 @@ def test_port_in_use_is_logged():
         blocker = await asyncio.start_server(lambda r, w: None, "127.0.0.1", 0)
         app.board.http_port = blocker.sockets[0].getsockname()[1]
         try:
-            await http_api.serve(app)
+            await http.serve(app)
         except OSError:
             pass
         finally:
@@ -113,7 +114,7 @@ def test_port_in_use_is_logged():
 def test_a_close_that_fails_does_not_end_the_sweeps(monkeypatch):
     # A socket the client already reset may raise on close: the others in
     # their head are closed all the same, and later ones still are.
-    monkeypatch.setattr(http_api, "_HEAD_TIMEOUT_S", 0.2)
+    monkeypatch.setattr(server, "_HEAD_TIMEOUT_S", 0.2)
 
     class Stalled:  # a client that never sends its head
         async def read(self, n):
@@ -142,7 +143,7 @@ def test_a_close_that_fails_does_not_end_the_sweeps(monkeypatch):
             await asyncio.sleep(0.01)
 
     async def main():
-        api = http_api.create_app(make_app(manual=False))
+        api = http.create_app(make_app(manual=False))
         first = [Writer(fails=True), Writer()]
         tasks = [asyncio.create_task(api.handle_request(Stalled(), w)) for w in first]
         await until_closed(first)
@@ -168,7 +169,7 @@ def _clean(capfd, caplog):
 def test_issue20_body_that_never_arrives_is_closed_and_never_run(monkeypatch, capfd, caplog):
     # A complete head with Content-Length: 5 and no body was held open
     # forever, and ran when the body came 90 s later.
-    monkeypatch.setattr(http_api, "_HEAD_TIMEOUT_S", 0.3)
+    monkeypatch.setattr(server, "_HEAD_TIMEOUT_S", 0.3)
 
     async def main():
         app, api, port, task = await listening()
@@ -215,7 +216,7 @@ def test_issue20_truncated_body_half_close_and_reset_log_nothing(capfd, caplog):
 
 
 def test_socket_cap_drops_the_longest_idle_first(monkeypatch):
-    monkeypatch.setattr(http_api, "_MAX_SOCKETS", 3)
+    monkeypatch.setattr(server, "_MAX_SOCKETS", 3)
 
     async def main():
         app, api, port, task = await listening()

@@ -41,11 +41,9 @@ LAYERS = (
     ("front ends", ("http", "console", "ble", "mqtt", "bridge", "display")),
     ("root", ("app", "main")),
 )
-# Until the http room has moved its flat modules into
-# subpackages: which unit each flat module belongs to.
+# Flat modules that belong to another unit than their name says: none since
+# the rooms moved them into subpackages.
 LEGACY = {
-    "http_api": "http", "http_admin": "http", "http_errors": "http", "http_ota": "http", "http_st": "http",
-    "http_token": "http", "ws": "http", "ws_frames": "http",
 }
 # Modules whose layer is not their folder's: the boot record and the app
 # slot's choice imports nothing of the package (it runs before the package is
@@ -320,10 +318,10 @@ KNOWN = {
     # bridge: drain and the token check move to the core (after the http room's move)
     "esp32motor.bridge: front end bridge imports front end http",
     # http room: the parts use public names of the face
-    "esp32motor.http_admin: imports the private name _JSON from esp32motor.http_api",
-    "esp32motor.http_errors: imports the private name _text from esp32motor.http_api",
-    "esp32motor.http_ota: imports the private name _AfterSend from esp32motor.http_admin",
-    "esp32motor.http_ota: imports the private name _JSON from esp32motor.http_api",
+    "esp32motor.http.setup: imports the private name _JSON from esp32motor.http.server",
+    "esp32motor.http.errors: imports the private name _text from esp32motor.http.server",
+    "esp32motor.http.ota: imports the private name _AfterSend from esp32motor.http.setup",
+    "esp32motor.http.ota: imports the private name _JSON from esp32motor.http.server",
 }
 
 

@@ -13,8 +13,8 @@ from support.half_sent import body_never_sent, closed, stalled_head, whole
 from support.sim_proc import Sim
 from support.ws_client import answer_pings, close_code, closing, frames_until_close, open_ws, reply, text, until
 
-_SOCKETS = 8     # http_api._MAX_SOCKETS
-_WEBSOCKETS = 4  # ws.MAX_CLIENTS
+_SOCKETS = 8     # http/server.py's _MAX_SOCKETS
+_WEBSOCKETS = 4  # http/ws.py's MAX_CLIENTS
 
 
 @pytest.fixture

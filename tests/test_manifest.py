@@ -121,7 +121,7 @@ def deployed_modules():
             name = rel[:-4].replace("/", ".")
             names.add(name[: -len(".__init__")] if name.endswith(".__init__") else name)
         else:
-            assert rel == "esp32motor/ui.html", "deploy copies a data file the image lacks: " + rel
+            assert rel == "esp32motor/http/ui.html", "deploy copies a data file the image lacks: " + rel
             names.add(frozen.UI_MODULE)
     return names
 

@@ -69,7 +69,7 @@ def test_a_bundle_that_crashes_on_start_rolls_back(tmp_path, runtime):
 def test_a_bundle_that_never_serves_rolls_back(tmp_path, runtime):
     def mute(pkg):
         # HTTP comes up but the app never says it serves, and gives up soon
-        edit(os.path.join(pkg, "http_api.py"), "        app.serving()\n", "")
+        edit(os.path.join(pkg, "http", "server.py"), "        app.serving()\n", "")
         edit(os.path.join(pkg, "ota", "status.py"), "PROBATION_MS = const(60000)", "PROBATION_MS = const(8000)")
 
     sim = start(state_dir(tmp_path), runtime=runtime)
@@ -164,7 +164,7 @@ def test_a_bundle_for_a_micropython_board_holds_mpy_files(tmp_path):
     assert lines[2:6] == ["kind bundle", "version 0.5.0", "motor_mode two_motor", "mpy 6"]
     files = [ln.split() for ln in lines if ln.startswith("file ")]
     names = [f[3] for f in files]
-    assert "esp32motor/app.mpy" in names and "esp32motor/ui.html" in names
+    assert "esp32motor/app.mpy" in names and "esp32motor/http/ui.html" in names
     assert not [n for n in names if n.endswith(".py")]
     for (_, size, sha, name), (local, n) in zip(files, parts):
         with open(local, "rb") as f:

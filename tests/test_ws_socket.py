@@ -6,7 +6,7 @@ import asyncio
 import json
 
 from support.api_server import listening, stop
-from esp32motor import ws
+from esp32motor.http import ws
 from support.half_sent import whole
 from support.ws_client import answer_pings, close_code, closing, frame, frames_until_close, open_ws, reply, text, until
 
@@ -240,9 +240,9 @@ def test_issue20_token_change_closes_open_websockets(capfd, caplog):
 
 
 def test_socket_cap_closes_the_longest_idle_websocket(monkeypatch):
-    from esp32motor import http_api
+    from esp32motor.http import server
 
-    monkeypatch.setattr(http_api, "_MAX_SOCKETS", 2)
+    monkeypatch.setattr(server, "_MAX_SOCKETS", 2)
 
     async def main():
         app, api, port, task = await listening()

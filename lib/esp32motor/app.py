@@ -281,9 +281,9 @@ class App:
             confirm(self)
 
     def start_http(self):
-        from . import http_api
+        from . import http
 
-        self.spawn(http_api.serve, self)
+        self.spawn(http.serve, self)
         if self.settings.get("bridge_port"):
             from . import bridge  # loaded only when the TCP bridge is on
 

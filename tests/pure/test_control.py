@@ -5,8 +5,9 @@ import json
 
 from microdot.test_client import TestClient
 
-from esp32motor import ble, http_api, ws
+from esp32motor import ble, http
 from esp32motor.console.table import execute
+from esp32motor.http import ws
 from helpers import AsyncTestCase, make_app
 
 
@@ -99,7 +100,7 @@ class ControlTest(AsyncTestCase):
         self.app = make_app("four_motor")
         self.cmd = self.app.commands
         self.st = self.app.state
-        self.http = TestClient(http_api.create_app(self.app))
+        self.http = TestClient(http.create_app(self.app))
         self.hub = ws.Hub(self.app)
         self.gatt = ble.Gatt(self.app)
         self.gatt.update = lambda key, frame, notify: None
@@ -225,7 +226,7 @@ class ControlTest(AsyncTestCase):
     async def test_http_clients_are_told_apart_by_address_and_name(self):
         from microdot import AsyncBytesIO
 
-        api = http_api.create_app(self.app)
+        api = http.create_app(self.app)
 
         async def get(path, peer):
             class W:

@@ -6,7 +6,7 @@ import json
 from microdot import AsyncBytesIO
 from microdot.test_client import TestClient
 
-from esp32motor import http_api
+from esp32motor import http
 from helpers import AsyncTestCase, make_app
 
 # The command layer's texts, as the API reference gives them.
@@ -49,7 +49,7 @@ class Base(AsyncTestCase):
 
     def setUp(self):
         self.app = make_app(self.mode)
-        self.api = http_api.create_app(self.app)
+        self.api = http.create_app(self.app)
         self.client = TestClient(self.api)
         self.st = self.app.state
         self.reboots = []

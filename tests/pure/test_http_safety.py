@@ -2,7 +2,8 @@
 # disconnect stop, through microdot's TestClient on the real application.
 import json
 
-from esp32motor import http_token, ws
+from esp32motor.http import ws
+from esp32motor.http.token import same
 from test_http_api import Base
 
 UNAUTHORIZED = "Missing or wrong API token (send Authorization: Bearer <token> or ?token=<token>)"
@@ -77,9 +78,9 @@ class TokenTest(Base):
         self.assertEqual(r.json, {"motor": "a", "power": 50})
 
     def test_constant_time_compare(self):
-        self.assertTrue(http_token.same("abc", "abc"))
+        self.assertTrue(same("abc", "abc"))
         for other in ("abd", "ab", "abcd", "", "\u00e9bc"):
-            self.assertFalse(http_token.same("abc", other), other)
+            self.assertFalse(same("abc", other), other)
 
 
 class WsStopTest(Base):

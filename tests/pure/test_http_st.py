@@ -4,7 +4,7 @@ import asyncio
 
 from microdot.test_client import TestClient
 
-from esp32motor import http_api
+from esp32motor import http
 from helpers import AsyncTestCase, make_app
 
 # The command layer's texts, as the API reference gives them.
@@ -27,7 +27,7 @@ class StHttpTest(AsyncTestCase):
                 if self.app.state.st_ids:
                     break
                 await asyncio.sleep(0)
-        self.client = TestClient(http_api.create_app(self.app))
+        self.client = TestClient(http.create_app(self.app))
 
     def tearDown(self):
         if getattr(self, "app", None):

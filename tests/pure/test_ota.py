@@ -7,7 +7,7 @@ import hashlib
 import json
 import os
 
-from esp32motor import VERSION, http_api
+from esp32motor import VERSION, http
 from esp32motor.ota import appslot, receive as ota, status as ota_status
 from esp32motor.errors import CommandError
 from esp32motor.ota.format import Hmac, build, check_path, hexlify, parse_line, version_tuple
@@ -28,7 +28,7 @@ def app_files(version="0.2.0"):
         ("esp32motor/__init__.py", ('VERSION = "%s"\n' % version).encode()),
         ("esp32motor/main.py", b"def start():\n    pass\n"),
         ("esp32motor/app.py", b"# app\n" * 50),
-        ("esp32motor/ui.html", b"<html></html>\n"),
+        ("esp32motor/http/ui.html", b"<html></html>\n"),
     ]
 
 
@@ -126,7 +126,7 @@ class Base(AsyncTestCase):
         self.board = self.app.board
         self.folder = self.board.storage
         self.app.settings.update({"ota_key": KEY})
-        self.api = http_api.create_app(self.app)
+        self.api = http.create_app(self.app)
         self.reboots = []
         self.app.commands.reboot_hook = self.reboots.append
 
@@ -237,8 +237,8 @@ class BundleTest(Base):
         short = bundle()[:-10]
         cases = [
             (bundle(key="wrong-key"), None, 403, "Bad signature"),
-            (short, len(short) + 10, 400, "Upload truncated in esp32motor/ui.html"),  # the client stopped
-            (short, None, 400, "Upload truncated in esp32motor/ui.html (4 of 14 bytes)"),  # said so at once
+            (short, len(short) + 10, 400, "Upload truncated in esp32motor/http/ui.html"),  # the client stopped
+            (short, None, 400, "Upload truncated in esp32motor/http/ui.html (4 of 14 bytes)"),  # said so at once
             (bundle(motor_mode="two_motor"), None, 409, "Built for two_motor, this board runs four_motor"),
             (bundle(listed=[("file", len(b), sha(b), p) for p, b in good] + [("file", 5, s, "esp32motor/x.py")]),
              None, 400, "esp32motor/x.py is listed in the manifest but missing"),

@@ -7,8 +7,9 @@ import json
 
 from microdot.test_client import TestClient
 
-from esp32motor import http_api, ws
+from esp32motor import http
 from esp32motor.console.table import execute
+from esp32motor.http import ws
 from esp32motor.errors import CommandError
 from simulator.board import yield_now
 from helpers import AsyncTestCase, make_app
@@ -121,7 +122,7 @@ class TelemetryTest(AsyncTestCase):
         out = await execute(self.app, b"st telemetry ids all")
         self.assertEqual(out, ["st: telemetry off"])
         self.assertEqual(self.app.settings.get("st_telemetry_ids"), "")
-        client = TestClient(http_api.create_app(self.app))
+        client = TestClient(http.create_app(self.app))
         r = await client.get("/st/telemetry?hz=50&ids=1,3")
         self.assertEqual(r.status_code, 200, r.text)
         self.assertEqual((r.json["ms"], r.json["ids"]), (20, [1, 3]))

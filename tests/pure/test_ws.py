@@ -3,7 +3,8 @@
 import asyncio
 import json
 
-from esp32motor import http_api, ws
+from esp32motor import http
+from esp32motor.http import ws
 from helpers import AsyncTestCase, make_app
 
 # The command layer's texts, as the API reference gives them.
@@ -23,7 +24,7 @@ async def spin(n=20):
 class WsTest(AsyncTestCase):
     def setUp(self):
         self.app = make_app("two_motor")
-        http_api.create_app(self.app)
+        http.create_app(self.app)
         self.hub = ws.Hub(self.app)
         self.sent = []
         self.client = self.new_client()

@@ -2,7 +2,7 @@
 # reads, every opcode, and the close codes a protocol error fails with.
 import unittest
 
-from esp32motor import ws_frames as wf
+from esp32motor.http import ws_frames as wf
 from helpers import AsyncTestCase, ws_frame
 
 

@@ -2,14 +2,14 @@
 # for the socket tests: -> app, api, port, its task.
 import asyncio
 
-from esp32motor import http_api
+from esp32motor import http
 from support.http_sim import free_port
 from helpers import make_app
 
 
 async def listening(**kw):
     app = make_app(manual=False, **kw)
-    api = http_api.create_app(app)
+    api = http.create_app(app)
     port = free_port()
     task = asyncio.create_task(api.start_server(host="127.0.0.1", port=port))
     while api.server is None:

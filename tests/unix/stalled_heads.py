@@ -7,7 +7,7 @@ import asyncio
 import json
 import sys
 
-from esp32motor import http_api
+from esp32motor import http
 from esp32motor.app import App
 from simulator.board import SimBoard
 
@@ -27,7 +27,7 @@ async def client(port, data, out):
 async def main(port, storage):
     board = SimBoard(storage, http_port=port)
     app = App(board, log=lambda *a: None)
-    api = http_api.create_app(app)
+    api = http.create_app(app)
     server = asyncio.create_task(api.start_server(host="127.0.0.1", port=port))
     while api.server is None:
         await asyncio.sleep_ms(10)

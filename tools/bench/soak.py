@@ -49,7 +49,7 @@ def soak_image():
     for rel in ("bench/soak_app.py", "simulator/__init__.py", "simulator/board.py", "simulator/stbus_model.py"):
         dst = os.path.join(tree, rel.replace("bench/", "")[:-3] + ".mpy")
         subprocess.run([mpy, "-o", dst, os.path.join(ROOT, "tools", rel)], check=True)
-    shutil.copy(os.path.join(ROOT, "lib", "esp32motor", "ui.html"), os.path.join(tree, "esp32motor", "ui.html"))
+    shutil.copy(os.path.join(ROOT, "lib", "esp32motor", "http", "ui.html"), os.path.join(tree, "esp32motor", "http", "ui.html"))
     return heap_bench.rom_image(tree)
 
 

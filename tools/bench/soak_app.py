@@ -201,7 +201,7 @@ def _websocket_hash():
     import hashlib
 
     if not hasattr(hashlib, "sha1"):
-        from esp32motor import ws_frames
+        from esp32motor.http import ws_frames
 
         real = ws_frames.accept
 
@@ -451,10 +451,10 @@ class Workload:
         self.n = 0  # operation counter (drives the rotation)
 
     def attach(self, app):
-        from esp32motor import ble, http_api
+        from esp32motor import ble, http
 
         self.app = app
-        self.api = http_api.create_app(app)
+        self.api = http.create_app(app)
         app.api = self.api
         self.gatt = ble.Gatt(app)
         self.notified = 0

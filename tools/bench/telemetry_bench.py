@@ -94,7 +94,7 @@ async def _app_run(codec, telemetry_ms, commands):
     from simulator import board as simboard
     import soak_app
     from simulator import stbus_model
-    from esp32motor import http_api
+    from esp32motor import http
     from esp32motor.app import App
 
     board = simboard.SimBoard(tempfile.mkdtemp(prefix="bench-tele-"), servos=tuple(range(1, N_SERVOS + 1)))
@@ -110,7 +110,7 @@ async def _app_run(codec, telemetry_ms, commands):
             await asyncio.sleep(0.01)
             if app.state.st_ids and (not telemetry_ms or app.state.st_telemetry):
                 break
-        api = http_api.create_app(app)
+        api = http.create_app(app)
         conn = soak_app.Pipe(b"GET /ws HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
                              b"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n")
         server = asyncio.create_task(api.handle_request(conn, soak_app.Sink(lambda op, payload: None)))

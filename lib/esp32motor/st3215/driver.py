@@ -50,7 +50,7 @@ def decode_state(buf, o, error):
         "moving": buf[o + 10],
         "current": -(cur & 0x7FFF) if cur & 0x8000 else cur,
     }
-    s["error"] = error  # (GET /st/<id> writes these in http_st's order)
+    s["error"] = error  # (GET /st/<id> writes these in http/st.py's order)
     return s
 
 

@@ -6,8 +6,8 @@ import asyncio
 import json
 
 from . import ws_frames as wf
-from .compat import const, in_order, ticks_diff
-from .errors import CommandError
+from ..compat import const, in_order, ticks_diff
+from ..errors import CommandError
 
 PUSH_MS = const(50)                  # at most 20 state messages a second
 MAX_CLIENTS = const(4)               # open WebSockets at once; the next gets 503

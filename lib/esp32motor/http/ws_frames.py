@@ -4,8 +4,8 @@
 # 7.1.7), with the close codes of 7.4.1; Conn.receive raises Closed for that.
 import asyncio
 
-from .compat import const
-from .errors import CommandError
+from ..compat import const
+from ..errors import CommandError
 
 # opcodes
 CONT = const(0)

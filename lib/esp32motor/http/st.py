@@ -1,8 +1,8 @@
 # The REST API's ST3215 bus servo routes, mirroring the console's `st` verbs
 # (http_api loads this on the first /st request). A handler may return the
 # command's coroutine: http_api's _run awaits it.
-from .compat import in_order
-from .http_api import arg
+from ..compat import in_order
+from .server import arg
 
 # GET /st/<id>, in the README's order on both runtimes: id first, error last
 _STATE = ("id", "position", "speed", "load", "voltage", "temperature", "moving", "current", "error")

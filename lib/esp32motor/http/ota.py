@@ -2,8 +2,8 @@
 # POST routes are the only ones that take a body; http_api raises the body
 # limit for them alone and streams the body here (ota.receive reads it in
 # pieces); the status and rollback are ota/status.py's. Refusals are CommandErrors: JSON answers that changed nothing.
-from .http_admin import _AfterSend
-from .http_api import _JSON
+from .setup import _AfterSend
+from .server import _JSON
 
 
 def _answer(req, r):
@@ -21,7 +21,7 @@ def _answer(req, r):
 
 
 async def _upload(req, kind):
-    from .ota.receive import receive
+    from ..ota.receive import receive
 
     r = await receive(req.app.app, req.stream, req.content_length, kind)
     return _answer(req, r)
@@ -36,12 +36,12 @@ def ota_firmware(req):
 
 
 def ota(req):
-    from .ota.status import status
+    from ..ota.status import status
 
     return status(req.app.app)
 
 
 def ota_rollback(req):
-    from .ota.status import rollback
+    from ..ota.status import rollback
 
     return _answer(req, rollback(req.app.app))

@@ -3,7 +3,7 @@
 # the API token. A command's own errors are answered by http_api.
 from microdot import Microdot
 
-from .http_api import Server, _text, drain, reply
+from .server import Server, _text, drain, reply
 
 _ERRORS = ("|400 Bad request|401 Missing or wrong API token (send Authorization: Bearer <token> or ?token=<token>)"
            "|404 Not found (GET / lists the endpoints)|405 Method not allowed (the API takes GET only)"

@@ -5,9 +5,9 @@ import json
 
 from microdot import Response
 
-from .compat import in_order, obj
-from .errors import CommandError
-from .http_api import _JSON, arg, reply
+from ..compat import in_order, obj
+from ..errors import CommandError
+from .server import _JSON, arg, reply
 
 _ADDED = ("/motors?<id>=<power>&... /state /ws /ui /settings /settings?<name>=<value>"
           " /heartbeat?timeout_ms=<0-600000> /st /st/scan?from=<1-253>&to=<1-253> /st/<id>"

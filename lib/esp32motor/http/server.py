@@ -9,8 +9,8 @@ import sys
 
 from microdot import Microdot, Request, Response
 
-from .compat import const, in_order, obj, ordered, ticks_diff, ticks_ms
-from .errors import CommandError
+from ..compat import const, in_order, obj, ordered, ticks_diff, ticks_ms
+from ..errors import CommandError
 
 # Limits, set deliberately: every endpoint is a short GET, so a request
 # head is small and a body is never needed.
@@ -125,11 +125,11 @@ async def _run(req, **kw):
             if f == "ws":
                 from . import ws as m
             elif f == "st" or f[:3] == "st_":
-                from . import http_st as m
+                from . import st as m
             elif f[:3] == "ota":
-                from . import http_ota as m  # updates over WiFi (ota/receive.py loads with the first)
+                from . import ota as m  # updates over WiFi (ota/receive.py loads with the first)
             else:
-                from . import http_admin as m
+                from . import setup as m
             r = getattr(m, f)(req, **kw)
             if hasattr(r, "send"):
                 r = await r
@@ -398,7 +398,7 @@ class Server(Microdot):
         if token and path not in ("/health", "/ui") and not (
                 path == "/" and "text/html" in req.headers.get("Accept", "")):
             # loaded on first use: only a board with a token checks it (~0.5 KiB of heap)
-            from .http_token import allowed
+            from .token import allowed
 
             if not allowed(req, token):
                 return 401, "", None
@@ -418,7 +418,7 @@ class Server(Microdot):
 
     async def error_response(self, req, status, reason=None):
         # loaded on first use: a refused request is rare (http_errors ~0.8 KiB of heap)
-        from .http_errors import error_response
+        from .errors import error_response
 
         return await error_response(self, req, status, reason)
 
