@@ -153,7 +153,7 @@ def test_a_close_that_fails_does_not_end_the_sweeps(monkeypatch):
         for t in tasks:
             t.cancel()
         await asyncio.gather(*tasks, return_exceptions=True)
-        return [w.closed for w in first + [late]], api._conns
+        return [w.closed for w in first + [late]], api.conns
 
     closed, heads = asyncio.run(main())
     assert closed == [True, True, True]
@@ -174,7 +174,7 @@ def test_issue20_body_that_never_arrives_is_closed_and_never_run(monkeypatch, ca
     async def main():
         app, api, port, task = await listening()
         answers = await body_never_sent(port)
-        left = len(api._conns)
+        left = len(api.conns)
         await stop(api, task)
         return app, answers, left
 
@@ -204,7 +204,7 @@ def test_issue20_truncated_body_half_close_and_reset_log_nothing(capfd, caplog):
                 w.get_extra_info("socket").setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
             w.close()
         await asyncio.sleep(0.3)
-        left = len(api._conns)
+        left = len(api.conns)
         await stop(api, task)
         return app, left
 
@@ -226,7 +226,7 @@ def test_socket_cap_drops_the_longest_idle_first(monkeypatch):
             await asyncio.sleep(0.05)
         answer = await whole(port)
         first = await asyncio.wait_for(idle[0][0].read(), 5)  # the oldest was dropped
-        still = len(api._conns)
+        still = len(api.conns)
         for _, iw in idle:
             iw.close()
         await stop(api, task)

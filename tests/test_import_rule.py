@@ -317,11 +317,6 @@ def _first_import(first, modules, imports):
 KNOWN = {
     # bridge: drain and the token check move to the core (after the http room's move)
     "esp32motor.bridge: front end bridge imports front end http",
-    # http room: the parts use public names of the face
-    "esp32motor.http.setup: imports the private name _JSON from esp32motor.http.server",
-    "esp32motor.http.errors: imports the private name _text from esp32motor.http.server",
-    "esp32motor.http.ota: imports the private name _AfterSend from esp32motor.http.setup",
-    "esp32motor.http.ota: imports the private name _JSON from esp32motor.http.server",
 }
 
 

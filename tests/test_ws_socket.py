@@ -178,11 +178,11 @@ def test_cap_refuses_the_fifth_websocket(capfd, caplog):
 
 
 def test_idle_websocket_is_pinged_then_closed(monkeypatch):
-    monkeypatch.setattr(ws, "IDLE_MS", 600)
     monkeypatch.setattr(ws, "_WATCH_MS", 100)
 
     async def main():
         app, api, port, task = await listening()
+        app.board.ws_idle_ms = 600  # as the simulator's --ws-idle-ms
         quiet = await open_ws(port)
         answering = await open_ws(port)
         pings = await answer_pings(answering, 1.5)  # the answering one pongs every ping; the quiet one never does

@@ -156,7 +156,7 @@ async def _drop_input(reader):
     # What a refused client already sent, read and dropped: a socket closed
     # with bytes unread sends a reset, and the client can lose the refusal
     # (MicroPython reads only what it is asked for). HTTP's refusals do the same.
-    from .http.server import drain
+    from .http.errors import drain
 
     await drain(reader)
 

@@ -29,6 +29,12 @@ def in_order(d, keys):
     return o
 
 
+async def settle(r):
+    # A command's or a handler's result, awaited when it is a coroutine (the
+    # ST3215 verbs are async, the others not): every front end takes both.
+    return (await r) if hasattr(r, "send") else r
+
+
 try:
     from time import ticks_diff, ticks_ms
 except ImportError:

@@ -41,7 +41,7 @@ async def main(port, storage):
     for c in clients:
         await c
     await asyncio.sleep_ms(200)
-    print(json.dumps({"listening": listening, "during": during, "after": len(io), "conns": len(api._conns),
+    print(json.dumps({"listening": listening, "during": during, "after": len(io), "conns": len(api.conns),
                       "closed_ms": [t for t, _ in out], "answers": [len(b) for _, b in out],
                       "motors": list(app.state.motors)}))
     api.server.close()

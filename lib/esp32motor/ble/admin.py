@@ -4,7 +4,7 @@
 from binascii import hexlify
 
 from ..commands import ST_SCAN_FROM, ST_SCAN_TO
-from ..compat import const
+from ..compat import const, settle
 from ..errors import CommandError
 from . import CHARACTERISTICS, WIFI
 
@@ -85,7 +85,5 @@ async def apply(gatt, key, data):
         cmd.set_wifi(ssid, password)
         return
     name, args, what = decode_st_cmd(data)
-    r = getattr(cmd, name)(*args)
-    if hasattr(r, "send"):
-        r = await r
+    r = await settle(getattr(cmd, name)(*args))
     gatt.log("ble: st %s -> %s" % (what, "ok" if r is None else repr(r)))

@@ -17,7 +17,7 @@
 #             history (0: none; the verb is word 0)
 # A function turns words into command-layer calls and the result into text;
 # values are validated only by the command layer.
-from ..compat import const
+from ..compat import const, settle
 from ..errors import CommandError
 
 NAME = const(0)
@@ -158,8 +158,7 @@ async def execute(app, line):
             _count(args, e[FEWEST], e[MOST])
         r = function(e)(app, held + args if held else args)
         c.console_busy = False  # what the coroutine does meanwhile, other fronts do too
-        if hasattr(r, "send"):
-            r = await r
+        r = await settle(r)
     except CommandError as x:
         c.console_busy = False
         # The usage helps only with what was typed (400), not with a state

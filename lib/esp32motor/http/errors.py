@@ -1,23 +1,65 @@
-# The REST API's answers to refused requests, as JSON (http_api loads this
+# The REST API's answers to refused requests, as JSON (the server loads this
 # with the first one): microdot's 400, 404, 405, 413 and 500, and the 401 of
-# the API token. A command's own errors are answered by http_api.
+# the API token. A command's own errors are answered by the face's run;
+# the face's reply takes every status line's text from here.
+import asyncio
+
 from microdot import Microdot
 
-from .server import Server, _text, drain, reply
+from ..compat import const
+from . import reply
 
+# The status lines' texts, and the refusals' answers: "|code text|" tables,
+# one string costs far less heap than a dict of strings.
+REASONS = ("|400 Bad Request|401 Unauthorized|403 Forbidden|404 Not Found|405 Method Not Allowed"
+           "|408 Request Timeout|409 Conflict|411 Length Required|413 Payload Too Large"
+           "|500 Internal Server Error|502 Bad Gateway|503 Service Unavailable|504 Gateway Timeout|")
+_DRAIN_MAX = const(131072)        # bytes a refusal reads and drops, at most
+_DRAIN_IDLE_S = 0.2               # ... until the client has been quiet this long
 _ERRORS = ("|400 Bad request|401 Missing or wrong API token (send Authorization: Bearer <token> or ?token=<token>)"
            "|404 Not found (GET / lists the endpoints)|405 Method not allowed (the API takes GET only)"
            "|413 Request too large (the API takes no body)|500 Internal error|")
 
 
-async def error_response(api, req, status, reason=None):
-    why = _text(_ERRORS, status)
+def _refused(api):
+    # The reason kept by the connection this task reads (the server runs a
+    # task per connection).
+    task = asyncio.current_task()
+    for head in api.conns:
+        if head.task is task:
+            return head.refused
+    return None
+
+
+def reason(status, table=REASONS):
+    # The text for status in a "|code text|" table, or None.
+    i = table.find("|%d " % status)
+    return None if i < 0 else table[i + 5:table.find("|", i + 1)]
+
+
+async def drain(stream):
+    # A refused request's unread bytes, read and dropped: closing a socket
+    # with data still queued sends a reset, and the client can lose the
+    # answer (MicroPython reads only what it is asked for). Bounded in bytes
+    # and by the client's pauses, so no client can keep the task here.
+    left = _DRAIN_MAX
+    try:
+        while left > 0:
+            b = await asyncio.wait_for(stream.read(1024), _DRAIN_IDLE_S)
+            if not b:
+                return
+            left -= len(b)
+    except (asyncio.TimeoutError, OSError):
+        pass
+
+
+async def error_response(api, req, status, why_microdot=None):
+    why = reason(status, _ERRORS)
     if why is None:
-        return await Microdot.error_response(api, req, status, reason)
+        return await Microdot.error_response(api, req, status, why_microdot)
     h = None
-    if status == 400:
-        why = (Server.bad_request if req is None else None) or why
-        Server.bad_request = None
+    if status == 400 and req is None:  # a head microdot could not read: why the server refused it
+        why = _refused(api) or why
     elif status == 401:
         h = {"WWW-Authenticate": "Bearer"}
     elif status == 405:

@@ -1,13 +1,13 @@
-# The REST API's rarely used routes (http_api loads this on first use): the
-# endpoint list, the controller page, configuration, settings and the switch
-# to BLE.
+# The REST API's setup routes (the face loads this with the first of them):
+# the endpoint list, the controller page (ui.html), configuration, settings
+# and the switch to BLE.
 import json
 
 from microdot import Response
 
 from ..compat import in_order, obj
 from ..errors import CommandError
-from .server import _JSON, arg, reply
+from . import JSON, arg, reply
 
 _ADDED = ("/motors?<id>=<power>&... /state /ws /ui /settings /settings?<name>=<value>"
           " /heartbeat?timeout_ms=<0-600000> /st /st/scan?from=<1-253>&to=<1-253> /st/<id>"
@@ -57,15 +57,20 @@ def settings(req):
 def radio_ble(req):
     cmd = req.app.cmd
     mode = cmd.set_radio_mode("ble", reboot=False)
-    body = json.dumps(obj("ok", True, "mode", mode, "rebooting", True)).encode()
-    r = Response(_AfterSend(body, lambda: cmd.reboot("radio mode ble")), 200, {"Content-Type": _JSON})
-    r.headers["Content-Length"] = str(len(body))
-    return r
+    return reply_then(obj("ok", True, "mode", mode, "rebooting", True), lambda: cmd.reboot("radio mode ble"))
+
+
+def reply_then(r, then):
+    # r as JSON, then `then` once the answer has gone out (the reboot after
+    # /radio/ble or an update never cuts the answer off).
+    body = json.dumps(r).encode()
+    res = Response(_AfterSend(body, then), 200, {"Content-Type": JSON})
+    res.headers["Content-Length"] = str(len(body))
+    return res
 
 
 class _AfterSend:
-    # A response body that runs `then` once the body has been written, so the
-    # reboot after /radio/ble never cuts the answer off.
+    # A response body that runs `then` once the body has been written.
     def __init__(self, body, then):
         self.body = body
         self.then = then

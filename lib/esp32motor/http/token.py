@@ -1,4 +1,4 @@
-# The optional API token (setting api_token): http_api loads this with the
+# The optional API token (setting api_token): the server loads this with the
 # first request once a token is set. The client sends it as a Bearer header
 # or one ?token=; either must be right.
 

@@ -1,13 +1,14 @@
-# WebSocket /ws (loaded by the first client): JSON commands in, through the same command layer as HTTP;
-# the state snapshot out whenever it changes, at most 20 times a second.
-# The framing is RFC 6455 and our own (ws_frames.py): exact reads however the
-# frames are split, and a protocol error fails the connection with its code.
+# WebSocket /ws (the face loads this with the first client): JSON commands
+# in, through the same command layer as HTTP; the state snapshot out whenever
+# it changes, at most 20 times a second. The framing is RFC 6455 and our own
+# (ws_frames.py): exact reads however the frames are split, and a protocol
+# error fails the connection with its code.
 import asyncio
 import json
 
-from . import ws_frames as wf
 from ..compat import const, in_order, ticks_diff
 from ..errors import CommandError
+from . import ws_frames as wf
 
 PUSH_MS = const(50)                  # at most 20 state messages a second
 MAX_CLIENTS = const(4)               # open WebSockets at once; the next gets 503
@@ -46,7 +47,7 @@ class Hub:
 
     async def _watch(self):
         board = self.app.board
-        # the simulator's --ws-idle-ms shortens it for tests; None on a real board
+        # the simulator's --ws-idle-ms shortens it for tests (board.ws_idle_ms); None on a real board
         limit = board.ws_idle_ms or IDLE_MS
         try:
             while self.clients:
@@ -197,10 +198,10 @@ async def run_client(hub, conn):
     return Response.already_handled
 
 
-def ws(req):
-    # The /ws route: http_api loads this module with the first client. The
-    # upgrade is checked (a plain GET gets 400) and the cap applies (503).
-    s = req.app  # the http_api Server: its hub is closed on shutdown
+def upgrade(req):
+    # The /ws route. The upgrade is checked (a plain GET gets 400) and the
+    # cap applies (503).
+    s = req.app  # the server: its hub is closed on shutdown
     if s.hub is None:
         s.hub = Hub(s.app)
     hub = s.hub
