@@ -4,7 +4,7 @@
 # the face's reply takes every status line's text from here.
 import asyncio
 
-from microdot import Microdot
+from microdot import Microdot, Request
 
 from ..compat import const
 from . import reply
@@ -16,6 +16,10 @@ REASONS = ("|400 Bad Request|401 Unauthorized|403 Forbidden|404 Not Found|405 Me
            "|500 Internal Server Error|502 Bad Gateway|503 Service Unavailable|504 Gateway Timeout|")
 _DRAIN_MAX = const(131072)        # bytes a refusal reads and drops, at most
 _DRAIN_IDLE_S = 0.2               # ... until the client has been quiet this long
+# Why the server refused a head (its _refuse keys); a %d is the head limit it
+# set for microdot.
+_REFUSED = ("|1 Malformed request|2 Request head too large (max %d bytes)|3 Incomplete request"
+            "|4 HTTP version must be HTTP/1.0 or HTTP/1.1|5 Transfer-Encoding is not supported (the API takes no body)|")
 _ERRORS = ("|400 Bad request|401 Missing or wrong API token (send Authorization: Bearer <token> or ?token=<token>)"
            "|404 Not found (GET / lists the endpoints)|405 Method not allowed (the API takes GET only)"
            "|413 Request too large (the API takes no body)|500 Internal error|")
@@ -31,10 +35,11 @@ def _refused(api):
     return None
 
 
-def reason(status, table=REASONS):
-    # The text for status in a "|code text|" table, or None.
-    i = table.find("|%d " % status)
-    return None if i < 0 else table[i + 5:table.find("|", i + 1)]
+def reason(code, table=REASONS):
+    # The text for code in a "|code text|" table, or None.
+    k = "|%d " % code
+    i = table.find(k)
+    return None if i < 0 else table[i + len(k):table.find("|", i + 1)]
 
 
 async def drain(stream):
@@ -59,7 +64,11 @@ async def error_response(api, req, status, why_microdot=None):
         return await Microdot.error_response(api, req, status, why_microdot)
     h = None
     if status == 400 and req is None:  # a head microdot could not read: why the server refused it
-        why = _refused(api) or why
+        key = _refused(api)
+        if key:
+            why = reason(key, _REFUSED)
+            if "%d" in why:
+                why %= Request.max_readline
     elif status == 401:
         h = {"WWW-Authenticate": "Bearer"}
     elif status == 405:

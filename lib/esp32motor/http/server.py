@@ -24,6 +24,13 @@ _MICROPYTHON = sys.implementation.name == "micropython"
 _UPLOADS = ("/ota/bundle", "/ota/firmware")
 _UPLOAD_MAX = const(0x200000)
 _EDROP = const(104)  # a socket errno microdot mutes: it answers 400, no traceback
+# Why a head is refused: a key of errors.py's REFUSED, whose texts load with
+# the first refusal.
+_MALFORMED = const(1)
+_TOO_LARGE = const(2)
+_INCOMPLETE = const(3)
+_VERSION = const(4)
+_CHUNKED = const(5)
 
 
 async def _close(w):
@@ -44,7 +51,7 @@ class _Head:
     # make the board buffer unbounded lines, run a request late or log a
     # traceback. After that, reads pass through (WebSocket frames).
     client = None  # the ws.Client once upgraded (Server._make_room)
-    refused = None  # why its head was refused: microdot's 400 says so (errors.py)
+    refused = None  # why its head was refused (a REFUSED key): microdot's 400 says so (errors.py)
 
     def __init__(self, stream):
         self.s = stream
@@ -78,7 +85,7 @@ class _Head:
                 a, b = a + 4 if a >= 0 else -1, b + 2 if b >= 0 else -1
                 end = min(a, b) if a >= 0 and b >= 0 else max(a, b)
                 if end > _HEAD_MAX or end < 0 and len(data) > _HEAD_MAX:
-                    _refuse("Request head too large (max %d bytes)" % _HEAD_MAX)
+                    _refuse(_TOO_LARGE)
                 if end >= 0:
                     need = end + _check(data[:end])
             if len(data) >= need >= 0:
@@ -86,7 +93,7 @@ class _Head:
             chunk = await self.s.read(512)
             if not chunk:
                 if data:  # refused: microdot answers 400, with the reason (refused)
-                    _refuse("Incomplete request")
+                    _refuse(_INCOMPLETE)
                 self.lines = []
                 return
             data += chunk
@@ -131,7 +138,7 @@ def _check(head):
             raise ValueError
         method, url, version = line.split()
         if version != b"HTTP/1.1" and version != b"HTTP/1.0":
-            _refuse("HTTP version must be HTTP/1.0 or HTTP/1.1")
+            _refuse(_VERSION)
         for ln in lines[1:]:
             i = ln.find(b":")
             if i < 0:
@@ -145,14 +152,14 @@ def _check(head):
                         raise ValueError
                     body = int(v)
                 elif name == "transfer-encoding":
-                    _refuse("Transfer-Encoding is not supported (the API takes no body)")
+                    _refuse(_CHUNKED)
         url = url.decode()
         if "?" in url and "%" in url:  # microdot's decoding fails only on a %-escape
             Request._parse_urlencoded(None, url.split("?", 1)[-1])
     except OSError:
         raise
     except Exception:
-        _refuse("Malformed request")
+        _refuse(_MALFORMED)
     return body if body <= Request.max_body_length else 0
 
 
