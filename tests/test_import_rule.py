@@ -1,7 +1,7 @@
 # The device package's import rule, checked on the host by walking every
 # module's imports (AST; nothing is imported). The layers, lowest first:
 #   core       __init__ (VERSION), compat, errors, parse, state, settings/,
-#              board/, safety/, battery/, radio/, reboot
+#              board/, safety/, battery/, radio/, reboot, clients
 #   drivers    st3215/ (the servo bus), hw/ (the board interface)
 #   services   commands/ (the one command layer), ota/
 #   front ends http/, console/, ble/, mqtt/, bridge, display
@@ -22,8 +22,6 @@
 #   - main.py's first import (the app slot's choice) loads nothing of the
 #     package beyond its own module and the faces above it, which import
 #     nothing: it runs before the slot's package is chosen.
-# KNOWN lists the violations of the rooms still moving their modules: an
-# entry that no longer occurs fails too, so the list can only shrink.
 import ast
 import os
 
@@ -33,7 +31,8 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 LIB = os.path.join(ROOT, "lib")
 PACKAGE = "esp32motor"
 
-CORE = ("", "compat", "errors", "parse", "state", "settings", "board", "safety", "battery", "radio", "reboot")
+CORE = ("", "compat", "errors", "parse", "state", "settings", "board", "safety", "battery", "radio", "reboot",
+        "clients")
 LAYERS = (
     ("core", CORE),
     ("drivers", ("st3215", "hw")),
@@ -41,10 +40,6 @@ LAYERS = (
     ("front ends", ("http", "console", "ble", "mqtt", "bridge", "display")),
     ("root", ("app", "main")),
 )
-# Flat modules that belong to another unit than their name says: none since
-# the rooms moved them into subpackages.
-LEGACY = {
-}
 # Modules whose layer is not their folder's: the boot record and the app
 # slot's choice imports nothing of the package (it runs before the package is
 # chosen) and safe mode keeps its count in the same record, so it is core.
@@ -119,16 +114,16 @@ def read_imports(name, path, is_pkg, modules):
     return out, tree
 
 
-def unit_of(name, package=PACKAGE, legacy=None):
-    # The first name below the package, unless UNITS (or LEGACY) says otherwise.
+def unit_of(name, package=PACKAGE, units=None):
+    # The first name below the package, unless UNITS says otherwise.
     rel = name[len(package) + 1:]
     if not rel:
         return ""
-    legacy = dict(UNITS, **LEGACY) if legacy is None else legacy
-    if rel in legacy:
-        return legacy[rel]
+    units = UNITS if units is None else units
+    if rel in units:
+        return units[rel]
     top = rel.split(".")[0]
-    return legacy.get(top, top)
+    return units.get(top, top)
 
 
 def face_of(name, modules):
@@ -146,7 +141,7 @@ def layer_of(unit, layers):
     return None
 
 
-def check(lib=LIB, package=PACKAGE, layers=LAYERS, legacy=None, first_import=FIRST_IMPORT, entry=ENTRY):
+def check(lib=LIB, package=PACKAGE, layers=LAYERS, units=None, first_import=FIRST_IMPORT, entry=ENTRY):
     # -> sorted list of violations, each a short sentence naming the file.
     modules = find_modules(lib, package)
     imports, trees = {}, {}
@@ -160,7 +155,7 @@ def check(lib=LIB, package=PACKAGE, layers=LAYERS, legacy=None, first_import=FIR
         return imp.source
 
     for name in modules:
-        u = unit_of(name, package, legacy)
+        u = unit_of(name, package, units)
         lay = layer_of(u, layers)
         if lay is None:
             bad.add("%s: unit %r is in no layer (add it to LAYERS)" % (name, u))
@@ -168,7 +163,7 @@ def check(lib=LIB, package=PACKAGE, layers=LAYERS, legacy=None, first_import=FIR
         face = name if modules[name][1] and name != package else None
         for imp in imports[name]:
             t = imp.target
-            tu = unit_of(t, package, legacy)
+            tu = unit_of(t, package, units)
             tl = layer_of(tu, layers)
             if tl is None:
                 continue  # reported for the target itself
@@ -314,16 +309,8 @@ def _first_import(first, modules, imports):
 
 
 # The rooms' violations still open (see the comment at the top).
-KNOWN = {
-    # bridge: drain and the token check move to the core (after the http room's move)
-    "esp32motor.bridge: front end bridge imports front end http",
-}
-
-
 def test_the_device_package_keeps_the_import_rule():
-    got = set(check())
-    assert sorted(got - KNOWN) == [], "new violations of the import rule"
-    assert sorted(KNOWN - got) == [], "fixed: remove these from KNOWN"
+    assert check() == []
 
 
 # --- the checker on a small synthetic package -------------------------------

@@ -156,7 +156,7 @@ async def _drop_input(reader):
     # What a refused client already sent, read and dropped: a socket closed
     # with bytes unread sends a reset, and the client can lose the refusal
     # (MicroPython reads only what it is asked for). HTTP's refusals do the same.
-    from .http.errors import drain
+    from .clients import drain
 
     await drain(reader)
 
@@ -172,7 +172,7 @@ async def _client(app, reader, writer, busy):
     try:
         token = app.settings.get("api_token")
         if token:
-            from .http.token import same
+            from .clients import same
 
             try:
                 line = await asyncio.wait_for(_token_line(reader), _TOKEN_S)

@@ -3,7 +3,7 @@
 import json
 
 from esp32motor.http import ws
-from esp32motor.http.token import same
+from esp32motor.clients import same
 from test_http_api import Base
 
 UNAUTHORIZED = "Missing or wrong API token (send Authorization: Bearer <token> or ?token=<token>)"

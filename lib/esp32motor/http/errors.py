@@ -6,7 +6,7 @@ import asyncio
 
 from microdot import Microdot, Request
 
-from ..compat import const
+from ..clients import drain
 from . import reply
 
 # The status lines' texts, and the refusals' answers: "|code text|" tables,
@@ -14,8 +14,6 @@ from . import reply
 REASONS = ("|400 Bad Request|401 Unauthorized|403 Forbidden|404 Not Found|405 Method Not Allowed"
            "|408 Request Timeout|409 Conflict|411 Length Required|413 Payload Too Large"
            "|500 Internal Server Error|502 Bad Gateway|503 Service Unavailable|504 Gateway Timeout|")
-_DRAIN_MAX = const(131072)        # bytes a refusal reads and drops, at most
-_DRAIN_IDLE_S = 0.2               # ... until the client has been quiet this long
 # Why the server refused a head (its _refuse keys); a %d is the head limit it
 # set for microdot.
 _REFUSED = ("|1 Malformed request|2 Request head too large (max %d bytes)|3 Incomplete request"
@@ -40,22 +38,6 @@ def reason(code, table=REASONS):
     k = "|%d " % code
     i = table.find(k)
     return None if i < 0 else table[i + len(k):table.find("|", i + 1)]
-
-
-async def drain(stream):
-    # A refused request's unread bytes, read and dropped: closing a socket
-    # with data still queued sends a reset, and the client can lose the
-    # answer (MicroPython reads only what it is asked for). Bounded in bytes
-    # and by the client's pauses, so no client can keep the task here.
-    left = _DRAIN_MAX
-    try:
-        while left > 0:
-            b = await asyncio.wait_for(stream.read(1024), _DRAIN_IDLE_S)
-            if not b:
-                return
-            left -= len(b)
-    except (asyncio.TimeoutError, OSError):
-        pass
 
 
 async def error_response(api, req, status, why_microdot=None):

@@ -68,7 +68,7 @@ class _Head:
             except OSError as e:
                 if len(e.args) > 1 and e.args[0] == _EDROP:
                     self.refused = e.args[1]
-                from .errors import drain
+                from ..clients import drain
 
                 await drain(self.s)  # what the refused client still sends
                 raise

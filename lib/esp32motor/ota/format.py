@@ -50,16 +50,6 @@ def hexlify(b):
     return "".join("%02x" % x for x in b)
 
 
-def same(a, b):
-    # Compares every character, so the time says nothing of a wrong guess.
-    if len(a) != len(b):
-        return False
-    d = 0
-    for x, y in zip(a, b):
-        d |= ord(x) ^ ord(y)
-    return d == 0
-
-
 def _hex64(s):
     return len(s) == 64 and not s.strip("0123456789abcdef")
 

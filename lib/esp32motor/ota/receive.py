@@ -16,10 +16,11 @@ import hashlib
 import os
 
 from .. import VERSION
+from ..clients import same
 from ..compat import const
 from ..errors import CommandError
 from . import appslot
-from .format import MAGIC, LINE_MAX, LINES_MAX, Hmac, hexlify, parse_line, same, version_tuple
+from .format import MAGIC, LINE_MAX, LINES_MAX, Hmac, hexlify, parse_line, version_tuple
 from .status import MPY, note, switch
 
 CHUNK = const(1024)        # bytes read from the socket at a time
@@ -110,7 +111,7 @@ async def read_manifest(body, key, kind, sink=None):
             meta[word] = v
     else:
         raise CommandError("Manifest has more than %d lines" % LINES_MAX)
-    if not same(sig[4:], mac.hexdigest()):
+    if not same(mac.hexdigest(), sig[4:]):
         raise CommandError("Bad signature: the update was not signed with this board's ota_key", 403)
     return meta
 
