@@ -5,7 +5,7 @@
 # MicroPython VM at the board's 56 KiB starting heap and on the unix port
 # under the board's scaled hard cap. A functional check: it fails on a
 # MemoryError or any fault, an answer that is not the expected one, or a
-# leak (the live heap growing more than 1 KiB over either half of the
+# leak (the live heap growing more than 1 KiB over each half of the
 # workload, after collecting); never on a time or the heap's figures
 # (`make soak` reports and judges those over 20 000 operations).
 import os
@@ -48,7 +48,7 @@ def test_the_soak_fails_on_a_leak_a_memory_error_or_a_missed_budget():
 
     assert soak.check(_result(), "VM") == []
     assert soak.check(_result(), "unix") == []
-    leak = soak.check(_result(before_reboot=99200, leak=1200), "VM", short=True)
+    leak = soak.check(_result(before_reboot=99200, after=99400, leak=1200), "VM", short=True)
     assert len(leak) == 1 and "leak" in leak[0]
     assert any("MemoryError" in x for x in soak.check(_result(memory_errors=2), "unix", short=True))
     assert soak.check(_result(faults=["task failed: MemoryError()"]), "VM", short=True)

@@ -166,7 +166,7 @@ def check(r, where, short=False):
     if r["reboot"] != "reboot" or r["boots"] != 2:
         bad.append("the reboot did not happen as asked (%r, %d boots)" % (r["reboot"], r["boots"]))
     if r["leak"] > LEAK:
-        bad.append("leak: the live heap grew by %d bytes over a half of the workload (budget %d): first half %+d,"
+        bad.append("leak: the live heap grew by at least %d bytes over each half of the workload (budget %d): first half %+d,"
                    " second half %+d" % (r["leak"], LEAK, r["before_reboot"] - r["after_boot"],
                                          r["after"] - r["after_reboot"]))
     if short:

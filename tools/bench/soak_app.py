@@ -14,7 +14,7 @@
 # `reboot`), a warm-up again, the second half, idle. Heap: the total (it
 # grows on demand in the VM), the live heap just after each collection (its
 # peak, and the least free then), and the live heap after collecting at the
-# ends of each half (a leak shows as growth over a half).
+# ends of each half (a leak shows as growth over both halves).
 import asyncio
 import gc
 import json
@@ -828,7 +828,10 @@ async def main(config):
              base=base, runtime=cfg.get("runtime", 0), first_area=cfg.get("first_area"), live_peak=heap.live_peak,
              live_peak_phase=heap.live_peak_phase, live_peak_at=" | ".join([str(x) for x in heap.live_peak_at]),
              after_boot=r["after_boot"], after=after, before_reboot=r["before_reboot"], after_reboot=r["after_reboot"],
-             leak=max(r["before_reboot"] - r["after_boot"], after - r["after_reboot"]),
+             # growth per operation shows in both halves; a stale value-stack slot the
+             # conservative collector still scans holds a fixed amount in one of them
+             # (the same workload read +2160 then +304, and -320 then +160)
+             leak=min(r["before_reboot"] - r["after_boot"], after - r["after_reboot"]),
              first_app_freed=None if gone is None else gone() is None,
              peak_total=heap.peak, peak_phase=heap.peak_phase, peak_by_phase=heap.by_phase,
              collections=heap.collections, burst=heap.burst, burst_at=" | ".join([str(x) for x in heap.burst_at]),
