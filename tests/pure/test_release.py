@@ -1,0 +1,32 @@
+# esp32motor.release: a cold part is forgotten after its call and loads
+# again, whole and working, with the next one.
+import sys
+import unittest
+
+import esp32motor
+from esp32motor import settings
+
+_PART = "esp32motor.settings.text"
+
+
+class ReleaseTest(unittest.TestCase):
+    def test_a_released_part_is_gone_and_loads_again(self):
+        from esp32motor.settings import text as first
+
+        self.assertIn(_PART, sys.modules)
+        esp32motor.release(_PART)
+        self.assertFalse(_PART in sys.modules)
+        self.assertFalse("text" in settings.__dict__)
+        from esp32motor.settings import text as again
+
+        self.assertIsNot(again, first)
+        self.assertIs(sys.modules[_PART], again)
+        self.assertIs(settings.text, again)
+
+    def test_releasing_a_part_not_loaded_changes_nothing(self):
+        esp32motor.release(_PART)
+        before = sorted(sys.modules)
+        esp32motor.release(_PART)
+        esp32motor.release("esp32motor.no_such_part")
+        self.assertEqual(sorted(sys.modules), before)
+        self.assertIn("esp32motor.settings", sys.modules)
