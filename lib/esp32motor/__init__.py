@@ -15,3 +15,12 @@ def release(name):
         face = sys.modules.get(name[:i])
         if face is not None and name[i + 1:] in face.__dict__:
             delattr(face, name[i + 1:])
+
+
+def cold(part, fn, *args):
+    # fn(*args), a function of the cold part named `part`, then the part
+    # released (whether it returned or raised): a forwarding stub's call.
+    try:
+        return fn(*args)
+    finally:
+        release(part)

@@ -223,8 +223,13 @@ class OnDemandCommandsTest(unittest.TestCase):
                 with self.assertRaises(AttributeError):
                     getattr(obj, name)
             self.assertEqual(loaded(PARTS), [])
-            self.assertEqual(cmd.get_settings("motor_timeout_ms"), {"motor_timeout_ms": 0})  # a stub loads its part
-            self.assertEqual(loaded(PARTS), ["esp32motor.commands.setup", "esp32motor.settings.text"])
+            # a stub loads its part; a cold part (setup, settings text) is
+            # released after its call and loads again for the next
+            for _ in range(2):
+                self.assertEqual(cmd.get_settings("motor_timeout_ms"), {"motor_timeout_ms": 0})
+                self.assertEqual(loaded(PARTS), [])
+            self.assertEqual(cmd.st_ids(), [])  # the st verbs stay loaded
+            self.assertEqual(loaded(PARTS), ["esp32motor.commands.st"])
         finally:
             forget(PARTS)
             restore(old)

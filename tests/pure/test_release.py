@@ -30,3 +30,19 @@ class ReleaseTest(unittest.TestCase):
         esp32motor.release("esp32motor.no_such_part")
         self.assertEqual(sorted(sys.modules), before)
         self.assertIn("esp32motor.settings", sys.modules)
+
+
+class ColdTest(unittest.TestCase):
+    # esp32motor.cold(part, fn, *args): a forwarding stub's call of a cold
+    # part; the part is released whether fn returned or raised.
+    def test_the_part_is_released_after_an_answer_and_after_an_error(self):
+        from esp32motor.errors import CommandError
+        from esp32motor.settings.text import from_text
+
+        self.assertEqual(esp32motor.cold(_PART, from_text, "motor_timeout_ms", "250"), 250)
+        self.assertFalse(_PART in sys.modules)
+        from esp32motor.settings.text import from_text
+
+        with self.assertRaises(CommandError):
+            esp32motor.cold(_PART, from_text, "motor_timeout_ms", "soon")
+        self.assertFalse(_PART in sys.modules)

@@ -256,7 +256,7 @@ class LazyLoadTest(AsyncTestCase):
     async def test_scan_and_telemetry_load_no_operations(self):
         # The running app's boot scan and telemetry use driver.py and
         # protocol.py only; the everyday operations (ops.py) load with the
-        # first such verb, the setup ones (admin.py) with the first of theirs,
+        # first such verb, the setup ones (admin.py) with each of theirs,
         # and the public API (api.py) never loads on the firmware.
         old = self.forget(("ops", "admin", "api"))  # as a fresh boot: no verb has run yet
         try:
@@ -272,9 +272,11 @@ class LazyLoadTest(AsyncTestCase):
             await drv.torque_many([1, 2, 3], True)
             self.assertEqual(await drv.mode(1), 0)  # from the scan's cache
             self.assertEqual([self.loaded(m) for m in ("ops", "admin", "api")], [True, False, False])
+            # the setup ones are cold: released after each call, loaded again by the next
             await drv.set_mode(2, 0)
+            self.assertEqual([self.loaded(m) for m in ("ops", "admin", "api")], [True, False, False])
             self.assertEqual((await drv.read(2, 33, 1))[1], b"\x00")
-            self.assertEqual([self.loaded(m) for m in ("ops", "admin", "api")], [True, True, False])
+            self.assertEqual([self.loaded(m) for m in ("ops", "admin", "api")], [True, False, False])
         finally:
             self.restore(old)
 

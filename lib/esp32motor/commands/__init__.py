@@ -7,7 +7,7 @@
 #   setup.py    settings, WiFi, radio mode, reboot, factory reset
 #   bridge.py   whether the servo bus may be bridged, and the state while it is
 #   factory.py  the factory reset's store rewrite (loaded by setup.py's factory_reset)
-from .. import VERSION, battery
+from .. import VERSION, battery, cold
 from ..compat import const, mem_free, ticks_diff, ticks_ms
 from ..errors import CommandError
 from ..parse import id_list, parse_int
@@ -17,6 +17,8 @@ ST_SCAN_TO = const(20)
 _TELEMETRY_GAP_MS = const(2)  # the least idle time after each telemetry cycle
 # Settings read only at boot; the rest (motor_timeout_ms, low_battery_mv,
 # ble_disconnect_stop, api_token, ...) apply at once.
+_SETUP = "esp32motor.commands.setup"  # cold parts: released after each call
+_BRIDGE = "esp32motor.commands.bridge"
 AT_BOOT = ("wifi_ssid", "wifi_password", "radio_mode", "motor_mode", "hostname", "watchdog_s", "bridge_port")
 
 
@@ -377,53 +379,54 @@ class Commands:
         from .st import st_telemetry
         return st_telemetry(self, hz, ids, ms)
 
-    # commands/setup.py: settings, WiFi, radio mode, reboot
+    # commands/setup.py: settings, WiFi, radio mode, reboot (cold, as
+    # commands/bridge.py: released after each call)
     def get_settings(self, name=None):
         from .setup import get_settings
-        return get_settings(self, name)
+        return cold(_SETUP, get_settings, self, name)
 
     def set_settings(self, texts):
         from .setup import set_settings
-        return set_settings(self, texts)
+        return cold(_SETUP, set_settings, self, texts)
 
     def set_setting(self, name, text):
         from .setup import set_settings
-        return set_settings(self, {name: text})
+        return cold(_SETUP, set_settings, self, {name: text})
 
     def set_wifi(self, ssid, password=""):
         # (tools/deploy.py checks credentials with Commands.set_wifi too)
         from .setup import set_wifi
-        return set_wifi(self, ssid, password)
+        return cold(_SETUP, set_wifi, self, ssid, password)
 
     def forget_wifi(self):
         from .setup import forget_wifi
-        return forget_wifi(self)
+        return cold(_SETUP, forget_wifi, self)
 
     def factory_reset(self, boot=None):
         from .setup import factory_reset
-        return factory_reset(self, boot)
+        return cold(_SETUP, factory_reset, self, boot)
 
     def set_radio_mode(self, mode, reboot=True):
         from .setup import set_radio_mode
-        return set_radio_mode(self, mode, reboot)
+        return cold(_SETUP, set_radio_mode, self, mode, reboot)
 
     def reboot(self, why="requested"):
         from .setup import reboot
-        return reboot(self, why)
+        return cold(_SETUP, reboot, self, why)
 
     def flash(self, message):
         from .setup import flash
-        return flash(self, message)
+        return cold(_SETUP, flash, self, message)
 
     # commands/bridge.py: the servo-bus bridge's checks and state
     def bridge_check(self, kind, baud=None):
         from .bridge import bridge_check
-        return bridge_check(self, kind, baud)
+        return cold(_BRIDGE, bridge_check, self, kind, baud)
 
     def bridge_begin(self, kind, baud=None):
         from .bridge import bridge_begin
-        return bridge_begin(self, kind, baud)
+        return cold(_BRIDGE, bridge_begin, self, kind, baud)
 
     def bridge_end(self, why):
         from .bridge import bridge_end
-        return bridge_end(self, why)
+        return cold(_BRIDGE, bridge_end, self, why)

@@ -1,5 +1,6 @@
 # The settings, WiFi, radio-mode and reboot commands: loaded by the first of
 # them, through the Commands stubs.
+from .. import cold
 from ..errors import CommandError
 from ..settings import SCHEMA
 from ..settings.text import from_text, shown
@@ -69,9 +70,9 @@ def forget_wifi(self):
 
 def factory_reset(self, boot=None):
     # Every setting back to its default, then a reboot (commands/factory.py).
-    from .factory import reset  # loaded on first use
+    from .factory import reset  # loaded for the call
 
-    kept = reset(self.settings, boot)
+    kept = cold("esp32motor.commands.factory", reset, self.settings, boot)
     self.log("settings: factory reset%s" % ((" (kept " + ", ".join(kept) + ")") if kept else ""))
     self.state.notify("settings")
     self.reboot("factory reset")

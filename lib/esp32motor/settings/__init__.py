@@ -3,11 +3,15 @@
 # This face holds the schema, the rules (valid) and reading the store. Part:
 #   text.py  changing and showing them: update, public and reset (through the
 #            Settings stubs), the settings commands' text parsing, the rules as
-#            messages, the secrets' mask; loaded by the first change or show
+#            messages, the secrets' mask; loaded by each change or show, then
+#            released (esp32motor.cold)
 import json
 import os
 
+from .. import cold
 from ..parse import id_list
+
+_TEXT = "esp32motor.settings.text"  # cold: released after each call
 
 # name: (default, rule). The rule is what a value must be: a type (bool,
 # or dict or None), a tuple of choices, or a maximum: of a number when the
@@ -120,14 +124,14 @@ class Settings:
     def update(self, values):
         # {name: value}: all valid, then one atomic write; else nothing changes.
         from .text import update
-        return update(self, values)
+        return cold(_TEXT, update, self, values)
 
     def public(self):
         # Every setting, secrets masked when set.
         from .text import public
-        return public(self)
+        return cold(_TEXT, public, self)
 
     def reset(self, keep):
         # Every setting back to its default but those named in keep; -> their names.
         from .text import reset
-        return reset(self, keep)
+        return cold(_TEXT, reset, self, keep)

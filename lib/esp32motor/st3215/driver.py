@@ -13,12 +13,15 @@
 #           telemetry (always loaded)
 #   ops     the st verbs' everyday operations: ping, state, moves, torque, mode
 #   admin   the setup operations: raw reads, calibration, mode and id changes
+#           (cold: released after each call, esp32motor.cold)
 import asyncio
 
+from .. import cold
 from ..compat import const, ticks_diff, ticks_ms
 from ..errors import CommandError
 from . import protocol as p
 
+_ADMIN = "esp32motor.st3215.admin"
 _MODE = const(33)         # the MODE register
 _STATE_ADDR = const(56)   # present position .. present current (56..70)
 _STATE_LEN = const(15)
@@ -244,16 +247,16 @@ class Driver:
 
     def read(self, sid, addr, count):
         from .admin import read
-        return read(self, sid, addr, count)
+        return cold(_ADMIN, read, self, sid, addr, count)
 
     def calibrate(self, sid):
         from .admin import calibrate
-        return calibrate(self, sid)
+        return cold(_ADMIN, calibrate, self, sid)
 
     def set_mode(self, sid, mode):
         from .admin import set_mode
-        return set_mode(self, sid, mode)
+        return cold(_ADMIN, set_mode, self, sid, mode)
 
     def set_id(self, old, new):
         from .admin import set_id
-        return set_id(self, old, new)
+        return cold(_ADMIN, set_id, self, old, new)
