@@ -1,4 +1,5 @@
-# The board interface is code (esp32motor/hw/__init__.py): the ESP32's Board
+# The board interface is code (esp32motor/hw/interface.py on top of the face's
+# Board): the ESP32's Board
 # (hw/device.py, imported here with fakes of machine and the C module) and the
 # simulated one provide every member of it with the same signatures, the
 # ESP32's nothing more, and the application uses no board member it does not
@@ -13,6 +14,7 @@ import types
 import pytest
 
 from esp32motor import hw
+from esp32motor.hw.interface import Interface
 from simulator.board import SimBoard
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -21,7 +23,7 @@ LIB = os.path.join(ROOT, "lib", "esp32motor")
 
 def interface():
     # {name: the interface's member} (methods and plain attributes alike)
-    return {n: v for n, v in vars(hw.Board).items() if not n.startswith("_")}
+    return {n: getattr(Interface, n) for n in dir(Interface) if not n.startswith("_")}
 
 
 @pytest.fixture
@@ -58,7 +60,7 @@ def test_each_board_implements_what_the_interface_leaves_open(device):
     # A method whose body raises NotImplementedError in the interface is
     # every board's own; the others are defaults a board may keep.
     def open_methods():
-        src = inspect.getsource(hw.Board)
+        src = inspect.getsource(Interface)
         tree = ast.parse(src)
         for node in tree.body[0].body:
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
@@ -70,7 +72,7 @@ def test_each_board_implements_what_the_interface_leaves_open(device):
     assert "motor_bank" in required and "sleep_ms" in required and "st_codec" not in required
     for cls in (device.Board, SimBoard):
         for name in required:
-            assert getattr(cls, name) is not getattr(hw.Board, name), (cls.__name__, name)
+            assert getattr(cls, name) is not getattr(Interface, name), (cls.__name__, name)
 
 
 def test_the_device_board_is_the_interface_and_nothing_more(device, tmp_path):

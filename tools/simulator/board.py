@@ -1,5 +1,5 @@
 # The simulated board: a peer of hw.device.Board (both implement the board
-# interface, esp32motor.hw.Board) that records every output (duty, direction,
+# interface, esp32motor.hw.interface) that records every output (duty, direction,
 # STBY, pulse width) so tests assert on pins, not on the model. Written in
 # MicroPython-compatible Python: it also runs in the VM.
 import asyncio

@@ -1,15 +1,15 @@
 # The hardware layer: the only code that touches machine, network, bluetooth,
-# esp32 or the C module. This face is Board, the board interface as code:
-# every member the application uses of a board (loaded with either board).
-# Part:
-#   device.py  the ESP32's Board (main.py loads it; the simulator never does)
+# esp32 or the C module. This face is Board, the base of both boards: what a
+# board is (plain attributes it may set) and what a board without a part
+# does (the methods below). Parts:
+#   interface.py  every member the application uses of a board, as code: the
+#                 methods each board implements itself, on top of Board (read
+#                 by the tests and the docs; no board loads it)
+#   device.py     the ESP32's Board (main.py loads it; the simulator never does)
 # The simulated board (simulator.board.SimBoard in tools/, host and VM only)
-# is its peer.
-# Both subclass Board and implement every method that raises here;
-# tests/test_board_interface.py checks that they provide the same members with
-# the same signatures, and that the application uses no member not listed here.
-# A board may set the plain attributes below; the methods with a body are
-# what a board without that part does.
+# is its peer. tests/test_board_interface.py checks that both provide every
+# member of interface.Interface with the same signatures, and that the
+# application uses no member it does not list.
 
 
 class Board:
@@ -24,37 +24,7 @@ class Board:
     release_hint = None   # what to do about a BOOT button held at boot, None: release it
     app = None            # the App running on it (set by app.run; the simulator stops it)
 
-    # --- time --------------------------------------------------------------
-    def ticks_ms(self):
-        # -> the clock every timeout uses (ms, wraps as time.ticks_ms)
-        raise NotImplementedError
-
-    async def sleep_ms(self, ms):
-        # every wait of the app's tasks
-        raise NotImplementedError
-
     # --- outputs and buses ------------------------------------------------------
-    def motor_bank(self, cfg):
-        # -> .count, .apply([(duty_u16, in1, in2), ...]), .enable(on) (TB6612
-        #    STBY high = driver on), .deinit()
-        raise NotImplementedError
-
-    def servo_output(self, cfg):
-        # -> .pulse_us(us) (0 releases the output), .deinit()
-        raise NotImplementedError
-
-    def i2c(self, cfg):
-        # -> machine.I2C-like: readfrom_mem, writeto_mem, scan
-        raise NotImplementedError
-
-    def display(self, cfg, i2c):
-        # -> framebuf-like (fill, text, show), or None when there is no display
-        raise NotImplementedError
-
-    def st_bus(self, cfg):
-        # -> (bus, "c" | "python"): the ST3215 transport (stbus.Bus or st3215.bus.Bus)
-        raise NotImplementedError
-
     def st_codec(self):
         # -> the ST3215 packet codec of the C module, or None: the Python one
         return None
@@ -68,34 +38,7 @@ class Board:
         # the console's UART at the bridge's rate (0: back to the REPL's)
         return None
 
-    # --- radio -------------------------------------------------------------------
-    def wlan(self):
-        # -> network.WLAN(STA_IF)-like
-        raise NotImplementedError
-
-    def set_hostname(self, name):
-        raise NotImplementedError
-
-    def unique_id(self):
-        # -> bytes no other board has, the same every boot (the MQTT client id)
-        raise NotImplementedError
-
-    def ble(self, binding):
-        # -> the BLE binding that serves the ble face's table (.run(gatt)):
-        #    binding(bluetooth.UUID) on the device, where binding is the front
-        #    end's constructor handed in by the ble face (this layer imports
-        #    nothing above it); the simulator's own (Bumble) elsewhere
-        raise NotImplementedError
-
     # --- the rest of the board ----------------------------------------------------
-    def boot_button(self, cfg):
-        # -> True while the BOOT button (cfg.boot_pin) is held
-        raise NotImplementedError
-
-    def watchdog(self, seconds):
-        # -> an armed watchdog: .feed()
-        raise NotImplementedError
-
     def console(self):
         # -> the serial console: .interactive, .getc(), .write(b); or None
         return None
@@ -107,30 +50,6 @@ class Board:
         #    partition; None: the board has none (updates of the app only)
         return None
 
-    def partition_size(self, label):
-        # -> bytes
-        raise NotImplementedError
-
-    def write_block(self, label, block, buf):
-        # 4 KiB block number `block`: erased, then written
-        raise NotImplementedError
-
-    def read_block(self, label, block, buf):
-        raise NotImplementedError
-
-    def set_boot(self, label):
-        # the partition the next reset boots, on probation (OSError: not a valid image)
-        raise NotImplementedError
-
     def confirm_firmware(self):
         # the running firmware is kept (cancels the bootloader's rollback)
         return None
-
-    def reset_cause(self):
-        # -> "power", "hard", "watchdog", "soft", "deepsleep" or "other"
-        raise NotImplementedError
-
-    def reset(self):
-        # reboot (the simulator restarts the app in-process, or its process
-        # when an update changed the code)
-        raise NotImplementedError

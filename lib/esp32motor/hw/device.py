@@ -1,10 +1,10 @@
-# The ESP32's Board (the interface and what each member does: hw/__init__.py).
+# The ESP32's Board (the interface and what each member does: hw/interface.py).
 import asyncio
 
 import machine
 
 from ..compat import ticks_ms
-from . import Board as BoardInterface
+from . import Board as BoardBase
 
 try:
     import stbus as _c  # the C user module, when the firmware has it
@@ -112,7 +112,7 @@ class _Uart0:
         self._out.write(data)
 
 
-class Board(BoardInterface):
+class Board(BoardBase):
     def __init__(self, storage="/"):
         self.storage = storage
 
