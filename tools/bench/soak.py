@@ -127,19 +127,22 @@ def run_unix(ops, ratio, image, **extra):
     r = _result(lines, "unix-port", out.returncode, out.stderr or out.stdout)
     # mem_info() after each of the sampler's collections: the largest free
     # block ("max free sz", in blocks) at its least, with the phase it was in
-    phase, worst, worst_phase, per_phase = "boot", None, None, []
+    phase, worst, worst_phase, per_phase, last, worst_at = "boot", None, None, [], "", ""
     for line in lines:
         if line.startswith("SOAKPHASE "):
             phase = line[10:]
+        elif line.startswith("SOAKLAST "):
+            last = line[9:]
         elif "max free sz: " in line and phase != "boot":
             b = int(line.split("max free sz: ")[1]) * _BLOCK_64
             if worst is None or b < worst:
-                worst, worst_phase = b, phase
+                worst, worst_phase, worst_at = b, phase, last
             if not per_phase or per_phase[-1][0] != phase:
                 per_phase.append([phase, b])
             per_phase[-1][1] = min(per_phase[-1][1], b)
     r.update(cap=cap, ratio=ratio, image_bytes=image_bytes, harness=harness, runtime_64=p["runtime"],
              max_free_block=worst, max_free_block_phase=worst_phase, max_free_block_phases=per_phase,
+             max_free_block_at=worst_at,
              exit=out.returncode,
              memory_errors=(out.stdout + out.stderr).count("MemoryError"))
     return r
@@ -242,6 +245,7 @@ def report_unix(r):
         r["min_free"], r["min_free"] / q, _kib(r["min_free"] / q), MIN_FREE, r["min_free_phase"]))
     print("  largest free block at its least %s bytes = %s at 32-bit (target >= %d), in phase %s" % (
         r["max_free_block"], r["max_free_block"] and int(r["max_free_block"] / q), MIN_BLOCK, r["max_free_block_phase"]))
+    print("    the operations running then: %s" % (r["max_free_block_at"] or "-"))
     print("    per phase, at 32-bit: " + ", ".join("%s %d" % (p, b / q) for p, b in r["max_free_block_phases"]))
     print("  live heap at its highest %d bytes, in phase %s (running: %s)" % (
         r["live_peak"], r["live_peak_phase"], r["live_peak_at"]))

@@ -153,6 +153,7 @@ class Heap:
                 import micropython
 
                 print("SOAKPHASE " + self.phase)
+                print("SOAKLAST " + " | ".join(str(v) for v in self.last.values()))
                 micropython.mem_info()  # the host reads "max free sz", the largest free block
                 t_gc = now
             await asyncio.sleep_ms(5)
