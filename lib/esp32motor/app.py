@@ -23,10 +23,12 @@ _SAFETY_MS = const(100)  # resolution of the motor timeout
 # the whole heap, and what is alive at that moment (requests in flight, the
 # last telemetry states) lies spread over all of it, so the free heap comes
 # in pieces (the soak on the unix port at the board's cap: a 1280-byte
-# module load failed with 72 KB free). Collecting after every 16 KiB
+# module load failed with 72 KB free). Collecting after every 8 KiB
 # allocated keeps that in a narrow band and the rest of the heap in one
-# piece, at a collection (a few ms on an ESP32) per 16 KiB. The soak reads it.
-GC_EVERY = const(16384)
+# piece, at a collection (a few ms on an ESP32) per 8 KiB. The soak reads it:
+# its largest free block at its least was 3.4-6.4 KiB (32-bit) at 16 KiB in
+# five runs, 6.4-8.2 KiB at 8 KiB in three, at the same ops per second.
+GC_EVERY = const(8192)
 
 
 class App:
