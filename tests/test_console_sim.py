@@ -113,6 +113,13 @@ def test_piped_script_answers_and_state_over_http(sim):
     while not help_lines[-1].startswith("  screen"):  # the simulator's own command, listed last
         help_lines.append(s.answer())
     assert help_lines[0] == "commands:" and "  st <id> state" in "\n".join(help_lines)
+    # help, get and version are released after their line: the next loads them again
+    s.send("help\n")
+    assert [s.answer() for _ in help_lines] == help_lines
+    got = s.ask("get motor_timeout_ms")
+    assert got[0].startswith("motor_timeout_ms = ") and s.ask("get motor_timeout_ms") == got
+    got = s.ask("version")
+    assert got[0].startswith("version: esp32motor ") and s.ask("version") == got
 
     state = get(s.port, "/state")
     assert state["motors"] == {"a": 75, "b": 7, "c": 0, "d": 0}

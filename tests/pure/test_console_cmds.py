@@ -154,14 +154,56 @@ class FourMotorTest(Base):
     async def test_help_lists_the_table(self):
         # help prints each entry's usage and text once, in the table's order;
         # help <verb> the same rows (for st, each st verb).
-        rows = [e for e in table.VERBS if e[table.HELP] is not None]
+        from esp32motor.console.help import TEXT
+
+        every = list(table.entries())
+        rows = [(e, TEXT[e[table.NAME]]) for e in every if e[table.NAME] in TEXT]
         lines = (await self.say("help"))[1:]
         self.assertEqual(len(lines), len(rows))
-        for line, e in zip(lines, rows):
-            self.assertEqual(line, "  %-38s %s" % (table.usage(e), e[table.HELP]))
-        st = [e for e in rows if e[table.NAME].split()[0] == "st"]
-        self.assertEqual(await self.say("help st"), ["%-38s %s" % (table.usage(e), e[table.HELP]) for e in st])
-        self.assertEqual(len({table.usage(e) for e in table.VERBS}), len(table.VERBS))  # each usage once
+        for line, (e, text) in zip(lines, rows):
+            self.assertEqual(line, "  %-38s %s" % (table.usage(e), text))
+        st = [(e, text) for e, text in rows if e[table.NAME].split()[0] == "st"]
+        self.assertEqual(await self.say("help st"), ["%-38s %s" % (table.usage(e), text) for e, text in st])
+        self.assertEqual(len({table.usage(e) for e in every}), len(every))  # each usage once
+
+    def test_every_verb_has_its_help_text(self):
+        # help.py's texts name the table's verbs: each but the st catch-all
+        # (which help does not list) has one, and none names a verb that is not
+        from esp32motor.console.help import TEXT
+
+        names = [e[table.NAME] for e in table.entries()]
+        self.assertEqual(len(set(names)), len(names))
+        self.assertEqual(sorted(TEXT), sorted(n for n in names if n != "st"))
+        self.assertEqual(len(names), table.VERBS.count("\n"))  # one entry a line, each parsed
+
+    async def test_cold_parts_are_released_after_each_call(self):
+        # help, setup, info and ota keep nothing between lines: each is
+        # forgotten after its line (also when the line fails) and works again
+        # on the next; st and the table stay.
+        import sys
+
+        from esp32motor import console
+
+        for line, part in (("help", "help"), ("help m", "help"), ("help nope", "help"), ("get", "setup"),
+                           ("get motor_timeout_ms", "setup"), ("set nope 1", "setup"),
+                           ("factory-reset", "setup"), ("wifi-forget", "setup"), ("ota status", "ota"),
+                           ("ota nope", "ota"), ("status", "info"), ("battery", "info"), ("config", "info"),
+                           ("version", "info"), ("version 1", "info")):
+            name = "esp32motor.console." + part
+            first = await self.say(line)
+            self.assertFalse(name in sys.modules, line)
+            self.assertFalse(part in console.__dict__, line)
+            self.assertEqual(await self.say(line), first, line)  # loaded again, the same answer
+            self.assertFalse(name in sys.modules, line)
+        self.assertEqual((await self.say("help"))[0], "commands:")
+        self.assertEqual(await self.say("get motor_timeout_ms"),
+                         ["motor_timeout_ms = %d" % self.app.settings.get("motor_timeout_ms")])
+        await self.say("st list")
+        self.assertTrue("esp32motor.console.st" in sys.modules)
+        self.assertTrue("esp32motor.console.table" in sys.modules)
+        await self.say("status")
+        await self.say("ma 10")
+        self.assertTrue("esp32motor.console.st" in sys.modules)
 
     async def test_status(self):
         await self.say("ma 20")
@@ -197,8 +239,8 @@ class FourMotorTest(Base):
 
     def test_every_entry_names_its_function(self):
         # the table is the dispatch: each entry's part has the function it names
-        for e in table.VERBS:
-            self.assertTrue(callable(table.function(e)), e[table.NAME])
+        for e in table.entries():
+            self.assertTrue(callable(table.function(e)[0]), e[table.NAME])
             fewest, most = e[table.FEWEST], e[table.MOST]
             if fewest is None:  # the function counts the words itself
                 self.assertEqual(most, None, e)
@@ -206,7 +248,7 @@ class FourMotorTest(Base):
                 self.assertTrue(0 <= fewest <= most, e)
 
     def test_secret_words_come_from_the_table(self):
-        secret = [(e[table.NAME], e[table.SECRET]) for e in table.VERBS if e[table.SECRET]]
+        secret = [(e[table.NAME], e[table.SECRET]) for e in table.entries() if e[table.SECRET]]
         self.assertEqual(sorted(secret), [("set", 2), ("wifi", 2)])
         for name, k in secret:
             self.assertEqual(session.secret_from(name.encode() + b" a b c"), len(name) + 3)

@@ -51,7 +51,7 @@ def run(board, con, out, trial):
 
     board.console_io = con
     if table.entry("screen") is None:  # the simulator's own verb, listed last by help
-        table.VERBS.append(("screen", None, show_screen, 0, 0, "", "the simulated OLED's screen (simulator only)", 0))
+        table.OUTSIDE.append(("screen; show_screen; 0 0", show_screen, "the simulated OLED's screen (simulator only)"))
 
     def log(*a):
         print(*a, file=out)

@@ -1,9 +1,11 @@
 # The serial console. This face: the app's log and the console task, which
 # only polls until the first byte typed. Its parts load on first use:
 #   session.py  the line editor and the session feeding it, with the first byte
-#   table.py    the verb table and the common verbs, with the first word
-#   st.py, setup.py, help.py, ota.py  the `st`, setup, `help` and `ota` verbs,
-#               with the first of them typed
+#   table.py    the verb table and the motor and servo verbs, with the first word
+#   st.py       the `st` verbs, with the first of them typed
+#   setup.py, info.py, help.py, ota.py  the setup verbs, status/battery/
+#               config/version, `help` and `ota`: loaded for each such line
+#               and released after it
 # A console nobody uses costs little heap. The board gives the byte stream:
 # UART0 on the ESP32, stdin/stdout in the simulator.
 from ..compat import const

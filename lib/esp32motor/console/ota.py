@@ -1,5 +1,5 @@
-# The console's `ota` verbs (loaded with the first `ota` typed): the update
-# status and a forced rollback, through the same calls as HTTP.
+# The console's `ota` verbs (loaded for each `ota` line and released after
+# it): the update status and a forced rollback, through the same calls as HTTP.
 from ..errors import CommandError
 
 

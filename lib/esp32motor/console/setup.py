@@ -1,6 +1,6 @@
 # The console's setup verbs (wifi, wifi-forget, wi, ble, get, set, reboot,
-# factory-reset, bridge), loaded with the first of them typed; table.py has
-# their entries (usage, help, how many words).
+# factory-reset, bridge), loaded for each such line and released after it;
+# table.py has their entries (usage, how many words).
 from ..commands import AT_BOOT
 from ..errors import CommandError
 from ..settings.text import shown

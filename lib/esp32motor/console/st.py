@@ -1,5 +1,5 @@
 # The console's `st` verbs (ST3215 bus servos), loaded with the first `st`
-# line; table.py has their entries (usage, help, how many words). Each gets
+# line; table.py has their entries (usage, how many words). Each gets
 # the words after its name, for `st <id> ...` the id first.
 from ..commands import st_id
 from ..errors import CommandError
