@@ -182,11 +182,14 @@ class FourMotorTest(Base):
         # on the next; st and the table stay.
         import sys
 
+        import esp32motor
         from esp32motor import console
 
         for line, part in (("help", "help"), ("help m", "help"), ("help nope", "help"), ("get", "setup"),
                            ("get motor_timeout_ms", "setup"), ("set nope 1", "setup"),
-                           ("factory-reset", "setup"), ("wifi-forget", "setup"), ("ota status", "ota"),
+                           ("set motor_timeout_ms 900", "setup"), ("set api_token", "setup"),
+                           ("factory-reset", "setup"), ("wifi-forget", "setup"), ("reboot", "setup"),
+                           ("bridge tcp", "setup"), ("ota status", "ota"),
                            ("ota nope", "ota"), ("status", "info"), ("battery", "info"), ("config", "info"),
                            ("version", "info"), ("version 1", "info")):
             name = "esp32motor.console." + part
@@ -196,8 +199,11 @@ class FourMotorTest(Base):
             self.assertEqual(await self.say(line), first, line)  # loaded again, the same answer
             self.assertFalse(name in sys.modules, line)
         self.assertEqual((await self.say("help"))[0], "commands:")
-        self.assertEqual(await self.say("get motor_timeout_ms"),
-                         ["motor_timeout_ms = %d" % self.app.settings.get("motor_timeout_ms")])
+        for line in ("get", "get motor_timeout_ms", "set motor_timeout_ms 800", "set hostname robot"):
+            esp32motor.release("esp32motor.settings.text")
+            await self.say(line)
+            self.assertFalse("esp32motor.settings.text" in sys.modules, line)  # the settings' cold part too
+        self.assertEqual(await self.say("get motor_timeout_ms"), ["motor_timeout_ms = 800"])
         await self.say("st list")
         self.assertTrue("esp32motor.console.st" in sys.modules)
         self.assertTrue("esp32motor.console.table" in sys.modules)

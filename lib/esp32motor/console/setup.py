@@ -1,9 +1,11 @@
 # The console's setup verbs (wifi, wifi-forget, wi, ble, get, set, reboot,
 # factory-reset, bridge), loaded for each such line and released after it;
 # table.py has their entries (usage, how many words).
+from .. import release
 from ..commands import AT_BOOT
 from ..errors import CommandError
-from ..settings.text import shown
+
+_TEXT = "esp32motor.settings.text"  # settings' cold part: how a value is shown
 
 
 def wifi(app, args):
@@ -38,19 +40,29 @@ def _radio(app, mode, note):
     return "radio: %s boot mode stored, rebooting%s" % (mode, note)
 
 
+def _shown(pub, names, indent):
+    # "name = value" for each name, secrets masked; settings/text.py is
+    # released again after, as its own stubs do.
+    from ..settings.text import shown
+
+    try:
+        return ["%s%s = %s" % (indent, k, shown(k, pub[k])) for k in names]
+    finally:
+        release(_TEXT)
+
+
 def get_setting(app, args):
     pub = app.commands.get_settings(args[0] if args else None)
-    out = [] if args else ["settings:"]
-    for k in sorted(pub):
-        out.append("%s%s = %s" % ("" if args else "  ", k, shown(k, pub[k])))
-    return out
+    if args:
+        return _shown(pub, sorted(pub), "")
+    return ["settings:"] + _shown(pub, sorted(pub), "  ")
 
 
 def set_setting(app, args):
     # No value sets the empty text (clears api_token, for example).
     k = args[0]
     pub = app.commands.set_setting(k, args[1] if len(args) > 1 else "")
-    return "settings: %s = %s%s" % (k, shown(k, pub[k]), " (takes effect after reboot)" if k in AT_BOOT else "")
+    return "settings: %s%s" % (_shown(pub, (k,), "")[0], " (takes effect after reboot)" if k in AT_BOOT else "")
 
 
 def reboot(app, args):
