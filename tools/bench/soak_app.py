@@ -410,6 +410,10 @@ _HTTP_RARE = (
     ("/st/scan?from=1&to=18", 200), ("/settings?motor_timeout_ms=", 200, (0, 2000, 5000)),
     ("/st/telemetry?hz=", 200, (20, 10, 25)), ("/settings?low_battery_mv=", 200, (9600, 9000)),
 )
+# The oversized requests, made at import with the rest of the harness: a
+# client's copy of what it sends is not the board's heap.
+_BIG = dict((t[0], ("GET %s HTTP/1.1\r\nHost: 192.168.4.1\r\nX-Pad: " % t[0][4:]).encode() + b"x" * 2100 + b"\r\n\r\n")
+            for t in _HTTP_RARE if t[0].startswith("BIG "))
 _CONSOLE = (
     b"help", b"status", b"st list", b"st 3 state", b"st 5 pos 2100", b"st all 1=100 2=200 speed 900",
     b"st telemetry", b"battery", b"config", b"m 0", b"ma 10", b"servo 30", b"get",
@@ -469,6 +473,7 @@ class Workload:
         self.gatt.close()
 
     async def http(self, spec, want, values=None):
+        # One request through the server's own handler, as a client sends it.
         s = self.stats
         if values:  # a settings change: the next value in turn
             spec += str(values[self.n % len(values)])
@@ -482,8 +487,7 @@ class Workload:
         elif spec.startswith("RAW "):
             raw = spec[4:].encode() + b"\r\n"
         elif spec.startswith("BIG "):
-            path = spec[4:]
-            extra = b"X-Pad: " + b"x" * 2100 + b"\r\n"
+            raw = _BIG[spec]
         elif " " in spec:
             method, path = spec.split(" ", 1)
         if raw is None:
