@@ -228,6 +228,11 @@ class OnDemandCommandsTest(unittest.TestCase):
             for _ in range(2):
                 self.assertEqual(cmd.get_settings("motor_timeout_ms"), {"motor_timeout_ms": 0})
                 self.assertEqual(loaded(PARTS), [])
+                with self.assertRaises(CommandError):  # refused: released all the same
+                    cmd.set_settings({"motor_timeout_ms": "soon"})
+                self.assertEqual(loaded(PARTS), [])
+                self.assertEqual(cmd.set_settings({"motor_timeout_ms": "0"})["motor_timeout_ms"], 0)
+                self.assertEqual(loaded(PARTS), [])
             self.assertEqual(cmd.st_ids(), [])  # the st verbs stay loaded
             self.assertEqual(loaded(PARTS), ["esp32motor.commands.st"])
         finally:

@@ -1,9 +1,10 @@
 # The settings, WiFi, radio-mode and reboot commands: loaded by the first of
 # them, through the Commands stubs.
-from .. import cold
+from .. import cold, release
 from ..errors import CommandError
 from ..settings import SCHEMA
-from ..settings.text import from_text, shown
+
+_TEXT = "esp32motor.settings.text"  # a cold part: loaded by set_settings, released after it
 
 # Settings with a command of their own, whose rules (an SSID of 1-32 bytes, a
 # reboot into the new radio mode) must not be bypassed by `set`.
@@ -27,6 +28,15 @@ def get_settings(self, name=None):
 
 def set_settings(self, texts):
     # {name: text} from the console or HTTP: all valid, then one write.
+    from ..settings.text import from_text, shown
+
+    try:
+        return _set_settings(self, texts, from_text, shown)
+    finally:
+        release(_TEXT)
+
+
+def _set_settings(self, texts, from_text, shown):
     values = {}
     for name, text in texts.items():
         if name in OWN_COMMAND:
