@@ -1,7 +1,7 @@
 # Power cuts during an update: the simulator is killed with SIGKILL at
 # random points of an upload (after a random number of bytes) and of the
-# switch and reboot after it (a random delay once all is sent), 24 times in
-# a row on one state dir. Every restart must boot and serve, on the old
+# switch and reboot after it (a random delay once all is sent or once it is
+# answered), 24 times in a row on one state dir. Every restart must boot and serve, on the old
 # version or the new one, and the app it runs must be whole.
 import hashlib
 import importlib.util
@@ -56,9 +56,18 @@ def test_sigkill_at_random_points_leaves_a_bootable_board(tmp_path, runtime):
         for i in range(CUTS):
             during = i % 3 != 2  # two of three cuts in the upload, one in the switch or reboot
             cut = rnd.randrange(len(body)) if during else len(body)
+            # Of the cuts after the last byte, half fall at a random time after
+            # it (checking, the switch or the reboot) and half at a random time
+            # after the answer (the reboot into the new version): a slow host
+            # takes longer than the first delay to check a bundle, and the
+            # second half still cuts on the new version's side.
+            answered = not during and i % 6 == 5
             s = socket.create_connection(("127.0.0.1", sim.port), 5)
             try:
                 s.sendall(request + body[:cut])
+                if answered:
+                    s.settimeout(60)
+                    s.recv(1)
                 if during:
                     time.sleep(rnd.uniform(0, 0.05))
                 else:
