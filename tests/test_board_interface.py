@@ -56,23 +56,17 @@ def test_both_boards_provide_every_member_with_its_signature(device, tmp_path):
                 assert inspect.iscoroutinefunction(got) == inspect.iscoroutinefunction(want), name
 
 
-def test_each_board_implements_what_the_interface_leaves_open(device):
-    # A method whose body raises NotImplementedError in the interface is
-    # every board's own; the others are defaults a board may keep.
-    def open_methods():
-        src = inspect.getsource(Interface)
-        tree = ast.parse(src)
-        for node in tree.body[0].body:
-            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
-                last = node.body[-1]
-                if isinstance(last, ast.Raise) and "NotImplementedError" in ast.unparse(last):
-                    yield node.name
-
-    required = list(open_methods())
-    assert "motor_bank" in required and "sleep_ms" in required and "st_codec" not in required
+def test_each_board_implements_every_method_and_inherits_only_attributes(device):
+    # Every method of the interface is each board's own (no board loads
+    # hw/interface.py); what a board inherits from the face's Board is plain
+    # attributes only.
+    methods = [n for n, v in interface().items() if callable(v)]
+    assert "motor_bank" in methods and "sleep_ms" in methods and "st_codec" in methods
     for cls in (device.Board, SimBoard):
-        for name in required:
+        assert Interface not in cls.__mro__, cls.__name__
+        for name in methods:
             assert getattr(cls, name) is not getattr(Interface, name), (cls.__name__, name)
+    assert not [n for n, v in vars(hw.Board).items() if callable(v)]
 
 
 def test_the_device_board_is_the_interface_and_nothing_more(device, tmp_path):

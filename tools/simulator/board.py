@@ -391,6 +391,9 @@ class SimBoard(Board):
     def c_bridge(self, bus, kind, host, baud, echo):
         return None  # the simulator's bridge is the Python twin, on the simulated bus
 
+    def console_baud(self, baud):
+        return None  # the simulated console has no line rate
+
     def console(self):
         return self.console_io
 

@@ -1,8 +1,9 @@
 # The board interface as code: every member the application uses of a board.
-# Board (the face) holds the plain attributes and the defaults; the methods
-# here are what each board implements itself (hw/device.py's Board and the
-# simulator's SimBoard; tests/test_board_interface.py checks both against this
-# class). No board loads this module: it lists, it does not run.
+# Board (the face) holds the plain attributes; the methods here are what each
+# board implements (hw/device.py's Board and the simulator's SimBoard;
+# tests/test_board_interface.py checks both against this class; "or None"
+# is what a board without that part returns). No board loads this module: it
+# lists, it does not run.
 from . import Board
 
 
@@ -38,6 +39,19 @@ class Interface(Board):
         # -> (bus, "c" | "python"): the ST3215 transport (stbus.Bus or st3215.bus.Bus)
         raise NotImplementedError
 
+    def st_codec(self):
+        # -> the ST3215 packet codec of the C module, or None: the Python one
+        raise NotImplementedError
+
+    def c_bridge(self, bus, kind, host, baud, echo):
+        # -> the servo-bus bridge in C (.end(), .stop(), .counts()), or None:
+        #    the Python twin runs (st3215/bridge.py)
+        raise NotImplementedError
+
+    def console_baud(self, baud):
+        # the console's UART at the bridge's rate (0: back to the REPL's)
+        raise NotImplementedError
+
     # --- radio -------------------------------------------------------------------
     def wlan(self):
         # -> network.WLAN(STA_IF)-like
@@ -66,8 +80,17 @@ class Interface(Board):
         # -> an armed watchdog: .feed()
         raise NotImplementedError
 
+    def console(self):
+        # -> the serial console: .interactive, .getc(), .write(b); or None
+        raise NotImplementedError
+
     # The app partitions, for firmware updates (ota_firmware.py, ota_status.py),
     # each named by its label ("ota_0", "ota_1"); OSError is the port's.
+    def app_partitions(self):
+        # -> (running, boot, next update) labels, next None with one app
+        #    partition; None: the board has none (updates of the app only)
+        raise NotImplementedError
+
     def partition_size(self, label):
         # -> bytes
         raise NotImplementedError
@@ -81,6 +104,10 @@ class Interface(Board):
 
     def set_boot(self, label):
         # the partition the next reset boots, on probation (OSError: not a valid image)
+        raise NotImplementedError
+
+    def confirm_firmware(self):
+        # the running firmware is kept (cancels the bootloader's rollback)
         raise NotImplementedError
 
     def reset_cause(self):
