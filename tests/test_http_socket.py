@@ -166,3 +166,30 @@ def test_bodies_keep_the_api_reference_order(sim):
     assert _keys(sim, "/") == ["status", "message", "endpoints"]
     assert _keys(sim, "/st/1") == ["id", "position", "speed", "load", "voltage", "temperature", "moving",
                                    "current", "error"]
+
+
+def test_forgotten_parts_answer_again_the_same(sim):
+    # The cold parts (setup, refusals, the update's status, the WebSocket's)
+    # are forgotten after each request or their last client: the next
+    # request loads them again and gets the same answer, head and body.
+    for path, status in (("/settings", 200), ("/config", 200), ("/", 200), ("/nope", 404),
+                         ("/servo/999", 400), ("/ota", 200), ("/ota/rollback", 409), ("/ws", 400)):
+        first = sim.get(path, headers={"Accept": "*/*"})
+        again = sim.get(path, headers={"Accept": "*/*"})
+        assert first[0] == status, (path, first)
+        assert again == first, path
+    page = sim.get("/ui")
+    assert page[0] == 200 and page[2].startswith(b"<!doctype html>")
+    assert sim.get("/ui") == page
+    refused = sim.raw(b"GET / HTTP/2.0\r\n\r\n")
+    assert b" 400 " in refused.split(b"\r\n", 1)[0] and b"HTTP version must be" in refused
+    assert sim.raw(b"GET / HTTP/2.0\r\n\r\n") == refused
+    for i in range(2):
+        with connect("ws://127.0.0.1:%d/ws" % sim.port, open_timeout=10) as ws:
+            assert json.loads(ws.recv(timeout=5))["type"] == "state"
+            ws.send(json.dumps({"cmd": "servo", "angle": 40 + i, "id": i}))
+            while True:
+                m = json.loads(ws.recv(timeout=5))
+                if m["type"] == "reply":
+                    break
+            assert m == {"type": "reply", "cmd": "servo", "id": i, "result": {"angle": 40 + i}}

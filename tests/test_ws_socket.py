@@ -178,7 +178,11 @@ def test_cap_refuses_the_fifth_websocket(capfd, caplog):
 
 
 def test_idle_websocket_is_pinged_then_closed(monkeypatch):
-    monkeypatch.setattr(ws, "_WATCH_MS", 100)
+    # the module the next client's session runs (the last client's end
+    # forgets it, so the one imported above may be gone)
+    from esp32motor.http import ws as live
+
+    monkeypatch.setattr(live, "_WATCH_MS", 100)
 
     async def main():
         app, api, port, task = await listening()

@@ -198,18 +198,30 @@ def _websocket_hash():
     # The handshake hashes the key with hashlib.sha1, which a board's firmware
     # has and the WebAssembly VM lacks: there, the RFC's answer for the RFC's
     # key stands in (a pure-Python SHA-1 would allocate ~100 KB of big ints
-    # per handshake on a 32-bit runtime).
+    # per handshake on a 32-bit runtime), as a hashlib in sys.modules, which
+    # the handshake imports: the WebSocket's modules load again with each
+    # first client, so a patch of theirs would not stay.
     import hashlib
 
-    if not hasattr(hashlib, "sha1"):
-        from esp32motor.http import ws_frames
+    if hasattr(hashlib, "sha1"):
+        return
 
-        real = ws_frames.accept
+    class Sha1:
+        def __init__(self, data=b""):
+            self.data = bytes(data)
 
-        def accept(key):
-            return _WS_ACCEPT if key == _WS_KEY else real(key)
+        def digest(self):
+            import binascii
 
-        ws_frames.accept = accept
+            if self.data[:len(_WS_KEY)] != _WS_KEY.encode():
+                raise ValueError("this VM has no SHA-1 (only RFC 6455's sample key is known)")
+            return binascii.a2b_base64(_WS_ACCEPT)
+
+    class Hashlib:
+        sha256 = hashlib.sha256
+        sha1 = Sha1
+
+    sys.modules["hashlib"] = Hashlib()
 
 
 # --- in-memory connections ---------------------------------------------------------

@@ -10,10 +10,15 @@
 #   errors.py     refusals: their JSON answers, status texts, drain (the first refusal)
 #   token.py      the API token check (the first request once a token is set)
 #   ws.py         the WebSocket /ws, framed by ws_frames.py (the first client)
+# The cold parts keep nothing between requests and are forgotten after each
+# (esp32motor.release): setup.py, ota.py (and the update modules it loaded),
+# errors.py; ws.py and ws_frames.py when the last WebSocket client has left.
+# st.py (a servo client's every request) and token.py stay.
 import json
 
 from microdot import Response
 
+from .. import release
 from ..compat import in_order, obj, settle
 from ..errors import CommandError
 
@@ -108,7 +113,15 @@ async def run(req, **kw):
             r = c.heartbeat(arg(req, "timeout_ms"), who(req))
         else:
             i = h.find(".")
-            r = await settle(getattr(part(h[:i]), h[i + 1:])(req, **kw))
+            p = h[:i]
+            m = part(p)
+            try:
+                r = await settle(getattr(m, h[i + 1:])(req, **kw))
+            finally:
+                # cold: forgotten after the request (ota.py not while an
+                # update is being received: it serves the upload)
+                if p == "setup" or p == "ota" and req.app.app.ota_busy is None:
+                    release(m.__name__)
     except CommandError as e:
         return reply({"error": e.message}, e.status)
     return reply(r) if isinstance(r, (dict, list)) else r
@@ -120,9 +133,10 @@ def reply(obj, status=200, headers=None):
         h.update(headers)
     why = None
     if status != 200:
-        from .errors import reason  # the status line's text (errors.py, loaded with the first refusal)
+        from . import errors  # the status line's text, for a refusal: forgotten after
 
-        why = reason(status)
+        why = errors.reason(status)
+        release(errors.__name__)
     return Response(json.dumps(obj), status, h, why)
 
 

@@ -7,6 +7,7 @@ import sys
 
 from microdot import Microdot, Request
 
+from .. import release
 from ..compat import const, ticks_diff, ticks_ms
 from . import route, run
 
@@ -169,7 +170,7 @@ class Server(Microdot):
     # level coroutine here, the face's run, and run calls the routes. Routes
     # are the pattern texts of the face's ROUTES: microdot's table would hold
     # a compiled regex and segment dicts per route.
-    hub = None  # the ws.Hub, once a client asked for /ws: every open /ws socket
+    hub = None  # the ws.Hub while a /ws request is served: every open /ws socket
 
     def __init__(self, app):
         Microdot.__init__(self)
@@ -277,10 +278,13 @@ class Server(Microdot):
         return await Microdot.dispatch_request(self, req)
 
     async def error_response(self, req, status, reason=None):
-        # loaded on first use: a refused request is rare (errors.py)
-        from .errors import error_response
+        # errors.py, for a refusal (they are rare): forgotten after
+        from . import errors
 
-        return await error_response(self, req, status, reason)
+        try:
+            return await errors.error_response(self, req, status, reason)
+        finally:
+            release(errors.__name__)
 
 
 async def serve(app):

@@ -6,6 +6,7 @@
 import asyncio
 import json
 
+from .. import release
 from ..compat import const, in_order, ticks_diff
 from ..errors import CommandError
 from . import ws_frames as wf
@@ -18,12 +19,18 @@ _WATCH_MS = const(1000)
 
 class Hub:
     # Every open /ws socket; one task pings and closes the idle ones. A
-    # client that holds motor control and leaves stops the motors.
+    # client that holds motor control and leaves stops the motors. The server
+    # keeps it while a /ws request is served (upgrade to the end of _serve).
     def __init__(self, app):
         self.app = app
         self.clients = []
         self.watcher = None
+        self.sessions = 0  # /ws requests being served, the handshake's included
         app.state.subscribe(self.changed)
+
+    def end(self):
+        # No session left: the state no longer tells this hub of changes.
+        self.app.state.unsubscribe(self.changed)
 
     def changed(self, topic):
         # A new (or removed) API token: no socket stays open under the old one.
@@ -202,16 +209,38 @@ def upgrade(req):
     # The /ws route. The upgrade is checked (a plain GET gets 400) and the
     # cap applies (503).
     s = req.app  # the server: its hub is closed on shutdown
-    if s.hub is None:
-        s.hub = Hub(s.app)
     hub = s.hub
-    key = wf.upgrade_key(req.headers)
-    if len(hub.clients) >= MAX_CLIENTS:
+    try:
+        key = wf.upgrade_key(req.headers)
+    except CommandError:
+        if hub is None:  # no client: the parts go again
+            _forget()
+        raise
+    if hub is None:
+        hub = s.hub = Hub(s.app)
+    elif len(hub.clients) >= MAX_CLIENTS:
         raise CommandError("Too many WebSocket clients (at most %d at once): close one first" % MAX_CLIENTS, 503)
-    return _serve(hub, req, key)
+    return _serve(s, hub, req, key)
 
 
-async def _serve(hub, req, key):
-    reader, writer = req.sock
-    await writer.awrite(wf.handshake(key))
-    return await run_client(hub, wf.Conn(reader, writer))
+async def _serve(s, hub, req, key):
+    # One session; the last one to end drops the hub and the parts.
+    hub.sessions += 1
+    try:
+        reader, writer = req.sock
+        await writer.awrite(wf.handshake(key))
+        return await run_client(hub, wf.Conn(reader, writer))
+    finally:
+        hub.sessions -= 1
+        if not hub.sessions and s.hub is hub:
+            s.hub = None
+            hub.end()
+            _forget()
+
+
+def _forget():
+    # No client left: this module and ws_frames.py are forgotten
+    # (esp32motor.release; the hub held what a session keeps, and nothing
+    # else keeps their classes); the next client loads them again.
+    release(wf.__name__)
+    release(__name__)
