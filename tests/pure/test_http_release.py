@@ -8,8 +8,10 @@ import sys
 
 from esp32motor import VERSION, http
 from helpers import ws_frame
+from simulator import sha1
 from test_http_api import Base
 from test_ota import KEY, Stream, bundle
+from test_ota import _Writer as OtaWriter
 from test_ota import Base as OtaBase
 
 SETUP = "esp32motor.http.setup"
@@ -19,9 +21,6 @@ WS = ("esp32motor.http.ws", "esp32motor.http.ws_frames")
 # what an update loads (test_ota.py imports some of them for its own checks)
 UPDATE = ("esp32motor.ota.status", "esp32motor.ota.receive", "esp32motor.ota.format", "esp32motor.ota.firmware")
 NOT_FOUND = {"error": "Not found (GET / lists the endpoints)"}
-# RFC 6455's sample key and its accept value (section 1.3)
-_KEY = b"dGhlIHNhbXBsZSBub25jZQ=="
-_ACCEPT = b"s3pPLMBiTxaQ9kYGzzhZRbK+xOo="
 
 
 def unload(case, names):
@@ -212,23 +211,13 @@ class Pipe:
         return await self.read(n)
 
 
-class _Writer:
-    def __init__(self):
-        self.data = b""
-
-    def get_extra_info(self, name):
-        return ("127.0.0.1", 1234)
-
-    async def awrite(self, b):
-        self.data += b
-
-    async def aclose(self):
-        pass
-
+class Writer(OtaWriter):
+    # The server's side of the connection, as in test_ota.py, read as frames.
     def messages(self):
         # The JSON of every text frame the server sent after its 101 head.
         out = []
-        b = self.data[self.data.find(b"\r\n\r\n") + 4:]
+        data = bytes(self.data)
+        b = data[data.find(b"\r\n\r\n") + 4:]
         while len(b) >= 2:
             n, h = b[1] & 0x7F, 2
             if n == 126:
@@ -239,38 +228,18 @@ class _Writer:
         return out
 
 
-class Sha1:
-    # The VM has no SHA-1 (every board has): for RFC 6455's sample key, the
-    # RFC's digest stands in.
-    def __init__(self, data=b""):
-        self.data = bytes(data)
-
-    def digest(self):
-        import binascii
-
-        if not self.data.startswith(_KEY):
-            raise ValueError("only RFC 6455's sample key")
-        return binascii.a2b_base64(_ACCEPT)
-
-
 class WebSocketPartsTest(Base):
     def setUp(self):
         Base.setUp(self)
         unload(self, WS)
-        import hashlib
-
-        if not hasattr(hashlib, "sha1"):
-            class Hashlib:
-                sha1 = Sha1
-
-            sys.modules["hashlib"] = Hashlib()
+        if sha1.install():  # the VM: the sample key's digest stands in for SHA-1
             self.addCleanup(sys.modules.pop, "hashlib")
 
     def open(self):
         # -> (the client's pipe, the server's writer, its connection task)
         pipe = Pipe(b"GET /ws HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Key: "
-                    + _KEY + b"\r\nSec-WebSocket-Version: 13\r\n\r\n")
-        w = _Writer()
+                    + sha1.KEY + b"\r\nSec-WebSocket-Version: 13\r\n\r\n")
+        w = Writer()
         return pipe, w, asyncio.create_task(self.api.handle_request(pipe, w))
 
     async def until(self, w, want):
@@ -289,8 +258,8 @@ class WebSocketPartsTest(Base):
             r = await self.until(w, "reply")
             self.assertEqual(r, [{"type": "reply", "cmd": "motors", "id": 7,
                                   "result": {"a": 30, "b": None, "c": None, "d": None}}])
-            self.assertTrue(w.data.startswith(b"HTTP/1.1 101 Switching Protocols\r\n"))
-            self.assertTrue(b"Sec-WebSocket-Accept: " + _ACCEPT + b"\r\n" in w.data)
+            self.assertTrue(bytes(w.data).startswith(b"HTTP/1.1 101 Switching Protocols\r\n"))
+            self.assertTrue(b"Sec-WebSocket-Accept: " + sha1.ACCEPT + b"\r\n" in bytes(w.data))
             self.assertEqual(loaded(WS), list(WS))
             pipe.send(ws_frame(8, (1000).to_bytes(2, "big")))
             pipe.close()

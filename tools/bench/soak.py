@@ -46,7 +46,8 @@ def soak_image():
     shutil.copytree(vm.compile_tree("mpy"), tree)
     mpy = vm._mpy_cross()
     os.makedirs(os.path.join(tree, "simulator"))
-    for rel in ("bench/soak_app.py", "simulator/__init__.py", "simulator/board.py", "simulator/stbus_model.py"):
+    for rel in ("bench/soak_app.py", "simulator/__init__.py", "simulator/board.py", "simulator/stbus_model.py",
+                "simulator/sha1.py"):
         dst = os.path.join(tree, rel.replace("bench/", "")[:-3] + ".mpy")
         subprocess.run([mpy, "-o", dst, os.path.join(ROOT, "tools", rel)], check=True)
     shutil.copy(os.path.join(ROOT, "lib", "esp32motor", "http", "ui.html"), os.path.join(tree, "esp32motor", "http", "ui.html"))

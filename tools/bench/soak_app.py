@@ -188,40 +188,12 @@ async def live(board=None):
     return gc.mem_alloc()
 
 
-# The WebSocket client always sends RFC 6455's sample key, whose accept
-# value the RFC gives (section 1.3).
-_WS_KEY = "dGhlIHNhbXBsZSBub25jZQ=="
-_WS_ACCEPT = b"s3pPLMBiTxaQ9kYGzzhZRbK+xOo="
-
-
 def _websocket_hash():
-    # The handshake hashes the key with hashlib.sha1, which a board's firmware
-    # has and the WebAssembly VM lacks: there, the RFC's answer for the RFC's
-    # key stands in (a pure-Python SHA-1 would allocate ~100 KB of big ints
-    # per handshake on a 32-bit runtime), as a hashlib in sys.modules, which
-    # the handshake imports: the WebSocket's modules load again with each
-    # first client, so a patch of theirs would not stay.
-    import hashlib
+    # The handshake's SHA-1, which the WebAssembly VM lacks: its stand-in
+    # for the sample key the WebSocket client sends (simulator/sha1.py).
+    from simulator import sha1
 
-    if hasattr(hashlib, "sha1"):
-        return
-
-    class Sha1:
-        def __init__(self, data=b""):
-            self.data = bytes(data)
-
-        def digest(self):
-            import binascii
-
-            if self.data[:len(_WS_KEY)] != _WS_KEY.encode():
-                raise ValueError("this VM has no SHA-1 (only RFC 6455's sample key is known)")
-            return binascii.a2b_base64(_WS_ACCEPT)
-
-    class Hashlib:
-        sha256 = hashlib.sha256
-        sha1 = Sha1
-
-    sys.modules["hashlib"] = Hashlib()
+    sha1.install()
 
 
 # --- in-memory connections ---------------------------------------------------------

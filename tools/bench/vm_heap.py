@@ -124,37 +124,15 @@ class _Writer:
 
 # The WebSocket client sends RFC 6455's sample key (section 1.3 gives its
 # accept value): the handshake hashes with hashlib.sha1, which a board's
-# firmware has and this VM lacks, so for that key the RFC's digest stands in.
+# firmware has and this VM lacks, so for that key the RFC's digest stands
+# in (simulator/sha1.py), in sys.modules before the app imports hashlib.
 _WS_KEY = b"dGhlIHNhbXBsZSBub25jZQ=="
-_WS_ACCEPT = b"s3pPLMBiTxaQ9kYGzzhZRbK+xOo="
 
 
 def _sha1_stand_in():
-    # In sys.modules before the app imports hashlib, whichever module of the
-    # package does the handshake.
-    import hashlib
+    from simulator import sha1
 
-    if hasattr(hashlib, "sha1"):
-        return
-    class Sha1:
-        def __init__(self, data=b""):
-            self.data = bytes(data)
-
-        def update(self, data):
-            self.data += data
-
-        def digest(self):
-            if not self.data.startswith(_WS_KEY):
-                raise ValueError("this VM has no SHA-1 (only RFC 6455's sample key is known)")
-            import binascii
-
-            return binascii.a2b_base64(_WS_ACCEPT)
-
-    class Hashlib:
-        sha256 = hashlib.sha256
-        sha1 = Sha1
-
-    sys.modules["hashlib"] = Hashlib()
+    sha1.install()
 
 
 def _ws_frame(text):
