@@ -17,6 +17,7 @@ from test_ota import Base as OtaBase
 SETUP = "esp32motor.http.setup"
 ERRORS = "esp32motor.http.errors"
 OTA = "esp32motor.http.ota"
+CLIENTS = "esp32motor.clients"
 WS = ("esp32motor.http.ws", "esp32motor.http.ws_frames")
 # what an update loads (test_ota.py imports some of them for its own checks)
 UPDATE = ("esp32motor.ota.status", "esp32motor.ota.receive", "esp32motor.ota.format", "esp32motor.ota.firmware")
@@ -72,15 +73,17 @@ class ColdRoutesTest(Base):
 
     async def test_refusals_answer_again_after_being_forgotten(self):
         before = self.outputs()
+        unload(self, (CLIENTS,))
         for _ in range(2):
             self.assertEqual(await self.json("/nope", 404), NOT_FOUND)
-            self.assertEqual(loaded((ERRORS,)), [])
+            self.assertEqual(loaded((ERRORS, CLIENTS)), [])  # (clients.py: only a refusal that drains)
             self.assertEqual(await self.json("/servo/999", 400), {"error": "Angle must be between 0 and 180"})
-            self.assertEqual(loaded((ERRORS,)), [])
+            self.assertEqual(loaded((ERRORS, CLIENTS)), [])
             r = await self.client.post("/motor/a/5")
             self.assertEqual((r.status_code, r.headers["Allow"]), (405, "GET"))
             self.assertEqual(r.json, {"error": "Method not allowed (the API takes GET only)"})
-            self.assertEqual(loaded((ERRORS,)), [])
+            self.assertEqual(loaded((ERRORS, CLIENTS)), [])
+        for _ in range(2):
             status, headers, body = await self.raw(b"GET / HTTP/2.0\r\n\r\n")  # refused in its head
             self.assertEqual((status, body), (400, {"error": "HTTP version must be HTTP/1.0 or HTTP/1.1"}))
             self.assertEqual(loaded((ERRORS,)), [])

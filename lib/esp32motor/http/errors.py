@@ -6,7 +6,6 @@ import asyncio
 
 from microdot import Microdot, Request
 
-from ..clients import drain
 from . import reply
 
 # The status lines' texts, and the refusals' answers: "|code text|" tables,
@@ -56,5 +55,7 @@ async def error_response(api, req, status, why_microdot=None):
     elif status == 405:
         h = {"Allow": "GET"}
     elif status == 413:
+        from ..clients import drain  # only here: a 404 or a bad value does not load it
+
         await drain(req.sock[0])  # the body it will not read
     return reply({"error": why}, status, h)
