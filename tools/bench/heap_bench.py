@@ -149,7 +149,10 @@ def run(quick=False):
     if pre:
         notes.append("heap: imported by the simulated board before the app, added with their import figure: %s"
                      % ", ".join(pre))
-    never = sorted(set(vm.package_sources()) - set(app["features_loaded"]))
+    released = sorted(set(app.get("released", ())) - set(app["features_loaded"]))
+    never = sorted(set(vm.package_sources()) - set(app["features_loaded"]) - set(released))
+    notes.append("heap: loaded by a feature and released after its call (cold parts, not in the figure after every "
+                 "feature): %s" % ", ".join(m[len(vm.PACKAGE) + 1:] for m in released))
     notes.append("heap: not loaded by any feature used (hardware, BLE, MQTT, the bridge, an update's receiver, "
                  "boot paths): %s" % ", ".join(m[len(vm.PACKAGE) + 1:] or m for m in never))
     unix = unix_app(lib)

@@ -288,6 +288,19 @@ async def whole_app():
     # what the simulated board imported of the package (the board interface):
     # a board loads it too, so the host adds its import figure
     preloaded = [k for k in sys.modules if k.startswith("esp32motor")]
+    # the cold parts the features load and release (esp32motor.release),
+    # recorded for the notes: they are not in the heap after the features
+    import esp32motor
+
+    released = set()
+    forget = esp32motor.release
+
+    def recording(name):
+        if name in sys.modules:
+            released.add(name)
+        forget(name)
+
+    esp32motor.release = recording
     before = await used()
     from esp32motor import app as app_mod
     from esp32motor.safety import Boot
@@ -319,6 +332,7 @@ async def whole_app():
         out["features"] = heap["median"]
         out["features_low"], out["features_high"] = heap["low"], heap["high"]
         out["features_loaded"] = [k for k in sys.modules if k.startswith("esp32motor")]
+        out["released"] = sorted(released)
     out["failure"] = repr(a.failure) if a.failure else None
     emit(**out)
     a.stop("shutdown")
