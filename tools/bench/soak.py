@@ -227,11 +227,11 @@ def report_vm(r):
     # The VM's artefacts, each with its share.
     print("  why the VM's total is not the board's: (1) the harness and the simulated board hold %d bytes a board"
           " has not; (2) it collects only when control returns to JavaScript (%d collections here, the clients"
-          " hand control back after every operation): up to %d bytes were allocated between two collections,"
-          " garbage a board collects as soon as an allocation needs the room; (3) its asyncio handed JavaScript"
+          " hand control back after every operation): up to %d bytes were allocated between two collections"
+          " (in %s), garbage a board collects as soon as an allocation needs the room; (3) its asyncio handed JavaScript"
           " a proxy pair per wakeup (%s wakeups here), held until both collectors ran; the soak gives asyncio"
           " one JavaScript timer instead, so none is made" % (
-              r["base"] - r["runtime"], r["collections"], r["burst"], r.get("wakeups")))
+              r["base"] - r["runtime"], r["collections"], r["burst"], r.get("burst_at") or "-", r.get("wakeups")))
     for phase, t, used, ops in r["growth"]:
         print("    the VM grew to %d bytes in %s with %d in use; last operations: %s" % (t, phase, used, ops or "-"))
 
