@@ -120,6 +120,30 @@ class LineEditorTest(unittest.TestCase):
         self.assertEqual(e.take(), b"wifi net **\x08 \x08\x08 \x08**")
         self.assertEqual(e.ed.visible(), b"wifi net **")
 
+    def test_the_verb_table_is_read_once_per_verb_however_many_keys(self):
+        # Each key typed asks where the secret part starts (for the echo):
+        # the table is looked up when the verb changes, not on every key
+        # (each lookup parses the verb's entries: garbage on every key).
+        from esp32motor.console import table
+
+        calls = []
+        real = table.secret
+
+        def counting(verb):
+            calls.append(verb)
+            return real(verb)
+
+        table.secret = counting
+        try:
+            e = Editor(secret=secret_from)
+            self.assertEqual(e.feed(b"st all 1=100 2=200 speed 900\r"), [b"st all 1=100 2=200 speed 900"])
+            self.assertEqual(e.feed(b"wifi net pw\r"), [b"wifi net pw"])
+            self.assertTrue(e.take().endswith(b"wifi net **\r\n"))
+        finally:
+            table.secret = real
+        # once per key of the verb itself, never for the rest of the line
+        self.assertEqual(calls, ["s", "st", "w", "wi", "wif", "wifi"])
+
     def test_secret_offsets(self):
         for text, k in ((b"wifi a b", 7), (b"  wifi  a  bc d", 11), (b"wifi a", -1), (b"wifi a ", -1),
                         (b"wifix a b", -1), (b"ma 1 2", -1), (b"", -1), (b"\xff a b", -1)):

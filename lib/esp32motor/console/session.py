@@ -17,6 +17,9 @@ def _lead(c):
     return (c & 0xC0) != 0x80
 
 
+_SECRET = ["", -1]  # the verb secret_from looked up last, and its first secret word
+
+
 def secret_from(buf):
     # Byte offset in a typed line from which it is secret, or -1: the verb
     # table says which word of a verb is the first secret one (wifi, set).
@@ -39,9 +42,11 @@ def secret_from(buf):
                 verb = bytes(buf[i:j]).decode()
             except UnicodeError:
                 return -1
-            from . import table  # the verb table loads with the first word typed
+            if verb != _SECRET[0]:  # every key typed asks again: the table is read once per verb
+                from . import table  # the verb table loads with the first word typed
 
-            limit = table.secret(verb)
+                _SECRET[0], _SECRET[1] = verb, table.secret(verb)
+            limit = _SECRET[1]
             if limit < 0:
                 return -1
         word += 1
