@@ -79,7 +79,8 @@ class App:
     async def run(self):
         # Returns "reboot" when a reboot was requested; raises on failure.
         if _gc_threshold is not None:
-            _gc_threshold(GC_EVERY)
+            # in a 64-bit port's larger objects (the unix port), as often as on a board
+            _gc_threshold(GC_EVERY * 2 if sys.maxsize > 0x7FFFFFFF else GC_EVERY)
         self._done = asyncio.Event()
         self.up = asyncio.Event()
         self.log(self.commands.version())  # the boot log's first line
