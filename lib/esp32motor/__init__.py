@@ -17,10 +17,18 @@ def release(name):
             delattr(face, name[i + 1:])
 
 
-def cold(part, fn, *args):
-    # fn(*args), a function of the cold part named `part`, then the part
-    # released (whether it returned or raised): a forwarding stub's call.
+def cold(part, name, *args):
+    # A forwarding stub's call of a cold part: the function `name` of the
+    # module `part`, loaded for the call and released after it (returned or
+    # raised), unless it was loaded already: then the call that loaded it
+    # releases it (set_settings holds the settings text while its update and
+    # public use it, so it is not loaded twice).
+    import sys
+
+    held = part in sys.modules
+    fn = getattr(__import__(part, None, None, (name,)), name)
     try:
         return fn(*args)
     finally:
-        release(part)
+        if not held:
+            release(part)

@@ -239,6 +239,30 @@ class OnDemandCommandsTest(unittest.TestCase):
             forget(PARTS)
             restore(old)
 
+    def test_a_settings_change_loads_the_settings_text_once(self):
+        # set_settings holds settings/text.py while the store's update and
+        # public use it: one load, one release for the whole change.
+        import sys
+
+        import esp32motor
+
+        cmd = make_app("two_motor").commands
+        gone = []
+        real = esp32motor.release
+
+        def recording(name):
+            if name in sys.modules:
+                gone.append(name)
+            real(name)
+
+        esp32motor.release = recording
+        try:
+            self.assertEqual(cmd.set_settings({"motor_timeout_ms": "250"})["motor_timeout_ms"], 250)
+        finally:
+            esp32motor.release = real
+        self.assertEqual(gone.count("esp32motor.settings.text"), 1)
+        self.assertEqual(gone.count("esp32motor.commands.setup"), 1)
+
     def test_motor_id_checked_before_power(self):
         cmd = make_app("two_motor").commands
         with self.assertRaises(CommandError) as cm:

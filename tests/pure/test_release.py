@@ -33,16 +33,24 @@ class ReleaseTest(unittest.TestCase):
 
 
 class ColdTest(unittest.TestCase):
-    # esp32motor.cold(part, fn, *args): a forwarding stub's call of a cold
-    # part; the part is released whether fn returned or raised.
+    # esp32motor.cold(part, name, *args): a forwarding stub's call of a cold
+    # part; the part is released whether the function returned or raised,
+    # unless it was loaded before the call (its loader releases it).
     def test_the_part_is_released_after_an_answer_and_after_an_error(self):
         from esp32motor.errors import CommandError
-        from esp32motor.settings.text import from_text
 
-        self.assertEqual(esp32motor.cold(_PART, from_text, "motor_timeout_ms", "250"), 250)
+        esp32motor.release(_PART)
+        self.assertEqual(esp32motor.cold(_PART, "from_text", "motor_timeout_ms", "250"), 250)
         self.assertFalse(_PART in sys.modules)
-        from esp32motor.settings.text import from_text
-
         with self.assertRaises(CommandError):
-            esp32motor.cold(_PART, from_text, "motor_timeout_ms", "soon")
+            esp32motor.cold(_PART, "from_text", "motor_timeout_ms", "soon")
         self.assertFalse(_PART in sys.modules)
+
+    def test_a_part_loaded_before_the_call_stays_for_its_loader(self):
+        from esp32motor.settings import text
+
+        try:
+            self.assertEqual(esp32motor.cold(_PART, "from_text", "motor_timeout_ms", "250"), 250)
+            self.assertIs(sys.modules[_PART], text)  # the same module: not loaded again
+        finally:
+            esp32motor.release(_PART)

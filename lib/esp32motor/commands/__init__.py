@@ -382,51 +382,39 @@ class Commands:
     # commands/setup.py: settings, WiFi, radio mode, reboot (cold, as
     # commands/bridge.py: released after each call)
     def get_settings(self, name=None):
-        from .setup import get_settings
-        return cold(_SETUP, get_settings, self, name)
+        return cold(_SETUP, "get_settings", self, name)
 
     def set_settings(self, texts):
-        from .setup import set_settings
-        return cold(_SETUP, set_settings, self, texts)
+        return cold(_SETUP, "set_settings", self, texts)
 
     def set_setting(self, name, text):
-        from .setup import set_settings
-        return cold(_SETUP, set_settings, self, {name: text})
+        return cold(_SETUP, "set_settings", self, {name: text})
 
     def set_wifi(self, ssid, password=""):
         # (tools/deploy.py checks credentials with Commands.set_wifi too)
-        from .setup import set_wifi
-        return cold(_SETUP, set_wifi, self, ssid, password)
+        return cold(_SETUP, "set_wifi", self, ssid, password)
 
     def forget_wifi(self):
-        from .setup import forget_wifi
-        return cold(_SETUP, forget_wifi, self)
+        return cold(_SETUP, "forget_wifi", self)
 
     def factory_reset(self, boot=None):
-        from .setup import factory_reset
-        return cold(_SETUP, factory_reset, self, boot)
+        return cold(_SETUP, "factory_reset", self, boot)
 
     def set_radio_mode(self, mode, reboot=True):
-        from .setup import set_radio_mode
-        return cold(_SETUP, set_radio_mode, self, mode, reboot)
+        return cold(_SETUP, "set_radio_mode", self, mode, reboot)
 
     def reboot(self, why="requested"):
-        from .setup import reboot
-        return cold(_SETUP, reboot, self, why)
+        return cold(_SETUP, "reboot", self, why)
 
     def flash(self, message):
-        from .setup import flash
-        return cold(_SETUP, flash, self, message)
+        return cold(_SETUP, "flash", self, message)
 
     # commands/bridge.py: the servo-bus bridge's checks and state
     def bridge_check(self, kind, baud=None):
-        from .bridge import bridge_check
-        return cold(_BRIDGE, bridge_check, self, kind, baud)
+        return cold(_BRIDGE, "bridge_check", self, kind, baud)
 
     def bridge_begin(self, kind, baud=None):
-        from .bridge import bridge_begin
-        return cold(_BRIDGE, bridge_begin, self, kind, baud)
+        return cold(_BRIDGE, "bridge_begin", self, kind, baud)
 
     def bridge_end(self, why):
-        from .bridge import bridge_end
-        return cold(_BRIDGE, bridge_end, self, why)
+        return cold(_BRIDGE, "bridge_end", self, why)

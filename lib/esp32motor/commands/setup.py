@@ -80,9 +80,7 @@ def forget_wifi(self):
 
 def factory_reset(self, boot=None):
     # Every setting back to its default, then a reboot (commands/factory.py).
-    from .factory import reset  # loaded for the call
-
-    kept = cold("esp32motor.commands.factory", reset, self.settings, boot)
+    kept = cold("esp32motor.commands.factory", "reset", self.settings, boot)
     self.log("settings: factory reset%s" % ((" (kept " + ", ".join(kept) + ")") if kept else ""))
     self.state.notify("settings")
     self.reboot("factory reset")

@@ -123,15 +123,12 @@ class Settings:
     # --- on demand: settings/text.py ---------------------------------------
     def update(self, values):
         # {name: value}: all valid, then one atomic write; else nothing changes.
-        from .text import update
-        return cold(_TEXT, update, self, values)
+        return cold(_TEXT, "update", self, values)
 
     def public(self):
         # Every setting, secrets masked when set.
-        from .text import public
-        return cold(_TEXT, public, self)
+        return cold(_TEXT, "public", self)
 
     def reset(self, keep):
         # Every setting back to its default but those named in keep; -> their names.
-        from .text import reset
-        return cold(_TEXT, reset, self, keep)
+        return cold(_TEXT, "reset", self, keep)

@@ -246,17 +246,13 @@ class Driver:
         return mode(self, sid)
 
     def read(self, sid, addr, count):
-        from .admin import read
-        return cold(_ADMIN, read, self, sid, addr, count)
+        return cold(_ADMIN, "read", self, sid, addr, count)
 
     def calibrate(self, sid):
-        from .admin import calibrate
-        return cold(_ADMIN, calibrate, self, sid)
+        return cold(_ADMIN, "calibrate", self, sid)
 
     def set_mode(self, sid, mode):
-        from .admin import set_mode
-        return cold(_ADMIN, set_mode, self, sid, mode)
+        return cold(_ADMIN, "set_mode", self, sid, mode)
 
     def set_id(self, old, new):
-        from .admin import set_id
-        return cold(_ADMIN, set_id, self, old, new)
+        return cold(_ADMIN, "set_id", self, old, new)
