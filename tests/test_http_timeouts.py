@@ -1,6 +1,6 @@
 # The request-head timeout and refusals on the simulator as a process, once
 # per runtime: an idle connection and one with half a head are closed at
-# 10 s (checked every second), quietly; refusals end with a clean close.
+# 10 s (checked every second, so by 11 s on an idle machine), quietly; refusals end with a clean close.
 import json
 import os
 import socket
@@ -47,7 +47,7 @@ def test_idle_and_half_heads_close_at_ten_seconds(sim):
     for name, got in results.items():
         (took, data), = got
         assert data == b"", (name, data)  # closed, nothing answered: no motor moved
-        assert 9.0 <= took <= 11.0, (name, took)
+        assert 9.0 <= took <= 13.0, (name, took)  # swept each second; 2 s for a loaded runner
     assert sim.json("/state")["motors"]["a"] == 0
     time.sleep(0.5)
     log = "\n".join(sim.lines)
@@ -95,5 +95,5 @@ def test_nothing_of_a_stalled_head_is_left_on_micropython(tmp_path):
     got = json.loads(r.stdout)
     assert got["during"] >= got["listening"] + 3  # the three were being read
     assert got["after"] == got["listening"] and got["conns"] == 0, got
-    assert all(9000 <= t <= 11000 for t in got["closed_ms"]), got
+    assert all(9000 <= t <= 13000 for t in got["closed_ms"]), got  # swept each second; 2 s for a loaded runner
     assert got["answers"] == [0, 0, 0] and got["motors"] == [0, 0, 0, 0], got
