@@ -2,7 +2,7 @@
 # simulator/mpy.py under the MicroPython unix port): the simulated board from
 # the parsed flags, then the firmware's own run loop on it. Imported after
 # appslot.select has chosen which app the package comes from.
-from esp32motor.console import table
+from esp32motor import console
 from .board import SimBoard
 
 
@@ -50,8 +50,8 @@ def run(board, con, out, trial):
     from esp32motor.ota import appslot
 
     board.console_io = con
-    if table.entry("screen") is None:  # the simulator's own verb, listed last by help
-        table.OUTSIDE.append(("screen; show_screen; 0 0", show_screen, "the simulated OLED's screen (simulator only)"))
+    if all(v[1] is not show_screen for v in console.OUTSIDE):  # the simulator's own verb, listed last by help
+        console.OUTSIDE.append(("screen; show_screen; 0 0", show_screen, "the simulated OLED's screen (simulator only)"))
 
     def log(*a):
         print(*a, file=out)

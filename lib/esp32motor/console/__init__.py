@@ -1,18 +1,29 @@
 # The serial console. This face: the app's log and the console task, which
-# only polls until the first byte typed. Its parts load on first use:
+# polls until a byte is typed. Its parts load on first use:
 #   session.py  the line editor and the session feeding it, with the first byte
 #   table.py    the verb table and the motor and servo verbs, with the first word
 #   st.py       the `st` verbs, with the first of them typed
 #   setup.py, info.py, help.py, ota.py  the setup verbs, status/battery/
 #               config/version, `help` and `ota`: loaded for each such line
 #               and released after it
-# A console nobody uses costs little heap. The board gives the byte stream:
-# UART0 on the ESP32, stdin/stdout in the simulator.
+# The session, the table and st leave again when the console is idle (IDLE_MS
+# without a byte, an empty line, nothing pending): the next byte loads them,
+# and the history outlives them here. A console nobody uses costs little
+# heap. The board gives the byte stream: UART0 on the ESP32, stdin/stdout in
+# the simulator.
+from .. import release
 from ..compat import const
 
 MAX_LINE = const(256)   # bytes; longer lines are rejected whole
 POLL_MS = const(20)     # ms between looks for a byte while none is waiting
 TOO_LONG = -1           # LineEditor.feed() result for an overlong line
+IDLE_MS = const(10000)  # ms without a byte after which the session's parts leave
+
+# Verbs from outside the package (the simulator's `screen`,
+# tools/simulator/start.py), listed after table.VERBS: (entry as in VERBS,
+# with its function field naming the function given, the function, its help
+# text). Here, not in table.py, so they outlive the table's release.
+OUTSIDE = []
 
 PROMPT = b"> "
 ERASE = b"\r\x1b[K"      # to column 0, clear to end of line
@@ -37,15 +48,23 @@ class Log:
                 g(True)
 
 
+# The parts an idle console lets go; the parts of single lines (setup, help,
+# ...) are gone already.
+_PARTS = ("esp32motor.console.st", "esp32motor.console.table", "esp32motor.console.session")
+
+
 async def run(app):
     # The app's console task; ends when the board has none or input closes.
-    # It only polls until the first byte: the session (session.Console)
-    # loads then.
+    # It only polls until a byte is typed: the session (session.Console)
+    # loads then, and runs until the console is idle or input closes; then
+    # its parts are released and this polls again. The history is kept here
+    # for the next session, with whether the last byte was CR (a following
+    # LF is still swallowed).
     io = app.board.console()
     if io is None:
         return
     def guard(on):
-        # until the first byte typed: the empty editor's drawing
+        # while no session is loaded: the empty editor's drawing
         if io.interactive:
             io.write(PROMPT if on else ERASE)
 
@@ -53,22 +72,37 @@ async def run(app):
     guarded = isinstance(log, Log)
     if guarded:
         log.guard = guard
+    history = []
+    cr = False
     try:
         if io.interactive:
             # a terminal on UART0 needs CRLF; a host tty adds the CR itself
             io.write(b"console ready, type help" + getattr(io, "newline", b"\r\n"))
             guard(True)
-        c = io.getc()
-        while c is None:
-            await app.board.sleep_ms(POLL_MS)
+        while True:
             c = io.getc()
-        if c >= 0:
+            while c is None:
+                await app.board.sleep_ms(POLL_MS)
+                c = io.getc()
+            if c < 0:
+                break
             from .session import Console  # loaded with the first byte typed
 
-            con = Console(app, io)
+            con = Console(app, io, history, cr)
+            draw = con.draw
             if guarded and log.guard is guard:
-                log.guard = guard = con.draw
-            await con.serve(c)
+                log.guard = draw
+            try:
+                idle = await con.serve(c)
+                cr = con.editor.cr
+            finally:
+                if guarded and log.guard is draw:
+                    log.guard = guard
+                con = draw = Console = None
+                for name in _PARTS:
+                    release(name)
+            if not idle:
+                break
     finally:
         if guarded and log.guard is guard:
             log.guard = None

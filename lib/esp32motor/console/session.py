@@ -1,11 +1,11 @@
 # The console's line editor: bytes in, finished lines out, with echo,
 # backspace, history and '*' for secret words; and the console session that
 # feeds it and runs each line (table.execute). Loaded with the first byte
-# typed on the console.
+# typed on the console; released by the face when the console is idle.
 import asyncio
 
-from ..compat import const
-from . import ERASE, MAX_LINE, POLL_MS, PROMPT, TOO_LONG
+from ..compat import const, ticks_diff
+from . import ERASE, IDLE_MS, MAX_LINE, POLL_MS, PROMPT, TOO_LONG
 
 _HISTORY = const(8)
 _BURST = const(64)      # bytes handled before yielding to other tasks
@@ -59,7 +59,10 @@ class LineEditor:
     # it ends (CR, LF or CRLF), or TOO_LONG. Echo, backspace, history and
     # redraws go to write() only when echo is on (a terminal on the line).
     # secret(buf) -> byte offset from which the line is shown as '*', or -1.
-    def __init__(self, write, echo=True, secret=None, nl=b"\r\n", prompt=PROMPT, max_len=MAX_LINE):
+    # history and cr: what an earlier editor left (the console face keeps
+    # them while no session is loaded).
+    def __init__(self, write, echo=True, secret=None, nl=b"\r\n", prompt=PROMPT, max_len=MAX_LINE,
+                 history=None, cr=False):
         self.write = write
         self.echo = echo
         self.secret = secret
@@ -69,11 +72,11 @@ class LineEditor:
         self._b = bytearray(max_len)  # the line, allocated once
         self._mv = memoryview(self._b)
         self.n = 0
-        self.history = []
+        self.history = [] if history is None else history
         self._hpos = 0        # 0: the line being typed; n: n-th most recent
         self._draft = b""
         self._over = False    # the line passed max_len: discard to its end
-        self._cr = False      # last byte was CR: a following LF is swallowed
+        self.cr = cr          # last byte was CR: a following LF is swallowed
         self._esc = 0         # 1 after ESC, 2 inside ESC [ ... or ESC O ...
         self._one = bytearray(1)
 
@@ -81,10 +84,10 @@ class LineEditor:
         if self._esc:
             if self._escape(c):
                 return None
-        if c == 0x0A and self._cr:
-            self._cr = False
+        if c == 0x0A and self.cr:
+            self.cr = False
             return None
-        self._cr = c == 0x0D
+        self.cr = c == 0x0D
         if c == 0x0D or c == 0x0A:
             return self._enter()
         if c == 0x1B:
@@ -102,6 +105,11 @@ class LineEditor:
 
     def text(self):
         return bytes(self._mv[:self.n])
+
+    def idle(self):
+        # True when nothing is pending: an empty line (no secret word being
+        # typed), no escape sequence begun, no history line recalled.
+        return not self.n and not self._esc and not self._hpos
 
     def _secret(self):
         return self.secret(self._mv[:self.n]) if self.secret else -1
@@ -217,13 +225,14 @@ class Console:
     #   io.getc()       next byte, None when none is waiting, -1 when input closed
     #   io.write(bytes)
     #   io.newline      optional: what ends a line (CRLF on a terminal, else LF)
-    def __init__(self, app, io):
+    # history, cr: the last session's (see LineEditor).
+    def __init__(self, app, io, history=None, cr=False):
         self.app = app
         self.io = io
         interactive = bool(io.interactive)
         # a terminal on UART0 needs CRLF; a host tty adds the CR itself
         self.nl = getattr(io, "newline", b"\r\n" if interactive else b"\n")
-        self.editor = LineEditor(io.write, interactive, secret_from, self.nl)
+        self.editor = LineEditor(io.write, interactive, secret_from, self.nl, history=history, cr=cr)
         self.busy = False  # a command is running: no prompt until it answers
 
     def draw(self, on):
@@ -277,21 +286,29 @@ class Console:
         self.draw(True)
 
     async def serve(self, c):
-        # The console task from the first byte typed (c) until input closes.
+        # The console task from the first byte typed (c) until input closes
+        # (-> False) or the console is idle (-> True): IDLE_MS without a byte
+        # since the last one or the last answer, nothing pending in the
+        # editor (a command's run and a takeover are done by then).
         io = self.io
+        board = self.app.board
         n = 0
+        last = board.ticks_ms()
         while True:
             if c is None:
                 n = 0
-                await self.app.board.sleep_ms(POLL_MS)
+                if self.editor.idle() and ticks_diff(board.ticks_ms(), last) >= IDLE_MS:
+                    return True
+                await board.sleep_ms(POLL_MS)
             elif c < 0:
-                return
+                return False
             else:
                 r = self.editor.feed(c)
                 if r is not None:
                     await self.line(r)
                     if self.app.takeover is not None:
                         await self._hand_over()
+                last = board.ticks_ms()
                 n += 1
                 if n >= _BURST:
                     n = 0

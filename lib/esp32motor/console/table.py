@@ -18,10 +18,13 @@
 # words into command-layer calls and the result into text; values are
 # validated only by the command layer. Parts other than st (servo verbs come
 # line after line) are released after their call: they keep nothing between
-# lines, and the next use loads them again.
+# lines, and the next use loads them again. This module and st go when the
+# console is idle (the face): they keep nothing between lines either (verbs
+# from outside are the face's OUTSIDE).
 from .. import release
 from ..compat import const, settle
 from ..errors import CommandError
+from . import OUTSIDE
 
 # a parsed entry (entries(), find())
 NAME = const(0)
@@ -69,11 +72,6 @@ VERBS = (
     "version; info.version; 0 0\n"
     "ota; ota.run; -; status|rollback\n"
 )
-
-# Verbs from outside the package (the simulator's `screen`,
-# tools/simulator/start.py), after VERBS: (entry as in VERBS, with its
-# function field naming the function given, the function, its help text).
-OUTSIDE = []
 
 
 def parse(text, function=None, help=None):
@@ -158,7 +156,7 @@ def function(e):
     if part == "st":
         from . import st as m
 
-        return getattr(m, f[i + 1:]), None  # kept: servo verbs come line after line
+        return getattr(m, f[i + 1:]), None  # kept until idle: servo verbs come line after line
     if part == "setup":
         from . import setup as m
     elif part == "help":
