@@ -231,6 +231,47 @@ def test_terminal_session(tmp_path, runtime):
         os.close(t.slave)
 
 
+def test_terminal_after_idle_is_the_same(tmp_path, runtime):
+    # The idle console lets its session, verb table and st verbs go (the
+    # pure tests check sys.modules) and loads them with the next key: the
+    # same keys echo, edit, recall and answer the same, the simulator's own
+    # verb is still there, and the banner is not printed again.
+    from esp32motor.console import IDLE_MS
+
+    # Up recalls the last line (version), erased for help; a line edited;
+    # Up again; a masked password, not recalled
+    keys = (b"\x1b[A" + b"\x7f" * 7 + b"help screen\r" + b"mx\x7fb 6\r\x1b[A\r"
+            + b"wifi Home pw123\r\x1b[A\r" + b"st 1 ping\rversion\r")
+
+    def typed():
+        t.type(keys)
+        return t.expect(b"version: esp32motor ") + t.expect(b"\r\n> ")
+
+    t = PtySim(tmp_path, runtime)
+    try:
+        t.expect(b"HTTP on http://127.0.0.1:%d/" % t.port)
+        t.type(b"version\r")
+        t.expect(b"version: esp32motor ")
+        t.expect(b"\r\n> ")
+        before = typed()
+        assert before.startswith(b"\r\x1b[K> version" + b"\x08 \x08" * 7 + b"help screen\r\n"
+                                 b"screen  the simulated OLED's screen (simulator only)\r\n> ")
+        assert b"mx\x08 \x08b 6\r\nmotor b: 6\r\n> \r\x1b[K> mb 6\r\nmotor b: 6\r\n" in before
+        assert b"wifi Home *****\r\n" in before and b"pw123" not in before
+        assert b"\r\x1b[K> mb 6\r\nmotor b: 6\r\n> st 1 ping\r\nst 1: ok\r\n> version\r\n" in before
+        time.sleep(IDLE_MS / 1000 + 1.5)
+        assert typed() == before
+        t.type(b"\x03")
+        t.expect(b"simulator stopped, motors off")
+        assert t.p.wait(timeout=15) == 0
+    finally:
+        if t.p.poll() is None:
+            t.p.kill()
+            t.p.wait()
+        os.close(t.master)
+        os.close(t.slave)
+
+
 def test_script_with_exit_at_eof(tmp_path, runtime):
     r = subprocess.run(
         sim_command(runtime, "--state-dir", str(tmp_path / "state"), "--http-port", str(free_port()), "--exit-at-eof"),
