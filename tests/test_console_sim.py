@@ -199,6 +199,13 @@ class PtySim:
         seen, self.out = self.out[:i], self.out[i:]
         return seen
 
+    def close(self):
+        if self.p.poll() is None:
+            self.p.kill()
+            self.p.wait()
+        os.close(self.master)
+        os.close(self.slave)
+
 
 def test_terminal_session(tmp_path, runtime):
     t = PtySim(tmp_path, runtime)
@@ -224,11 +231,7 @@ def test_terminal_session(tmp_path, runtime):
         attrs = termios.tcgetattr(t.slave)
         assert attrs[3] & termios.ECHO and attrs[3] & termios.ICANON  # terminal restored
     finally:
-        if t.p.poll() is None:
-            t.p.kill()
-            t.p.wait()
-        os.close(t.master)
-        os.close(t.slave)
+        t.close()
 
 
 def test_terminal_after_idle_is_the_same(tmp_path, runtime):
@@ -265,11 +268,7 @@ def test_terminal_after_idle_is_the_same(tmp_path, runtime):
         t.expect(b"simulator stopped, motors off")
         assert t.p.wait(timeout=15) == 0
     finally:
-        if t.p.poll() is None:
-            t.p.kill()
-            t.p.wait()
-        os.close(t.master)
-        os.close(t.slave)
+        t.close()
 
 
 def test_script_with_exit_at_eof(tmp_path, runtime):
