@@ -40,10 +40,14 @@ def _outside(app, args):
 class IdleTest(AsyncTestCase):
     def setUp(self):
         console.OUTSIDE.append(("outside; outside; 1 1; <word>", _outside, "a verb from outside the package"))
+        self.release()  # a console not yet used (other tests import its parts)
 
     def tearDown(self):
         del console.OUTSIDE[-1]
-        for p in PARTS:  # the next test starts from a console not yet used
+        self.release()
+
+    def release(self):
+        for p in PARTS:
             esp32motor.release("esp32motor.console." + p)
 
     async def start(self, interactive=True):
@@ -91,8 +95,7 @@ class IdleTest(AsyncTestCase):
 
     async def compare(self, interactive):
         busy = await self.run_script(interactive, False)
-        for p in PARTS:
-            esp32motor.release("esp32motor.console." + p)
+        self.release()
         self.assertEqual(await self.run_script(interactive, True), busy)
         return busy
 
