@@ -62,9 +62,13 @@ def test_bench_prints_well_formed_rows(name):
     if name == "heap":  # issue 15's budget: each row printed with its target
         for figure, target in (("whole app after boot (incl. microdot), .mpy in RAM", "<= 64 KiB"),
                                ("whole app after every feature was used once, .mpy in RAM", "<= 80 KiB"),
-                               ("whole app after boot, bytecode in flash", "<= 40 KiB")):
+                               ("whole app after boot, frozen image", "<= 40 KiB")):
             (m,) = [m for m in mine if m.group("name").startswith(figure)]
             assert m.group("target").startswith(target), m.group(0)
+        # the ROM filesystem image's row (names in RAM) is information beside it
+        (m,) = [m for m in mine if m.group("name").startswith("whole app after boot, ROM filesystem image")]
+        assert m.group("target") == "", m.group(0)
+        assert re.search(r"^heap: frozen image after boot = ROM image - .* stay dynamic", text, re.M), text
         assert any(m.group("name").startswith("  top-level modules (") for m in mine), text  # per subpackage
 
 

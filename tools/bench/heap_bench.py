@@ -10,6 +10,7 @@
 import json
 import re
 
+import frozen_qstrs
 import vm
 from common import Row
 
@@ -23,17 +24,36 @@ notes = []
 _QSTR = re.compile(r"qstr pool: n_pool=\d+, n_qstr=(\d+), n_str_data_bytes=(\d+), n_total_bytes=(\d+)")
 
 
-def per_module(modules, libs, rom=False):
-    # -> [{"module", "bytes"} | {"module", "skipped"}], the qstr table's growth
-    # spread evenly over the qstrs each module added.
-    res, qs = [], []
-    for line in vm.lines(SCRIPT, {"mode": "modules", "modules": modules, "rom": rom}, libs):
-        m = _QSTR.match(line)
-        if m:
-            n, data, total = (int(x) for x in m.groups())
-            qs.append((n, total - data))
+def _results(lines):
+    # -> (the "BENCH" results, {tag: the ROM image files loaded at a qstr
+    # dump}), the summary lines of qstr_info() outside the dumps (a dump has
+    # its own), the dumps (frozen_qstrs.parse_dumps).
+    res, files, summaries, inside = [], {}, [], False
+    for line in lines:
+        if line.startswith("QSTRS "):
+            inside = line != "QSTRS end"
         elif line.startswith("BENCH "):
-            res.append(json.loads(line[6:]))
+            got = json.loads(line[6:])
+            if "rom_files" in got:
+                files[got["rom_files"]] = got["files"]
+            else:
+                res.append(got)
+        elif not inside and _QSTR.match(line):
+            summaries.append(_QSTR.match(line))
+    return res, files, summaries, frozen_qstrs.parse_dumps(lines)
+
+
+def per_module(modules, libs, rom=False, dump=()):
+    # -> [{"module", "bytes", "raw"} | {"module", "skipped"}], the qstr
+    # table's growth spread evenly over the qstrs each module added ("raw":
+    # as measured); with `dump` (ROM image), each module named there also gets
+    # "frozen" (its figure in a frozen build, frozen_qstrs.phase).
+    lines = vm.lines(SCRIPT, {"mode": "modules", "modules": modules, "rom": rom, "dump": list(dump)}, libs)
+    res, files, summaries, dumps = _results(lines)
+    qs = []
+    for m in summaries:
+        n, data, total = (int(x) for x in m.groups())
+        qs.append((n, total - data))
     if len(qs) != len(res) + 1:
         raise RuntimeError("VM printed %d qstr lines for %d modules" % (len(qs), len(res)))
     added = [qs[i + 1][0] - qs[i][0] for i in range(len(res))]
@@ -41,8 +61,27 @@ def per_module(modules, libs, rom=False):
     per_qstr = float(sum(table)) / max(1, sum(added))
     for r, n, t in zip(res, added, table):
         if "bytes" in r:
+            r["raw"] = r["bytes"]
             r["bytes"] = int(round(r["bytes"] - t + n * per_qstr))
+            if r["module"] in dump:
+                tags = ("before " + r["module"], "after " + r["module"])
+                p = frozen_qstrs.phase(dumps[tags[0]], dumps[tags[1]], files[tags[0]], files[tags[1]],
+                                       *_frozen_set(libs))
+                r["frozen"] = frozen_qstrs.frozen_figure(r["raw"], p)
     return res
+
+
+_FROZEN = {}
+
+
+def _frozen_set(libs):
+    # (the .mpy files the manifest freezes, the names a frozen build holds in
+    # flash): the compiled tree the ROM image was made of.
+    lib = libs[0][:-len(".romfs")]
+    if lib not in _FROZEN:
+        mpys = frozen_qstrs.tree_mpys(lib)
+        _FROZEN[lib] = (mpys, frozen_qstrs.frozen_names(mpys))
+    return _FROZEN[lib]
 
 
 def rom_image(lib):
@@ -90,41 +129,68 @@ def unix_app(lib, rom=None):
     raise RuntimeError("the unix port printed no result:\n" + r.stdout + r.stderr)
 
 
-def _app(libs, run_ms, per, rom=False):
-    # The whole app's figures; the package modules the simulated board
-    # imported before the app (the board interface, which a board's own
-    # Board loads too) are added with their import figure from `per`.
-    app = vm.run(SCRIPT, {"mode": "app", "run_ms": run_ms, "features": True, "rom": rom}, libs)[0]
+def _app(libs, run_ms, rom=False):
+    # The whole app's figures, without the modules imported before it (_pre).
+    # A ROM image run adds "phases": {"boot"|"features": frozen_qstrs.phase}.
+    res, files, summaries, dumps = _results(
+        vm.lines(SCRIPT, {"mode": "app", "run_ms": run_ms, "features": True, "rom": rom}, libs))
+    app = res[0]
     if app.get("failure") or app.get("app") is None or app.get("features") is None:
         raise RuntimeError("the app failed in the VM: %s" % app.get("failure"))
-    pre = sum(r.get("bytes", 0) for r in per if r["module"] in app["preloaded"])
-    for k in ("app", "low", "high", "features", "features_low", "features_high"):
-        app[k] += pre
     if app.get("wrong"):
         notes.append("heap: features answered other than expected%s: %s"
                       % (" (ROM image)" if rom else "", "; ".join(app["wrong"])))
+    if rom:
+        app["phases"] = {k: frozen_qstrs.phase(dumps["before"], dumps[k], files["before"], files[k],
+                                               *_frozen_set(libs)) for k in ("boot", "features")}
+        # each sample printed the table's summary: the figures subtract the
+        # phase's last dump, so say if the table grew while sampling
+        grew = sorted({int(m.group(1)) for m in summaries} - {dumps[k]["n_qstr"] for k in ("boot", "features")})
+        if grew:
+            notes.append("heap: the qstr table grew while sampling (%s names before the phase's last dump): "
+                         "the frozen-image figures are a little low" % ", ".join(map(str, grew)))
     return app
+
+
+def _pre(app, per, key="bytes"):
+    # The package modules the simulated board imported before the app (the
+    # board interface, which a board's own Board loads too) are added with
+    # their import figure from `per`.
+    pre = sum(r.get(key, 0) for r in per if r["module"] in app["preloaded"])
+    for k in ("app", "low", "high", "features", "features_low", "features_high"):
+        app[k] += pre
 
 
 def run(quick=False):
     lib = vm.compile_tree("mpy")
     run_ms = 300 if quick else 3000
     per = per_module(list(vm.MICRODOT_MODULES) + vm.import_order(), [lib])
-    app = _app([lib], run_ms, per)
+    app = _app([lib], run_ms)
+    _pre(app, per)
     bare = vm.run(SCRIPT, {"mode": "bare"}, [lib])[0]["bare"]
     rom = rom_image(lib)
-    rom_per = per_module(vm.import_order(), [rom], rom=True)
-    rom_app = _app([rom], run_ms, rom_per, rom=True)
+    rom_app = _app([rom], run_ms, rom=True)
+    rom_per = per_module(vm.import_order(), [rom], rom=True, dump=rom_app["preloaded"])
+    phases = rom_app["phases"]
+    frozen = {k: frozen_qstrs.frozen_figure(rom_app["app" if k == "boot" else k], phases[k])
+              + sum(r["frozen"] for r in rom_per if r["module"] in rom_app["preloaded"])
+              for k in ("boot", "features")}
+    _pre(rom_app, rom_per)
     rows = [
         Row(SECTION, "whole app after boot (incl. microdot), .mpy in RAM, KiB", app["app"] / KIB, "",
             "bare microdot app", bare / KIB).at_most(BOOT_BUDGET / KIB, "64 KiB"),
         Row(SECTION, "whole app after every feature was used once, .mpy in RAM, KiB", app["features"] / KIB, "",
             "after boot", app["app"] / KIB).at_most(FEATURES_BUDGET / KIB, "80 KiB"),
-        Row(SECTION, "whole app after boot, bytecode in flash (ROM image), KiB", rom_app["app"] / KIB, "",
-            ".mpy in RAM", app["app"] / KIB).at_most(FROZEN_BUDGET / KIB, "40 KiB"),
-        Row(SECTION, "whole app after every feature, bytecode in flash, KiB", rom_app["features"] / KIB, "",
-            ".mpy in RAM", app["features"] / KIB),
+        Row(SECTION, "whole app after boot, frozen image (qstrs and bytecode in flash), KiB", frozen["boot"] / KIB,
+            "", "ROM filesystem image", rom_app["app"] / KIB).at_most(FROZEN_BUDGET / KIB, "40 KiB"),
+        Row(SECTION, "whole app after every feature, frozen image (qstrs and bytecode in flash), KiB",
+            frozen["features"] / KIB, "", "ROM filesystem image", rom_app["features"] / KIB),
+        Row(SECTION, "whole app after boot, ROM filesystem image (mpremote romfs), qstrs in RAM, KiB",
+            rom_app["app"] / KIB, "", ".mpy in RAM", app["app"] / KIB),
+        Row(SECTION, "whole app after every feature, ROM filesystem image (mpremote romfs), qstrs in RAM, KiB",
+            rom_app["features"] / KIB, "", ".mpy in RAM", app["features"] / KIB),
     ]
+    _frozen_notes(phases, rom_per, rom_app["preloaded"])
     mods = [r for r in per if "bytes" in r and r["module"].startswith(vm.PACKAGE)]
     md = sum(r["bytes"] for r in per if "bytes" in r and not r["module"].startswith(vm.PACKAGE))
     pkg = sum(r["bytes"] for r in mods)
@@ -176,3 +242,24 @@ def run(quick=False):
                     app["features_low"] / KIB, app["features_high"] / KIB))
     return rows
 
+
+
+def _frozen_notes(phases, rom_per, preloaded):
+    # How the frozen-image rows came from the ROM image's (frozen_qstrs.py),
+    # with what stays dynamic, so a reader can check it.
+    for k, what in (("boot", "after boot"), ("features", "after every feature")):
+        p = phases[k]
+        stay = p["stay"]
+        kinds = frozen_qstrs.kinds(stay)
+        notes.append("heap: frozen image %s = ROM image - %.1f KiB of names it interned into RAM - %.1f KiB of "
+                     "module tables and constants (flash when frozen) + %.1f KiB for the names a frozen build "
+                     "still interns: of the %d names the app interned, %d are in the frozen modules' qstr "
+                     "tables (flash), %d stay dynamic: %s"
+                     % (what, p["romfs_names"] / KIB, p["held"] / KIB, p["frozen_names"] / KIB, p["new"],
+                        p["new"] - len(stay), len(stay),
+                        "; ".join("%d %s (e.g. %s)" % (len(v), name, ", ".join(repr(q) for q in v[:4]))
+                                  for name, v in kinds.items() if v)))
+    for r in rom_per:
+        if r["module"] in preloaded:
+            notes.append("heap: %s (imported before the app) adds %.2f KiB to the ROM image rows, %.2f KiB to "
+                         "the frozen ones" % (r["module"], r["bytes"] / KIB, r["frozen"] / KIB))

@@ -162,11 +162,14 @@ def lines(script, config, libs):
     # One fresh VM running tools/bench/<script>: everything it printed.
     check_node()
     # --expose-gc: vm_heap.py runs JavaScript's collector (see its used()).
+    # Split at "\n" only: a qstr dump (vm_heap.dump_qstrs) prints names that
+    # hold "\r", "\x0b" or "\x1c", which universal newlines would split.
     out = subprocess.run(["node", "--expose-gc", RUNNER, os.path.join(HERE, script), json.dumps(config)] + libs,
-                         capture_output=True, text=True, cwd=ROOT, timeout=300)
-    if out.returncode or "BENCH " not in out.stdout:
-        raise RuntimeError("VM run failed (%s %s): %s" % (script, config.get("mode", ""), (out.stderr or out.stdout)[-800:]))
-    return out.stdout.splitlines()
+                         capture_output=True, cwd=ROOT, timeout=300)
+    stdout, stderr = (b.decode("utf-8", "replace") for b in (out.stdout, out.stderr))
+    if out.returncode or "BENCH " not in stdout:
+        raise RuntimeError("VM run failed (%s %s): %s" % (script, config.get("mode", ""), (stderr or stdout)[-800:]))
+    return stdout.split("\n")
 
 
 def run(script, config, libs):

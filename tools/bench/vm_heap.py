@@ -51,6 +51,21 @@ def emit(**kw):
     print("BENCH " + json.dumps(kw))
 
 
+def dump_qstrs(tag):
+    # In a ROM image run: the dynamic qstrs (the table's summary line and a
+    # "Q(name)" line each) and the modules loaded from the image, for the
+    # host's frozen-image figure (tools/bench/frozen_qstrs.py). Prints only:
+    # nothing is allocated on the heap.
+    if cfg.get("rom"):
+        from micropython import qstr_info
+
+        print("QSTRS " + tag)
+        qstr_info(1)
+        print("QSTRS end")
+        emit(rom_files=tag, files=[m.__file__ for m in sys.modules.values()
+                                   if getattr(m, "__file__", "").startswith("/rom/")])
+
+
 async def per_module():
     # Dependencies first, so each delta is the module's own cost. The qstr
     # table's line follows each result: the host spreads the table's growth
@@ -60,12 +75,16 @@ async def per_module():
     qstr_info()
     for name in cfg["modules"]:
         before = await used()
+        if name in cfg.get("dump", ()):
+            dump_qstrs("before " + name)
         try:
             __import__(name)
         except ImportError as e:
             emit(module=name, skipped=str(e))
         else:
             emit(module=name, bytes=await used() - before)
+        if name in cfg.get("dump", ()):
+            dump_qstrs("after " + name)
         qstr_info()
 
 
@@ -256,6 +275,12 @@ async def _sample(run_ms, before, board, logs, served=None):
         del logs[:]
         del board.stbus.received[:]
         samples.append(await used() - before)
+        if cfg.get("rom"):
+            # the names interned by then (the host checks the table did not
+            # grow while sampling: its figure subtracts the phase's last dump)
+            from micropython import qstr_info
+
+            qstr_info()
     samples.sort()
     return {"median": samples[len(samples) // 2], "low": samples[0], "high": samples[-1]}
 
@@ -302,6 +327,7 @@ async def whole_app():
 
     esp32motor.release = recording
     before = await used()
+    dump_qstrs("before")
     from esp32motor import app as app_mod
     from esp32motor.safety import Boot
 
@@ -321,6 +347,7 @@ async def whole_app():
     client = asyncio.create_task(two_requests())
     run_ms = cfg.get("run_ms", 1500)
     heap = await _sample(run_ms, before, board, logs, served) or {}
+    dump_qstrs("boot")
     client.cancel()
     out = {"preloaded": preloaded, "loaded": [k for k in sys.modules if k.startswith("esp32motor")],
            "app": heap.get("median"),
@@ -329,6 +356,7 @@ async def whole_app():
         out["wrong"] = await use_every_feature(listener.handler, board)
         out["n_features"] = len(FEATURES)
         heap = await _sample(run_ms, before, board, logs)
+        dump_qstrs("features")
         out["features"] = heap["median"]
         out["features_low"], out["features_high"] = heap["low"], heap["high"]
         out["features_loaded"] = [k for k in sys.modules if k.startswith("esp32motor")]
