@@ -151,7 +151,8 @@ def test_phase_subtracts_what_a_frozen_build_keeps_in_flash(compiled):
     assert p["held"] == fq.held_bytes(m)
     assert p["frozen_names"] == 128                        # 2 + 1 names, one pool; a fresh chunk
     assert fq.frozen_figure(10000, p) == 10000 - 34 - fq.held_bytes(m) + 128
-    assert fq.kinds(p["stay"])["module names built at import"] == ["demo.spin_part"]
+    got = fq.kinds(p["stay"] + ["\x01", "simulator.flash", "SIM_ONLY", "odd name"], {"simulator.flash", "SIM_ONLY"})
+    assert [len(v) for v in got.values()] == [1, 1, 2, 1] and got["other"] == ["odd name"]
 
 
 def test_phase_refuses_a_pool_model_the_vm_contradicts(compiled):

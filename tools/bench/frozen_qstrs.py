@@ -234,15 +234,42 @@ def frozen_figure(romfs, p):
     return romfs - p["romfs_names"] - p["held"] + p["frozen_names"]
 
 
-def kinds(names):
-    # The stay-dynamic names in kinds, for the bench's notes.
-    out = {"module names built at import": [], "one-character strings (chr)": [], "other": []}
+def source_names(folder, package, mount):
+    # Every name and string constant in the .py files of `folder` (a package
+    # the VM loads as source), their module names and paths: which of the
+    # names that stay dynamic are that package's.
+    import ast
+
+    out = set()
+    for n in sorted(os.listdir(folder)):
+        if not n.endswith(".py"):
+            continue
+        out.update((package + "." + n[:-3], mount + n))
+        with open(os.path.join(folder, n)) as f:
+            tree = ast.parse(f.read())
+        for node in ast.walk(tree):
+            for field in ("id", "attr", "name", "arg", "asname", "module"):
+                v = getattr(node, field, None)
+                if isinstance(v, str):
+                    out.add(v)
+            if isinstance(node, ast.Constant) and isinstance(node.value, str):
+                out.add(node.value)
+    return out
+
+
+def kinds(names, simulated=()):
+    # The stay-dynamic names in kinds, for the bench's notes; `simulated`:
+    # the simulated board's names (source_names).
+    sim = "of the simulated board (source in the VM; a board's hardware layer is frozen or firmware)"
+    out = {"module names built at import": [], "one-character strings (chr)": [], sim: [], "other": []}
     for q in names:
         parts = q.split(".")
-        if len(parts) > 1 and all(p.isidentifier() for p in parts):
-            out["module names built at import"].append(q)
-        elif len(q) == 1:
+        if len(q) == 1:
             out["one-character strings (chr)"].append(q)
+        elif len(parts) > 1 and all(p.isidentifier() for p in parts) and parts[0] != "simulator":
+            out["module names built at import"].append(q)
+        elif q in simulated:
+            out[sim].append(q)
         else:
             out["other"].append(q)
     return out

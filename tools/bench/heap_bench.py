@@ -1,8 +1,11 @@
 # Heap under MicroPython (issue 15's budget): the package and microdot
 # compiled with the pinned mpy-cross and loaded as .mpy by the MicroPython VM
 # (32-bit WebAssembly), as a board deployed with mpremote loads them into RAM;
-# and the same tree as a ROM filesystem image, whose bytecode stays in flash
-# as a frozen image's does. Measured after gc.collect(): the whole
+# and the same tree as a ROM filesystem image (mpremote romfs), whose bytecode
+# stays in flash but whose names are interned into RAM. A frozen image keeps
+# the names and the module tables in flash too: its figures are the ROM
+# image's, less what those cost there, plus the names a frozen build still
+# interns (frozen_qstrs.py). Measured after gc.collect(): the whole
 # application on the simulated board after boot, then after every feature was
 # used once (vm_heap.FEATURES), and each module's import (dependencies first,
 # so each figure is the module's own), summed per subpackage. Module lists
@@ -18,7 +21,7 @@ SECTION = "heap"
 KIB = 1024.0
 BOOT_BUDGET = 64 * 1024      # whole app after boot, .mpy in RAM
 FEATURES_BUDGET = 80 * 1024  # ... after every feature was used once
-FROZEN_BUDGET = 40 * 1024    # whole app after boot, bytecode in flash
+FROZEN_BUDGET = 40 * 1024    # whole app after boot, frozen image (names and bytecode in flash)
 SCRIPT = "vm_heap.py"
 notes = []
 _QSTR = re.compile(r"qstr pool: n_pool=\d+, n_qstr=(\d+), n_str_data_bytes=(\d+), n_total_bytes=(\d+)")
@@ -26,8 +29,8 @@ _QSTR = re.compile(r"qstr pool: n_pool=\d+, n_qstr=(\d+), n_str_data_bytes=(\d+)
 
 def _results(lines):
     # -> (the "BENCH" results, {tag: the ROM image files loaded at a qstr
-    # dump}), the summary lines of qstr_info() outside the dumps (a dump has
-    # its own), the dumps (frozen_qstrs.parse_dumps).
+    # dump}, the summary lines of qstr_info() outside the dumps (a dump has
+    # its own), the dumps (frozen_qstrs.parse_dumps)).
     res, files, summaries, inside = [], {}, [], False
     for line in lines:
         if line.startswith("QSTRS "):
@@ -152,11 +155,11 @@ def _app(libs, run_ms, rom=False):
     return app
 
 
-def _pre(app, per, key="bytes"):
+def _pre(app, per):
     # The package modules the simulated board imported before the app (the
     # board interface, which a board's own Board loads too) are added with
     # their import figure from `per`.
-    pre = sum(r.get(key, 0) for r in per if r["module"] in app["preloaded"])
+    pre = sum(r.get("bytes", 0) for r in per if r["module"] in app["preloaded"])
     for k in ("app", "low", "high", "features", "features_low", "features_high"):
         app[k] += pre
 
@@ -228,7 +231,7 @@ def run(quick=False):
                  "(a 64-bit heap of %d KiB: pointers twice a board's)" % (unix["low"] / KIB, unix["high"] / KIB,
                                                                          unix["heap"] // 1024))
     rom_mods = [r for r in rom_per if "bytes" in r]
-    rows.append(Row(SECTION, "%s imported, every module, bytecode in flash, KiB" % vm.PACKAGE,
+    rows.append(Row(SECTION, "%s imported, every module, ROM filesystem image, KiB" % vm.PACKAGE,
                     sum(r["bytes"] for r in rom_mods) / KIB, "", "loaded into RAM", pkg / KIB))
     for r in vm.run(SCRIPT, {"mode": "upload", "kib": 64 if quick else 256}, [lib]):
         rows.append(Row(SECTION, "OTA %s upload, peak heap above the app, KiB" % r["kind"], r["peak"] / KIB, "",
@@ -247,10 +250,16 @@ def run(quick=False):
 def _frozen_notes(phases, rom_per, preloaded):
     # How the frozen-image rows came from the ROM image's (frozen_qstrs.py),
     # with what stays dynamic, so a reader can check it.
+    import os
+
+    from common import ROOT
+
+    simulated = frozen_qstrs.source_names(os.path.join(ROOT, "tools", "simulator"), "simulator",
+                                          "/proj/tools/simulator/")
     for k, what in (("boot", "after boot"), ("features", "after every feature")):
         p = phases[k]
         stay = p["stay"]
-        kinds = frozen_qstrs.kinds(stay)
+        kinds = frozen_qstrs.kinds(stay, simulated)
         notes.append("heap: frozen image %s = ROM image - %.1f KiB of names it interned into RAM - %.1f KiB of "
                      "module tables and constants (flash when frozen) + %.1f KiB for the names a frozen build "
                      "still interns: of the %d names the app interned, %d are in the frozen modules' qstr "
