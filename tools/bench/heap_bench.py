@@ -51,7 +51,8 @@ def per_module(modules, libs, rom=False, dump=()):
     # table's growth spread evenly over the qstrs each module added ("raw":
     # as measured); with `dump` (ROM image), each module named there also gets
     # "frozen" (its figure in a frozen build, frozen_qstrs.phase).
-    lines = vm.lines(SCRIPT, {"mode": "modules", "modules": modules, "rom": rom, "dump": list(dump)}, libs)
+    lines = vm.lines(SCRIPT, {"mode": "modules", "modules": modules, "rom": rom, "qstrs": bool(dump),
+                              "dump": list(dump)}, libs)
     res, files, summaries, dumps = _results(lines)
     qs = []
     for m in summaries:
@@ -136,7 +137,7 @@ def _app(libs, run_ms, rom=False):
     # The whole app's figures, without the modules imported before it (_pre).
     # A ROM image run adds "phases": {"boot"|"features": frozen_qstrs.phase}.
     res, files, summaries, dumps = _results(
-        vm.lines(SCRIPT, {"mode": "app", "run_ms": run_ms, "features": True, "rom": rom}, libs))
+        vm.lines(SCRIPT, {"mode": "app", "run_ms": run_ms, "features": True, "rom": rom, "qstrs": rom}, libs))
     app = res[0]
     if app.get("failure") or app.get("app") is None or app.get("features") is None:
         raise RuntimeError("the app failed in the VM: %s" % app.get("failure"))

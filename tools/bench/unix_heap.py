@@ -5,7 +5,7 @@
 # Prints one "BENCH <json>" line.
 #   micropython unix_heap.py PORT STATE_DIR [ROM_IMAGE]
 # With ROM_IMAGE (tools/bench/soak.py) the modules come from that ROM
-# filesystem image, run in place as the VM's "bytecode in flash" row does:
+# filesystem image, run in place as the VM's "ROM filesystem image" rows do:
 # the port has no ROM partition, so the image is read into the heap before
 # anything is measured, and the figure is the app's objects alone.
 import asyncio

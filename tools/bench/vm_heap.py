@@ -2,7 +2,9 @@
 # main()): heap taken after gc.collect() and import times, one
 # "BENCH <json>" line per result.
 # CONFIG (JSON) = {"mode": "modules" | "app" | "bare" | "import_time" | "upload",
-#                  "modules": [names, dependencies first], "run_ms": n}
+#                  "modules": [names, dependencies first], "run_ms": n,
+#                  "rom": from the ROM image, "qstrs": dump the qstr table
+#                  (dump_qstrs; "dump": [modules] in mode "modules")}
 import gc
 import json
 import sys
@@ -52,11 +54,12 @@ def emit(**kw):
 
 
 def dump_qstrs(tag):
-    # In a ROM image run: the dynamic qstrs (the table's summary line and a
-    # "Q(name)" line each) and the modules loaded from the image, for the
-    # host's frozen-image figure (tools/bench/frozen_qstrs.py). Prints only:
-    # nothing is allocated on the heap.
-    if cfg.get("rom"):
+    # With cfg "qstrs" (a ROM image run of the heap bench): the dynamic qstrs
+    # (the table's summary line and a "Q(name)" line each) and the modules
+    # loaded from the image, for the host's frozen-image figure
+    # (tools/bench/frozen_qstrs.py). What it allocates is garbage by the
+    # next figure.
+    if cfg.get("qstrs"):
         from micropython import qstr_info
 
         print("QSTRS " + tag)
@@ -275,7 +278,7 @@ async def _sample(run_ms, before, board, logs, served=None):
         del logs[:]
         del board.stbus.received[:]
         samples.append(await used() - before)
-        if cfg.get("rom"):
+        if cfg.get("qstrs"):
             # the names interned by then (the host checks the table did not
             # grow while sampling: its figure subtracts the phase's last dump)
             from micropython import qstr_info
