@@ -1,6 +1,6 @@
 # Starts the firmware: the deployed app, or an update installed over WiFi
 # (esp32motor/ota/appslot.py picks which). Ctrl-C stops the motors and returns
 # to the REPL.
-from esp32motor.ota import appslot
+from esp32motor import ota
 
-appslot.start()
+ota.start()

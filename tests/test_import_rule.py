@@ -45,10 +45,10 @@ LAYERS = (
 # chosen) and safe mode keeps its count in the same record, so it is core.
 UNITS = {"ota.appslot": ""}
 # The app slot's choice: imported by main.py before the package is chosen.
-FIRST_IMPORT = "ota.appslot"
+FIRST_IMPORT = "ota"
 # The one import against the layers, inside a function: the board's entry
-# (appslot.start, run by main.py) starts the app it chose.
-ENTRY = (("ota.appslot", "main"),)
+# (ota.start, run by main.py) starts the app it chose.
+ENTRY = (("ota", "main"),)
 
 
 def find_modules(lib, package):

@@ -69,7 +69,7 @@ def test_a_wrong_call_into_the_port_is_reported(tmp_path, path, old, new, said):
 PORT = ("machine", "network", "bluetooth", "esp32")
 # outside hw/: (file, module) and why
 PORT_ELSEWHERE = {
-    ("ota/appslot.py", "machine"): "the boot's last resort resets the board when the app, hw/ included, failed to load",
+    ("ota/__init__.py", "machine"): "the boot's last resort resets the board when the app, hw/ included, failed to load",
 }
 
 

@@ -206,6 +206,29 @@ class DecideTest(AsyncTestCase):
         self.assertEqual((new["app"], new["fw_rollback"]), ("app4", ["ota_1", "ota_0"]))
         self.assertEqual(appslot.decide({"crashes": 1}), (None, False))
 
+    def test_the_boots_choice_forgets_the_slot_module(self):
+        # main.py's ota.start: the choice settles the trial, then appslot's
+        # code leaves the heap (safety/ loads it again for each write).
+        import sys
+
+        from esp32motor import ota as face
+        from helpers import tempdir
+
+        d = tempdir()
+        appslot.save(d, {"crashes": 0, "trial": {"kind": "firmware", "version": "2", "from": "1", "booted": False}})
+        try:
+            self.assertTrue(face.choose(d))
+            self.assertFalse("esp32motor.ota.appslot" in sys.modules)
+            self.assertFalse("appslot" in face.__dict__)
+        finally:  # the other tests hold this module: it stays the one loaded
+            sys.modules["esp32motor.ota.appslot"] = appslot
+            face.appslot = appslot
+        self.assertTrue(appslot.load(d)["trial"]["booted"])  # the record says it booted once
+        self.assertFalse(face.choose(d))  # the next boot: it never passed, rolled back
+        self.assertFalse("trial" in appslot.load(d))
+        sys.modules["esp32motor.ota.appslot"] = appslot
+        face.appslot = appslot
+
 
 class BundleTest(Base):
     async def test_good_bundle_is_staged_verified_and_switched(self):

@@ -1,9 +1,9 @@
 # Safe-mode decisions and the boot record file.
 import unittest
 
-from esp32motor import safety
 from esp32motor.safety import Boot
 from esp32motor.safety import enter
+from esp32motor.ota.appslot import FILE
 from helpers import tempdir
 
 
@@ -89,7 +89,7 @@ class BootFileTest(unittest.TestCase):
     def test_corrupt_record_is_a_fresh_start(self):
         d = tempdir()
         for junk in ("{", "[]", ""):
-            with open(d + "/" + safety.FILE, "w") as f:
+            with open(d + "/" + FILE, "w") as f:
                 f.write(junk)
             self.assertIsNone(Boot(d).start("power", False))
 
@@ -100,12 +100,12 @@ class BootFileTest(unittest.TestCase):
         b = Boot(d)
         b.start("power", False)
         b.exited(False, 10)
-        os.remove(b.path)
+        os.remove(d + "/" + FILE)
         b.exited(False, 10)  # same record: flash is not touched
-        self.assertFalse(safety.FILE in os.listdir(d))
+        self.assertFalse(FILE in os.listdir(d))
         b.healthy()
         b.start("soft", False)
-        self.assertTrue(safety.FILE in os.listdir(d))
+        self.assertTrue(FILE in os.listdir(d))
 
 
 class BadBoardSettingTest(unittest.TestCase):

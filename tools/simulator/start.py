@@ -46,8 +46,7 @@ def make_board(args, board_class=SimBoard):
 def run(board, con, out, trial):
     # The firmware's loop (as main.py runs it: an update on probation that
     # crashes resets); Ctrl-C and SIGTERM end it with the motors off.
-    from esp32motor import app
-    from esp32motor.ota import appslot
+    from esp32motor import app, ota
 
     board.console_io = con
     if all(v[1] is not show_screen for v in console.OUTSIDE):  # the simulator's own verb, listed last by help
@@ -61,7 +60,7 @@ def run(board, con, out, trial):
 
     rc = 0
     try:
-        why = appslot.guard(lambda: app.run(board, log=log), board.reset, trial, log)
+        why = ota.guard(lambda: app.run(board, log=log), board.reset, trial, log)
         if why == "safe-mode":
             rc = 3  # nothing runs: a script sees it
         elif why == "terminated":

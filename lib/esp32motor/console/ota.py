@@ -1,18 +1,20 @@
 # The console's `ota` verbs (loaded for each `ota` line and released after
-# it): the update status and a forced rollback, through the same calls as HTTP.
+# it): the update status and a forced rollback, through the same calls as HTTP
+# (ota/status.py, released after its call unless an update on probation holds it).
+from .. import cold
 from ..errors import CommandError
+
+_STATUS = "esp32motor.ota.status"
 
 
 def run(app, args):
-    from ..ota import status as ota
-
     if len(args) != 1 or args[0] not in ("status", "rollback"):
         raise CommandError("say status or rollback")
     if args[0] == "rollback":
-        r = ota.rollback(app)
+        r = cold(_STATUS, "rollback", app)
         app.commands.reboot("ota rollback")
         return "ota: rolled back (%s) to %s, rebooting" % (r["rollback"], r["to"])
-    s = ota.status(app)
+    s = cold(_STATUS, "status", app)
     lines = [
         "ota:",
         "  version: %s%s" % (s["version"], " (on probation after an update)" if s["probation"] else ""),

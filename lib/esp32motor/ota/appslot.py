@@ -136,32 +136,3 @@ def forget(folder):
         new.pop(k, None)
     if new != rec:
         save(folder, new)
-
-
-def guard(start, reset, trial, log=print):
-    # Runs the app; a crash of an update on probation resets the board at
-    # once, so the next boot rolls back without anyone pressing a button.
-    try:
-        return start()
-    except Exception as e:
-        if trial:
-            log("ota: the update failed on probation (%r); resetting to roll back" % e)
-            reset()
-        raise
-
-
-def _reset():
-    import machine  # the hardware layer may be what failed to import
-
-    machine.reset()
-
-
-def _start_app():
-    from esp32motor import main
-
-    main.start()
-
-
-def start(folder="/"):
-    # main.py: the board's entry point.
-    guard(_start_app, _reset, select(folder))

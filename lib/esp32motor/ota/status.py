@@ -7,7 +7,6 @@ import sys
 from .. import VERSION
 from ..compat import const
 from ..errors import CommandError
-from . import appslot
 
 PROBATION_MS = const(60000)  # an update must reach "serving" this soon
 _MPY = getattr(sys.implementation, "_mpy", None)
@@ -67,7 +66,12 @@ def _rollback_target(app, rec):
 def rollback(app):
     # GET /ota/rollback, console `ota rollback`: back to what ran before the
     # last update, then reboot. -> the answer's dict.
-    rec = app.boot.rec if app.boot else appslot.load(app.board.storage)
+    if app.boot:
+        rec = app.boot.rec
+    else:  # an app started without run() (tests, tools): the record all the same
+        from .appslot import load
+
+        rec = load(app.board.storage)
     what = _rollback_target(app, rec)
     if what is None:
         raise CommandError("Nothing to roll back to: no update was installed over the air", 409)

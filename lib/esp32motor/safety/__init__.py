@@ -1,17 +1,18 @@
 # Safe mode: when the app keeps dying early, stop starting it, so the REPL
 # and mpremote stay free to fix the cause. The boot record is a small file
-# next to the settings (ota/appslot.py reads and replaces it; it also holds the
+# next to the settings (ota/appslot.py reads and replaces it, a cold call each
+# time: its code is not heap while the app runs; the record also holds the
 # over-the-air update's choice and probation), written only when it changes.
 # This face (core) holds the boot record's decision; the app reads it at
 # every boot. Parts, loaded on first use:
 #   enter.py     what safe mode says and does, when it is entered
 #   watchdog.py  the hardware watchdog, when the setting watchdog_s arms it
-from ..ota import appslot
+from .. import cold
 from ..compat import const
 
 CRASH_WINDOW_MS = const(60000)  # a crash later than this is not a boot loop
 _CRASH_LIMIT = const(3)
-FILE = appslot.FILE
+_SLOT = "esp32motor.ota.appslot"  # the record's file: loaded for each read or write, then released
 
 # Reset causes as the hardware layer names them. A power cut, brownout or the
 # EN button ("power", "hard") never counts as a crash; a watchdog reset or a
@@ -23,9 +24,8 @@ class Boot:
     # The boot record: what the last boots did, and the decision from it.
     def __init__(self, folder, log=print):
         self.folder = folder
-        self.path = folder.rstrip("/") + "/" + FILE
         self.log = log
-        self.rec = appslot.load(folder)
+        self.rec = cold(_SLOT, "load", folder)
 
     def start(self, cause, button):
         # -> the reason to enter safe mode, or None (the app runs).
@@ -87,6 +87,6 @@ class Boot:
             return
         self.rec = rec
         try:
-            appslot.save(self.folder, rec)
+            cold(_SLOT, "save", self.folder, rec)
         except OSError as e:  # a full or read-only flash must not stop the boot
             self.log("safe mode: cannot write boot record (%s)" % e)
