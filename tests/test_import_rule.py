@@ -5,7 +5,7 @@
 #   drivers    st3215/ (the servo bus), hw/ (the board interface)
 #   services   commands/ (the one command layer), ota/
 #   front ends http/, console/, ble/, mqtt/, bridge, display
-#   root       app, main (the wiring: may import anything)
+#   root       app, wiring, main (the wiring: may import anything)
 # The rule:
 #   - a module imports, at module level, nothing of a layer above its own
 #     (a part: its face, its siblings, the core and the layers up to its
@@ -38,7 +38,7 @@ LAYERS = (
     ("drivers", ("st3215", "hw")),
     ("services", ("commands", "ota")),
     ("front ends", ("http", "console", "ble", "mqtt", "bridge", "display")),
-    ("root", ("app", "main")),
+    ("root", ("app", "wiring", "main")),
 )
 # Modules whose layer is not their folder's: the boot record and the app
 # slot's choice imports nothing of the package (it runs before the package is

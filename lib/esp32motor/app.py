@@ -1,16 +1,14 @@
-# Wiring and lifecycle: builds the device state and the command layer on one
-# board, drives the outputs for it, runs the tasks and the safety checks, and
-# stops every output whenever the app ends. Safe mode, the watchdog and the
-# battery sensor load on first use.
+# Lifecycle: the app on one board while it runs: its tasks and the safety
+# checks, the outputs as the command layer drives them, stopping every output
+# whenever the app ends, and the loop that restarts it on a reboot (run).
+# Building it and starting its parts and tasks, once per boot, is wiring.py's
+# (a cold module: loaded for the build and the start, then released). Safe
+# mode, the watchdog and the battery sensor load on first use.
 import asyncio
 import sys
 
-from . import console
-from .board import from_settings
-from .commands import Commands
+from . import cold
 from .compat import const, ticks_diff
-from .settings import Settings
-from .state import DeviceState
 
 try:
     from gc import threshold as _gc_threshold  # MicroPython
@@ -18,6 +16,7 @@ except ImportError:  # CPython (the simulator): its collector works otherwise
     _gc_threshold = None
 
 _MICROPYTHON = sys.implementation.name == "micropython"
+_WIRING = "esp32motor.wiring"  # cold: loaded for each call, then released
 _SAFETY_MS = const(100)  # resolution of the motor timeout
 # MicroPython collects only when an allocation fails: by then it has swept
 # the whole heap, and what is alive at that moment (requests in flight, the
@@ -42,38 +41,15 @@ class App:
     i2c = display = st_bus = _done = exit_reason = failure = None
     watchdog_s = 0
     low_since = None  # when the battery went below the cutoff
-    _cutoff = None    # battery.monitor.check, on boards with a battery sensor
+    cutoff = None    # battery.monitor.check, on boards with a battery sensor
     _active = False   # a motor runs: the driver is enabled
 
     def __init__(self, board, log=print):
-        self.board = board
-        self.log = log = console.Log(log)  # the console redraws its line around log lines
-        self.settings = s = Settings(board.storage, log, board.factory_settings)
-        try:
-            cfg = from_settings(s, board.motor_mode)
-        except (ValueError, TypeError) as e:  # e.g. a hand-edited "board" of the wrong shape
-            from .board.overrides import fallback  # loaded on first use: rare
-
-            cfg = fallback(s, board.motor_mode, log, e)
-        self.cfg = cfg
-        self.state = st = DeviceState(cfg.motor_ids)
-        st.log = log
-        st.radio_mode = s.get("radio_mode")
-        # the app is the command layer's motors (apply) and servo (set_angle)
-        self._bank = board.motor_bank(cfg)  # hw motor bank: apply(levels), enable(on), deinit()
-        self._servo = board.servo_output(cfg)  # hw servo output: pulse_us(us), 0 releases
-        self.commands = c = Commands(st, cfg, self, self, s, log)
-        c.reboot_hook = self._request_reboot
-        c.ticks = board.ticks_ms
-        c.last_control_ms = board.ticks_ms()
-        c.guard = self.guard
-        if cfg.has_battery:
-            # loaded on first use: only boards with a battery sensor cut off
-            from .battery.monitor import check
-
-            self._cutoff = check
+        # The settings, the board's configuration, the state, the command
+        # layer and the outputs (wiring.py's build).
+        cold(_WIRING, "build", self, board, log)
         self._tasks = []
-        self._waiting = ["radio"]  # boot steps left; see booted()
+        self.waiting = ["radio"]  # boot steps left; see booted()
 
     # --- lifecycle ----------------------------------------------------
     async def run(self):
@@ -83,41 +59,7 @@ class App:
             _gc_threshold(GC_EVERY * 2 if sys.maxsize > 0x7FFFFFFF else GC_EVERY)
         self._done = asyncio.Event()
         self.up = asyncio.Event()
-        self.log(self.commands.version())  # the boot log's first line
-        spawn = self.spawn
-        spawn(console.run, self)
-        self._init_i2c()
-        self._init_st()
-        if self.cfg.has_battery:  # no task that would end at once
-            if self.i2c is not None:
-                self._waiting.append("battery")
-            spawn(self._battery_task)
-        spawn(self._safety)
-        boot = self.boot
-        if boot is not None:
-            spawn(self._boot_ok)
-            if "trial" in boot.rec or "fw_rollback" in boot.rec:
-                # loaded on first use: an update on probation, or one that failed
-                from .ota import status as ota
-
-                if ota.firmware_rollback(self):
-                    self.stop("reboot")
-                elif "trial" in boot.rec:
-                    self.state.probation = True
-                    spawn(ota.probation, self)
-        s = self.settings.get("watchdog_s")
-        if s:
-            # loaded on first use: the watchdog is off unless set
-            from .safety.watchdog import arm
-
-            arm(self, s)
-        if self.display is not None:
-            from . import display
-
-            spawn(display.run, self)
-        from . import radio
-
-        spawn(radio.run, self)
+        cold(_WIRING, "start", self)  # the board parts and every task
         try:
             await self._done.wait()
         finally:
@@ -159,7 +101,7 @@ class App:
         # A boot step is done: "radio" (HTTP or BLE serving), "st" (the boot
         # scan), "battery" (the first reading). With the last one the app is
         # up, and the console runs the lines typed (or piped) meanwhile.
-        w = self._waiting
+        w = self.waiting
         if step in w:
             w.remove(step)
             if not w and self.up is not None:
@@ -170,7 +112,7 @@ class App:
         if self._done:
             self._done.set()
 
-    def _request_reboot(self, why):
+    def request_reboot(self, why):
         # The command layer's reboot_hook(why): why is logged there (and tests
         # record it). Loaded on first use: the app stops shortly after (reboot.py)
         from .reboot import later
@@ -191,7 +133,7 @@ class App:
         try:
             self.commands.stop_motors(reason)
         finally:
-            bank = self._bank
+            bank = self.bank
             bank.apply([(0, 0, 0)] * bank.count)
             bank.enable(False)
             self._active = False
@@ -200,7 +142,7 @@ class App:
                 self.st_bus.close()
                 self.st_bus = None
 
-    async def _boot_ok(self):
+    async def boot_ok(self):
         # Polled so a simulated clock that jumps per sleep stays in order.
         from .safety import CRASH_WINDOW_MS
 
@@ -214,7 +156,7 @@ class App:
     def apply(self, powers):
         # Power -100..100 to (duty_u16, in1, in2) per motor, every channel in
         # one call so a multi-motor update is never half done; 0 coasts.
-        bank = self._bank
+        bank = self.bank
         active = any(powers)
         if active and not self._active:
             bank.enable(True)
@@ -229,10 +171,10 @@ class App:
     def set_angle(self, angle):
         # 0..180 to a 500..2500 us pulse at 50 Hz.
         c = self.cfg
-        self._servo.pulse_us(c.servo_min_us + (c.servo_max_us - c.servo_min_us) * angle // 180)
+        self.servo_out.pulse_us(c.servo_min_us + (c.servo_max_us - c.servo_min_us) * angle // 180)
 
     def release(self):
-        self._servo.pulse_us(0)
+        self.servo_out.pulse_us(0)
 
     # --- safety: stop on loss of control and the low-battery cutoff ---
     # Settings are read on every check, so a change (console, HTTP)
@@ -254,10 +196,10 @@ class App:
             if any(self.state.motors):
                 cmd.stop_motors("timeout")
             cmd.stop_lease()
-        if self._cutoff:
-            self._cutoff(self, now)
+        if self.cutoff:
+            self.cutoff(self, now)
 
-    async def _safety(self):
+    async def safety_task(self):
         # Wakes every _SAFETY_MS, or at the motor timeout's deadline when that
         # is sooner, so a timeout fires when due rather than up to a period late.
         board = self.board
@@ -323,39 +265,7 @@ class App:
 
         self.spawn(ble.serve, self)
 
-    # --- board parts ----------------------------------------------------
-    def _init_i2c(self):
-        try:
-            self.i2c = self.board.i2c(self.cfg)
-            self.display = self.board.display(self.cfg, self.i2c)
-        except OSError as e:
-            self.log("i2c: unavailable (%s)" % e)
-        if self.display is None:
-            self.log("display: no SSD1306 found, running without it")
-
-    def _init_st(self):
-        # ST3215 bus: the C module or its Python twin (logged once, in /state).
-        try:
-            bus, impl = self.board.st_bus(self.cfg)
-        except (OSError, ValueError) as e:
-            self.log("st3215: bus unavailable (%s)" % e)
-            return
-        from .st3215.driver import Driver
-
-        self.st_bus = bus
-        c = self.commands
-        # the C module's codec, or None: the Python one
-        codec = self.board.st_codec()
-        c.st = Driver(bus, self.log, codec)
-        st = self.state
-        st.st_impl = impl
-        st.st_codec = "python" if codec is None else "c"
-        st.st_errors = c.st.stats
-        self.log("st3215: %s bus" % ("C module" if impl == "c" else "Python"))
-        self._waiting.append("st")
-        self.spawn(c.st_service, self.board.sleep_ms, self.booted)
-
-    async def _battery_task(self):
+    async def battery_task(self):
         if self.cfg.has_battery and self.i2c is not None:
             # loaded on first use: only two_motor boards have the INA219;
             # four_motor builds report zeroes, as the seed says
@@ -366,18 +276,8 @@ class App:
 
 def boot_config(board):
     # The configuration the BOOT button is read with before an app starts
-    # (its boot_pin): the stored one, else the defaults, since a broken store
-    # must not keep the board from reaching safe mode.
-    try:
-        return from_settings(Settings(board.storage, _quiet, board.factory_settings), board.motor_mode)
-    except Exception:
-        from .board import BoardConfig
-
-        return BoardConfig()
-
-
-def _quiet(*args):
-    pass  # the app's own read of the store reports what is wrong with it
+    # (wiring.py's boot_config).
+    return cold(_WIRING, "boot_config", board)
 
 
 def run(board, log=print):

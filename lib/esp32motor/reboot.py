@@ -1,5 +1,5 @@
 # A requested reboot (the `reboot` command, a radio mode change): loaded on
-# first use by App._request_reboot.
+# first use by App.request_reboot.
 
 
 async def later(app):

@@ -3,16 +3,17 @@ import asyncio
 
 from esp32motor import VERSION, display
 from esp32motor.display import status_lines
+from esp32motor.wiring import init_i2c
 from helpers import AsyncTestCase, make_app, spin
 
 
 class BatteryTaskTest(AsyncTestCase):
     async def test_two_motor_reads_ina219(self):
         app = make_app("two_motor")
-        app._init_i2c()
+        init_i2c(app)
         seen = []
         app.state.subscribe(seen.append)
-        t = asyncio.create_task(app._battery_task())
+        t = asyncio.create_task(app.battery_task())
         await spin()
         self.assertEqual((app.state.battery_mv, app.state.battery_pct), (11720, 57))
         self.assertEqual(app.commands.battery(), {"voltage": "11.72", "voltage_mv": 11720, "percentage": 57})
@@ -25,8 +26,8 @@ class BatteryTaskTest(AsyncTestCase):
 
     async def test_missing_sensor_reads_zero_and_logs_once(self):
         app = make_app("two_motor", ina219=False)
-        app._init_i2c()
-        t = asyncio.create_task(app._battery_task())
+        init_i2c(app)
+        t = asyncio.create_task(app.battery_task())
         await spin(30)
         self.assertEqual(app.commands.battery(), {"voltage": "0.00", "voltage_mv": 0, "percentage": 0})
         self.assertEqual(len([l for l in app.logs if "INA219" in l]), 1)
@@ -35,15 +36,15 @@ class BatteryTaskTest(AsyncTestCase):
 
     async def test_four_motor_reports_zeroes(self):
         app = make_app("four_motor")
-        app._init_i2c()
-        await app._battery_task()  # returns at once: no sensor in this build
+        init_i2c(app)
+        await app.battery_task()  # returns at once: no sensor in this build
         self.assertEqual(app.state.battery_mv, 0)
 
 
 class DisplayTest(AsyncTestCase):
     async def test_status_screen_and_flash(self):
         app = make_app("two_motor")
-        app._init_i2c()
+        init_i2c(app)
         oled = app.board.oled
         st = app.state
         st.radio_active, st.ip = "wifi", "192.168.1.100"
@@ -75,7 +76,7 @@ class DisplayTest(AsyncTestCase):
 
     def test_no_display_logs_one_line(self):
         app = make_app("four_motor", oled=False)
-        app._init_i2c()
+        init_i2c(app)
         self.assertIsNone(app.display)
         self.assertEqual(len([l for l in app.logs if "display" in l]), 1)
 

@@ -4,6 +4,7 @@ import unittest
 from esp32motor import ble as g
 from esp32motor.ble import admin as a
 from esp32motor.errors import CommandError
+from esp32motor.wiring import init_st
 from helpers import AsyncTestCase, make_app
 
 SEED_TABLE = (
@@ -278,7 +279,7 @@ class StHandlerTest(AsyncTestCase):
         self.gatt = g.Gatt(self.app)
         self.updates = []
         self.gatt.update = lambda key, frame, notify: self.updates.append((key, frame, notify))
-        self.app._init_st()  # the app's wiring: driver and boot scan
+        init_st(self.app)  # the app's wiring: driver and boot scan
         for _ in range(500):
             if self.app.state.st_ids:
                 break

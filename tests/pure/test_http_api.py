@@ -7,6 +7,7 @@ from microdot import AsyncBytesIO
 from microdot.test_client import TestClient
 
 from esp32motor import http
+from esp32motor.wiring import init_i2c
 from helpers import AsyncTestCase, make_app
 
 # The command layer's texts, as the API reference gives them.
@@ -194,8 +195,8 @@ class SeedTwoMotorTest(Base):
         self.assertEqual(await self.json("/config"), {"motor_mode": "two_motor", "motor_count": 2, "motors": ["a", "b"]})
 
     async def test_battery(self):
-        self.app._init_i2c()
-        t = asyncio.create_task(self.app._battery_task())
+        init_i2c(self.app)
+        t = asyncio.create_task(self.app.battery_task())
         await spin()
         t.cancel()
         await spin(2)

@@ -5,6 +5,7 @@ import asyncio
 from microdot.test_client import TestClient
 
 from esp32motor import http
+from esp32motor.wiring import init_st
 from helpers import AsyncTestCase, make_app
 
 # The command layer's texts, as the API reference gives them.
@@ -21,7 +22,7 @@ class StHttpTest(AsyncTestCase):
     async def ready(self, bus=True):
         self.app = make_app()
         if bus:
-            self.app._init_st()  # driver, boot scan
+            init_st(self.app)  # driver, boot scan
             self.vbus = self.app.board.stbus
             for _ in range(200):
                 if self.app.state.st_ids:

@@ -4,6 +4,7 @@ import asyncio
 import unittest
 
 from esp32motor.errors import CommandError
+from esp32motor.wiring import init_i2c
 from helpers import AsyncTestCase, make_app, tempdir
 
 
@@ -86,7 +87,7 @@ class TimeoutTest(unittest.TestCase):
 class LowBatteryTest(unittest.TestCase):
     def setUp(self):
         self.app = make_app("two_motor")
-        self.app._init_i2c()
+        init_i2c(self.app)
         self.cmd = self.app.commands
         self.st = self.app.state
         self.clock = self.app.board.clock

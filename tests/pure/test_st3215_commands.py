@@ -4,6 +4,7 @@ import asyncio
 
 from esp32motor.commands import st as CS
 from esp32motor.errors import CommandError
+from esp32motor.wiring import init_st
 from helpers import AsyncTestCase, make_app
 
 
@@ -15,7 +16,7 @@ class StCommandsTest(AsyncTestCase):
         self.st = self.app.state
         self.topics = []
         self.st.subscribe(self.topics.append)
-        self.app._init_st()  # the app's wiring: driver, boot scan, telemetry
+        init_st(self.app)  # the app's wiring: driver, boot scan, telemetry
         self.vbus = self.app.board.stbus
         for _ in range(200):
             if self.st.st_ids:
@@ -188,7 +189,7 @@ class NoBusTest(AsyncTestCase):
 class StWheelTest(AsyncTestCase):
     async def test_wheel_mode_guards_positions_and_spins(self):
         app = make_app()
-        app._init_st()
+        init_st(app)
         cmd, st = app.commands, app.state
         try:
             for _ in range(200):

@@ -11,6 +11,7 @@ from esp32motor import http
 from esp32motor.console.table import execute
 from esp32motor.http import ws
 from esp32motor.errors import CommandError
+from esp32motor.wiring import init_st
 from simulator.board import yield_now
 from helpers import AsyncTestCase, make_app
 
@@ -22,7 +23,7 @@ class TelemetryTest(AsyncTestCase):
         self.app = make_app(servos=servos)
         self.cmd = self.app.commands
         self.st = self.app.state
-        self.app._init_st()
+        init_st(self.app)
         self.vbus = self.app.board.stbus
         for _ in range(400):
             if self.st.st_ids and self.st.st_telemetry:
@@ -146,7 +147,7 @@ class TelemetryTest(AsyncTestCase):
     async def test_achieved_rate_is_reported_and_never_above_the_request(self):
         self.app = make_app(manual=False)  # real time: the rate is cycles per real second
         self.cmd = self.app.commands
-        self.app._init_st()
+        init_st(self.app)
         self.vbus = self.app.board.stbus
         for _ in range(500):
             await asyncio.sleep(0.001)
