@@ -1,15 +1,12 @@
 # Settings in flash: one JSON file replaced atomically (write a temporary file,
 # then rename), so a write cut at any byte leaves the old or the new settings.
-# This face holds the schema, the rules (valid) and reading the store. Part:
-#   text.py  changing and showing them: update, public and reset (through the
+# This face holds the schema and the values read. Part:
+#   text.py  reading the store and checking each value (the rules: valid),
+#            changing and showing them: update, public and reset (through the
 #            Settings stubs), the settings commands' text parsing, the rules as
-#            messages, the secrets' mask; loaded by each change or show, then
-#            released (esp32motor.cold)
-import json
-import os
-
+#            messages, the secrets' mask; loaded by the read at boot and by
+#            each change or show, then released (esp32motor.cold)
 from .. import cold
-from ..parse import id_list
 
 _TEXT = "esp32motor.settings.text"  # cold: released after each call
 
@@ -46,67 +43,13 @@ SCHEMA = {
 }
 
 
-_ID_CHARS = "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789-_"
-
-
-def valid(name, value):
-    # True if `value` is a valid value of the setting `name`.
-    if name not in SCHEMA:
-        return False
-    default, rule = SCHEMA[name]
-    if rule is bool:
-        return value is True or value is False
-    if rule is dict:
-        return value is None or isinstance(value, dict)
-    if isinstance(rule, tuple):
-        return value in rule
-    if isinstance(default, int):
-        lo = 1 if name == "mqtt_port" else 0
-        return isinstance(value, int) and not isinstance(value, bool) and lo <= value <= rule
-    if not isinstance(value, str):
-        return False
-    if name == "st_telemetry_ids":
-        return len(value) <= rule and id_list(value) is not None
-    if name == "mqtt_client_id":  # it names topics: no '/', '+' or '#'
-        return len(value) <= rule and not value.strip(_ID_CHARS)
-    if name == "mqtt_base":  # a topic prefix: no wildcard, no empty level
-        return (len(value.encode()) <= rule and "+" not in value and "#" not in value
-                and (not value or "//" not in "/" + value + "/"))
-    if name == "hostname":  # 1-32 characters of a-z, 0-9 and '-', not at either end
-        return (0 < len(value) <= rule and value[0] != "-" and value[-1] != "-"
-                and not value.strip("abcdefghijklmnopqrstuvwxyz0123456789-"))
-    return len(value.encode()) <= rule
-
-
 class Settings:
     def __init__(self, folder, log=print, defaults=None):
         self._defaults = defaults or ()  # a board's factory defaults
         self.path = path = folder.rstrip("/") + "/settings.json"
-        self.tmp_path = tmp = path + ".tmp"
-        # A rename that could not replace the file leaves only the new one.
-        for name in (path, tmp):
-            try:
-                with open(name) as f:
-                    values = json.loads(f.read())
-            except (OSError, ValueError):
-                values = None
-            if isinstance(values, dict):
-                break
-        else:
-            values = {}
-            for name in (path, tmp):
-                try:
-                    os.stat(name)
-                except OSError:
-                    continue
-                log("settings: store unreadable, using defaults")
-                break
-        self.stored = clean = {}  # what the store holds, without defaults
-        for name, v in values.items():
-            if valid(name, v):
-                clean[name] = v
-            else:
-                log("settings: ignoring invalid " + name)
+        self.tmp_path = path + ".tmp"
+        # what the store holds, without defaults (each value checked: text.py's load)
+        self.stored = cold(_TEXT, "load", self, log)
 
     def get(self, name):
         if name in self.stored:

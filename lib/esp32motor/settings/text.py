@@ -1,13 +1,75 @@
-# The settings as the commands that change or show them see them: parsed
-# from text, checked with each rule as a message, written, secrets masked.
-# Loaded by the first change or show: the Settings stubs (update, public,
-# reset) and the settings commands (from_text, shown, SECRETS).
+# The settings as the store and the commands see them: read and checked,
+# parsed from text, checked with each rule as a message, written, secrets masked.
+# Loaded by the read at boot (load), each change or show: the Settings stubs
+# (update, public, reset) and the settings commands (from_text, shown, SECRETS).
 import json
 import os
 
 from ..errors import CommandError
-from ..parse import parse_int
-from . import SCHEMA, valid
+from ..parse import id_list, parse_int
+from . import SCHEMA
+
+_ID_CHARS = "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789-_"
+
+
+def valid(name, value):
+    # True if `value` is a valid value of the setting `name`.
+    if name not in SCHEMA:
+        return False
+    default, rule = SCHEMA[name]
+    if rule is bool:
+        return value is True or value is False
+    if rule is dict:
+        return value is None or isinstance(value, dict)
+    if isinstance(rule, tuple):
+        return value in rule
+    if isinstance(default, int):
+        lo = 1 if name == "mqtt_port" else 0
+        return isinstance(value, int) and not isinstance(value, bool) and lo <= value <= rule
+    if not isinstance(value, str):
+        return False
+    if name == "st_telemetry_ids":
+        return len(value) <= rule and id_list(value) is not None
+    if name == "mqtt_client_id":  # it names topics: no '/', '+' or '#'
+        return len(value) <= rule and not value.strip(_ID_CHARS)
+    if name == "mqtt_base":  # a topic prefix: no wildcard, no empty level
+        return (len(value.encode()) <= rule and "+" not in value and "#" not in value
+                and (not value or "//" not in "/" + value + "/"))
+    if name == "hostname":  # 1-32 characters of a-z, 0-9 and '-', not at either end
+        return (0 < len(value) <= rule and value[0] != "-" and value[-1] != "-"
+                and not value.strip("abcdefghijklmnopqrstuvwxyz0123456789-"))
+    return len(value.encode()) <= rule
+
+
+def load(self, log):
+    # The store's values (Settings()): a rename that could not replace the
+    # file leaves only the new one; an invalid value is left out, logged.
+    path, tmp = self.path, self.tmp_path
+    for name in (path, tmp):
+        try:
+            with open(name) as f:
+                values = json.loads(f.read())
+        except (OSError, ValueError):
+            values = None
+        if isinstance(values, dict):
+            break
+    else:
+        values = {}
+        for name in (path, tmp):
+            try:
+                os.stat(name)
+            except OSError:
+                continue
+            log("settings: store unreadable, using defaults")
+            break
+    clean = {}
+    for name, v in values.items():
+        if valid(name, v):
+            clean[name] = v
+        else:
+            log("settings: ignoring invalid " + name)
+    return clean
+
 
 SECRETS = ("wifi_password", "api_token", "ota_key", "mqtt_password")
 _MASK = "********"
