@@ -3,8 +3,9 @@
 # This face holds the hot verbs (motors, control, PWM servo, snapshot, the
 # ST3215 boot scan and telemetry). Parts, each loaded by the first call of one
 # of its commands (the forwarding stubs at the end of Commands):
-#   st.py       the ST3215 verbs (ping, move, torque, id, state, telemetry settings)
-#   setup.py    settings, WiFi, radio mode, reboot, factory reset
+#   st.py       the ST3215 verbs (ping, move, torque, state, mode, wheel, calibrate)
+#   setup.py    settings, WiFi, radio mode, reboot, factory reset, a servo's
+#               new id, telemetry's settings
 #   bridge.py   whether the servo bus may be bridged, and the state while it is
 #   factory.py  the factory reset's store rewrite (loaded by setup.py's factory_reset)
 from .. import VERSION, battery, cold
@@ -355,10 +356,6 @@ class Commands:
         from .st import st_torque
         return st_torque(self, sid, on)
 
-    def st_setid(self, sid, new):
-        from .st import st_setid
-        return st_setid(self, sid, new)
-
     def st_state(self, sid):
         from .st import st_state
         return st_state(self, sid)
@@ -375,12 +372,9 @@ class Commands:
         from .st import st_calibrate
         return st_calibrate(self, sid)
 
-    def st_telemetry(self, hz=None, ids=None, ms=None):
-        from .st import st_telemetry
-        return st_telemetry(self, hz, ids, ms)
-
-    # commands/setup.py: settings, WiFi, radio mode, reboot (cold, as
-    # commands/bridge.py: released after each call)
+    # commands/setup.py: settings, WiFi, radio mode, reboot, a servo's new
+    # id, telemetry's settings (cold, as commands/bridge.py:
+    # released after each call)
     def get_settings(self, name=None):
         return cold(_SETUP, "get_settings", self, name)
 
@@ -408,6 +402,12 @@ class Commands:
 
     def flash(self, message):
         return cold(_SETUP, "flash", self, message)
+
+    def st_setid(self, sid, new):
+        return cold(_SETUP, "st_setid", self, sid, new)
+
+    def st_telemetry(self, hz=None, ids=None, ms=None):
+        return cold(_SETUP, "st_telemetry", self, hz, ids, ms)
 
     # commands/bridge.py: the servo-bus bridge's checks and state
     def bridge_check(self, kind, baud=None):

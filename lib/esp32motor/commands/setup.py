@@ -1,8 +1,11 @@
-# The settings, WiFi, radio-mode and reboot commands: loaded by the first of
-# them, through the Commands stubs.
+# The settings, WiFi, radio-mode and reboot commands, a servo's new id and
+# telemetry's settings: loaded for each, through the Commands stubs
+# (cold: released after the call).
 from .. import cold, release
 from ..errors import CommandError
+from ..parse import id_list
 from ..settings import SCHEMA
+from . import number, st_id
 
 _TEXT = "esp32motor.settings.text"  # a cold part: loaded by set_settings, released after it
 
@@ -118,3 +121,59 @@ def _text(value, what):
     if not isinstance(value, str):
         raise CommandError(what + " must be text")
     return value
+
+
+async def st_setid(self, sid, new):
+    # A servo's new id, then a scan: the discovered list has it.
+    sid = st_id(sid)
+    new = number(new, "u8", 1, 253, "New ST3215 id")
+    if new == sid:
+        raise CommandError("New ST3215 id must differ from the current one")
+    await self.st_driver().set_id(sid, new)
+    self.log("st: id %d is now %d" % (sid, new))
+    found = await self.st_scan()
+    if new not in found:  # outside the default range, but it answered
+        found = sorted(found + [new])
+        self.state.st_ids = found
+        self.state.notify("st_ids")
+    return found
+
+
+def st_telemetry(self, hz=None, ids=None, ms=None):
+    # Telemetry's rate (hz, or its period in ms; 0 = off) and the servos it
+    # reads (ids: "1,2,5" or a list, "all" or "" for every discovered one),
+    # stored (st_telemetry_ms, st_telemetry_ids) and applied at the next
+    # cycle. Nothing given: what it does now. The rate is a ceiling: hz
+    # becomes the period in whole ms that does not exceed it, and a rate the
+    # wire cannot carry runs as fast as it can (max_hz in the answer).
+    new = {}
+    if hz is not None and ms is not None:
+        raise CommandError("Give hz or ms, not both")
+    if hz is not None:
+        hz = number(hz, "u16", 0, 1000, "Telemetry rate (hz)")
+        new["st_telemetry_ms"] = (1000 + hz - 1) // hz if hz else 0
+    elif ms is not None:
+        new["st_telemetry_ms"] = number(ms, "u16", 0, 60000, "Telemetry period (ms)")
+    if ids is not None:
+        if isinstance(ids, list):
+            got = []
+            for i in ids:
+                i = st_id(i)
+                if i in got:
+                    raise CommandError("ST3215 id %d given twice" % i)
+                got.append(i)
+        else:
+            got = [] if ids == "all" else id_list(ids)
+            if got is None:
+                raise CommandError("ids must be ST3215 ids 1-253 separated by commas, each once, or all")
+        for i in got:
+            if i not in self.state.st_ids:
+                raise CommandError("ST3215 id %d is not discovered (scan first)" % i, 409)
+        new["st_telemetry_ids"] = ",".join([str(i) for i in got])
+    if new:
+        self.st_driver()
+        self.settings.update(new)
+        self.log("st: telemetry every %d ms for %s" % (
+            self.settings.get("st_telemetry_ms"), self.settings.get("st_telemetry_ids") or "every discovered servo"))
+        self.state.notify("settings")
+    return self.st_poll()

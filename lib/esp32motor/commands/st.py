@@ -1,8 +1,8 @@
-# The ST3215 bus-servo verbs (ping, move, torque, id, state, mode, wheel,
-# calibrate, telemetry settings): loaded by the first of them, through the
-# Commands stubs. The scan and the telemetry the app runs stay in the face.
+# The ST3215 bus-servo verbs (ping, move, torque, state, mode, wheel,
+# calibrate): loaded by the first of them, through the Commands stubs. The
+# scan and the telemetry the app runs stay in the face; a new id and
+# telemetry's settings are setup.py's.
 from ..errors import CommandError
-from ..parse import id_list
 from . import number, st_id
 
 ST_SPEED_DEFAULT = 1000  # steps/s when a move gives none
@@ -74,21 +74,6 @@ async def st_torque(self, sid, on):
     sid = st_id(sid)
     _error(self, sid, await self.st_driver().torque(sid, on))
     return {"id": sid, "torque": on}
-
-
-async def st_setid(self, sid, new):
-    sid = st_id(sid)
-    new = number(new, "u8", 1, 253, "New ST3215 id")
-    if new == sid:
-        raise CommandError("New ST3215 id must differ from the current one")
-    await self.st_driver().set_id(sid, new)
-    self.log("st: id %d is now %d" % (sid, new))
-    found = await self.st_scan()
-    if new not in found:  # outside the default range, but it answered
-        found = sorted(found + [new])
-        self.state.st_ids = found
-        self.state.notify("st_ids")
-    return found
 
 
 async def st_state(self, sid):
@@ -171,43 +156,3 @@ def _flag(value, message):
         return number(value, "u8", 0, 1, "") == 1
     except CommandError:
         raise CommandError(message)
-
-
-def st_telemetry(self, hz=None, ids=None, ms=None):
-    # Telemetry's rate (hz, or its period in ms; 0 = off) and the servos it
-    # reads (ids: "1,2,5" or a list, "all" or "" for every discovered one),
-    # stored (st_telemetry_ms, st_telemetry_ids) and applied at the next
-    # cycle. Nothing given: what it does now. The rate is a ceiling: hz
-    # becomes the period in whole ms that does not exceed it, and a rate the
-    # wire cannot carry runs as fast as it can (max_hz in the answer).
-    new = {}
-    if hz is not None and ms is not None:
-        raise CommandError("Give hz or ms, not both")
-    if hz is not None:
-        hz = number(hz, "u16", 0, 1000, "Telemetry rate (hz)")
-        new["st_telemetry_ms"] = (1000 + hz - 1) // hz if hz else 0
-    elif ms is not None:
-        new["st_telemetry_ms"] = number(ms, "u16", 0, 60000, "Telemetry period (ms)")
-    if ids is not None:
-        if isinstance(ids, list):
-            got = []
-            for i in ids:
-                i = st_id(i)
-                if i in got:
-                    raise CommandError("ST3215 id %d given twice" % i)
-                got.append(i)
-        else:
-            got = [] if ids == "all" else id_list(ids)
-            if got is None:
-                raise CommandError("ids must be ST3215 ids 1-253 separated by commas, each once, or all")
-        for i in got:
-            if i not in self.state.st_ids:
-                raise CommandError("ST3215 id %d is not discovered (scan first)" % i, 409)
-        new["st_telemetry_ids"] = ",".join([str(i) for i in got])
-    if new:
-        self.st_driver()
-        self.settings.update(new)
-        self.log("st: telemetry every %d ms for %s" % (
-            self.settings.get("st_telemetry_ms"), self.settings.get("st_telemetry_ids") or "every discovered servo"))
-        self.state.notify("settings")
-    return self.st_poll()
