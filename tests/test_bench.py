@@ -96,4 +96,4 @@ def test_import_order_puts_dependencies_first():
     at = {name: i for i, name in enumerate(order)}
     assert at["esp32motor"] < at["esp32motor.st3215"] < at["esp32motor.st3215.protocol"]
     assert at["esp32motor.compat"] < at["esp32motor.st3215.protocol"] < at["esp32motor.st3215.driver"]
-    assert at["esp32motor.errors"] < at["esp32motor.commands"] < at["esp32motor.app"]
+    assert at["esp32motor.errors"] < at["esp32motor.commands"] < at["esp32motor.wiring"]
