@@ -239,7 +239,7 @@ def test_terminal_after_idle_is_the_same(tmp_path, runtime):
     # pure tests check sys.modules) and loads them with the next key: the
     # same keys echo, edit, recall and answer the same, the simulator's own
     # verb is still there, and the banner is not printed again.
-    from esp32motor.console import IDLE_MS
+    from esp32motor.console.session import IDLE_MS
 
     # Up recalls the last line (version), erased for help; a line edited;
     # Up again; a masked password, not recalled

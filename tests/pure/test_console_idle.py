@@ -8,6 +8,7 @@ import unittest
 
 import esp32motor
 from esp32motor import console
+from esp32motor.console.session import IDLE_MS
 from esp32motor.st3215.driver import Driver
 from helpers import AsyncTestCase, make_app, spin
 from simulator.board import SimUart0
@@ -63,7 +64,7 @@ class IdleTest(AsyncTestCase):
         await spin(5)
         return app, uart, task
 
-    async def idle(self, app, ms=console.IDLE_MS):
+    async def idle(self, app, ms=IDLE_MS):
         # The manual clock on by ms (no byte meanwhile), then a few turns.
         app.board.clock.now += ms
         await spin(5)
@@ -127,7 +128,7 @@ class IdleTest(AsyncTestCase):
                                     (b"\x1b", b"[A\r", "motor a: 12"),  # (no key yet: no table)
                                     (b"\x1b[A\x15", b"mb 3\r", "motor b: 3")):
             uart.feed(piece)
-            await self.idle(app, 3 * console.IDLE_MS)
+            await self.idle(app, 3 * IDLE_MS)
             self.assertEqual(self.loaded(), ["session"] if piece == b"\x1b" else ["session", "table"], piece)
             uart.take()
             uart.feed(rest)
@@ -145,13 +146,13 @@ class IdleTest(AsyncTestCase):
         uart.feed(b"st 2 ping\r")
         await spin(20)
         for _ in range(3):  # a byte now and then keeps the parts
-            await self.idle(app, console.IDLE_MS - 2000)
+            await self.idle(app, IDLE_MS - 2000)
             self.assertEqual(self.loaded(), list(PARTS))
             uart.feed(b" ")
             await spin(5)
             uart.feed(b"\x7f")
             await spin(5)
-        await self.idle(app, console.IDLE_MS - 2000)
+        await self.idle(app, IDLE_MS - 2000)
         self.assertEqual(self.loaded(), list(PARTS))
         await self.idle(app, 2000)
         self.assertEqual(self.loaded(), [])

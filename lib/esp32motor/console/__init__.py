@@ -6,18 +6,16 @@
 #   setup.py, info.py, help.py, ota.py  the setup verbs, status/battery/
 #               config/version, `help` and `ota`: loaded for each such line
 #               and released after it
-# The session, the table and st leave again when the console is idle (IDLE_MS
-# without a byte, an empty line, nothing pending): the next byte loads them,
-# and the history outlives them here. A console nobody uses costs little
-# heap. The board gives the byte stream: UART0 on the ESP32, stdin/stdout in
-# the simulator.
-from .. import release
+# The session, the table and st leave again when the console is idle
+# (session.IDLE_MS without a byte, an empty line, nothing pending): the next
+# byte loads them, and the history outlives them here. A console nobody uses
+# costs little heap. The board gives the byte stream: UART0 on the ESP32,
+# stdin/stdout in the simulator.
 from ..compat import const
 
 MAX_LINE = const(256)   # bytes; longer lines are rejected whole
 POLL_MS = const(20)     # ms between looks for a byte while none is waiting
 TOO_LONG = -1           # LineEditor.feed() result for an overlong line
-IDLE_MS = const(10000)  # ms without a byte after which the session's parts leave
 
 # Verbs from outside the package (the simulator's `screen`,
 # tools/simulator/start.py), listed after table.VERBS: (entry as in VERBS,
@@ -48,11 +46,6 @@ class Log:
                 g(True)
 
 
-# The parts an idle console lets go; the parts of single lines (setup, help,
-# ...) are gone already.
-_PARTS = ("esp32motor.console.st", "esp32motor.console.table", "esp32motor.console.session")
-
-
 async def run(app):
     # The app's console task; ends when the board has none or input closes.
     # It only polls until a byte is typed: the session (session.Console)
@@ -68,9 +61,11 @@ async def run(app):
         if io.interactive:
             io.write(PROMPT if on else ERASE)
 
-    log = app.log
-    guarded = isinstance(log, Log)
-    if guarded:
+    from .. import release
+
+    log = app.log if isinstance(app.log, Log) else None
+    drawn = guard  # the guard this task set in the log
+    if log:
         log.guard = guard
     history = []
     cr = False
@@ -89,21 +84,20 @@ async def run(app):
             from .session import Console  # loaded with the first byte typed
 
             con = Console(app, io, history, cr)
-            draw = con.draw
-            if guarded and log.guard is guard:
-                log.guard = draw
-            try:
-                idle = await con.serve(c)
-                cr = con.editor.cr
-            finally:
-                if guarded and log.guard is draw:
-                    log.guard = guard
-                con = draw = Console = None
-                for name in _PARTS:
-                    release(name)
+            if log and log.guard is drawn:
+                log.guard = drawn = con.draw
+            idle = await con.serve(c)
+            cr = con.editor.cr
+            if log and log.guard is drawn:
+                log.guard = guard
+            drawn = guard
+            con = Console = None  # nothing here holds the session's code now
+            # the parts of single lines (setup, help, ...) are gone already
+            for name in ("st", "table", "session"):
+                release(__name__ + "." + name)
             if not idle:
                 break
     finally:
-        if guarded and log.guard is guard:
+        if log and log.guard is drawn:
             log.guard = None
     app.log("console: input closed, other interfaces keep running")

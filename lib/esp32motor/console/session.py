@@ -5,9 +5,10 @@
 import asyncio
 
 from ..compat import const, ticks_diff
-from . import ERASE, IDLE_MS, MAX_LINE, POLL_MS, PROMPT, TOO_LONG
+from . import ERASE, MAX_LINE, POLL_MS, PROMPT, TOO_LONG
 
 _HISTORY = const(8)
+IDLE_MS = const(10000)  # ms without a byte after which the console lets this module go
 _BURST = const(64)      # bytes handled before yielding to other tasks
 _RUBOUT = b"\x08 \x08"
 
