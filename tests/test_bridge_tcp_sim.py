@@ -41,6 +41,9 @@ def sim(tmp_path, runtime):
         s = Sim(state, "--servos", servos, runtime=runtime)
         s.bridge_port = port
         s.wait_for("bridge: TCP bridge on port %d" % port)
+        # booted: a client that takes the bus before the boot scan holds the
+        # scan, and the console waits for the boot (app.booted) until it leaves
+        s.wait_for("st: scan 1-20 found")
         sims.append(s)
         return s
 
@@ -57,9 +60,17 @@ def wait_log(s, needle, timeout=10):
     return s.wait_for(needle, timeout)
 
 
+def wait_until(cond, what, timeout=10):
+    # A thing that happens every few hundred ms on an idle host: the deadline
+    # only bounds "never", for a simulator sharing 2 cores with other tests.
+    end = time.monotonic() + timeout
+    while not cond():
+        assert time.monotonic() < end, what
+        time.sleep(0.05)
+
+
 def test_sdk_through_socat_and_the_firmware_pauses(sim, procs):
     s = sim(",".join(str(i) for i in range(1, 17)))
-    s.wait_for("st: scan 1-20 found")
     ph, pk = sdk(procs.socat(s.bridge_port))
     try:
         wait_log(s, "bridge: servo bus bridged to tcp")
@@ -97,8 +108,7 @@ def test_sdk_through_socat_and_the_firmware_pauses(sim, procs):
     procs.procs[-1].terminate()  # socat ends (the pty outlives the tool), the TCP client is gone
     wait_log(s, "bridge: tcp bridge ended (host closed); the firmware's servo tasks resume")
     n = transactions(s)
-    time.sleep(0.8)
-    assert transactions(s) > n  # telemetry again
+    wait_until(lambda: transactions(s) > n, "telemetry again")
     assert s.get("/state")[1]["st"]["bridge"] is None
     status, body = s.get("/st/scan?from=15&to=20")
     assert status == 200 and body["ids"] == [15, 20], body
@@ -120,6 +130,9 @@ def test_token_first_line(sim, procs):
     # the README's recipe: socat sends the token line, then the tool's bytes
     ph, pk = sdk(procs.socat(s.bridge_port, "s3cret"))
     try:
+        # the session is up before the SDK's first request: its 500 ms wait
+        # is not meant to cover the token check and the bus hand-over as well
+        wait_log(s, "bridge: servo bus bridged to tcp")
         assert pk.ping(3) == (777, scs.COMM_SUCCESS, 0)
         assert pk.ReadPos(3) == (2048, scs.COMM_SUCCESS, 0)
     finally:

@@ -190,14 +190,22 @@ def test_tcp_client_closing_mid_packet_then_the_next_client(stbus, procs):
     s.close()
     time.sleep(0.2)
     ping = bytes([0xFF, 0xFF, 0x01, 0x02, 0x01, 0xFB])
-    for _ in range(3):
+    # Until the bridge has seen the hang-up (it looks every 50 ms, later on a
+    # loaded host) the next client is refused as busy, or reset with its ping
+    # unread: those are retried, within a deadline that only bounds a bridge
+    # that never takes a client again.
+    end = time.monotonic() + 15
+    while True:
         s = connect(port)
-        s.sendall(ping)
-        reply = recv_exactly(s, 6, 1.0)
+        try:
+            s.sendall(ping)
+            reply = recv_exactly(s, 6, 2.0)
+        except OSError:
+            reply = b""
         s.close()
-        if reply:
+        if reply not in (b"", b"bridge") or time.monotonic() > end:  # b"bridge": busy, one client...
             break
-        time.sleep(0.2)  # the previous session is still being torn down
+        time.sleep(0.1)
     # the bus threw the torn packet away and resynchronised on the next header
     assert reply == bytes([0xFF, 0xFF, 0x01, 0x02, 0x00, 0xFC])
 

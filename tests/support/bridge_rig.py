@@ -10,7 +10,12 @@ def connect(port, timeout=5.0):
     return s
 
 
-def recv_exactly(s, n, timeout=2.0):
+def recv_exactly(s, n, timeout=10.0):
+    # Up to n bytes: returns once n came or the peer closed (every refusal and
+    # session end here closes), so a passing test never waits out `timeout`;
+    # it only bounds a peer that never answers. 10 s, not 2: the simulator on
+    # the unix port, beside other tests' simulators on 2 cores, once took
+    # longer than 2 s to end a session.
     s.settimeout(timeout)
     out = b""
     while len(out) < n:
