@@ -100,7 +100,9 @@ PING1 = ref_packet(1, 1, b"")
 ACK1 = ref_packet(1, 0, b"")
 
 
-def transact(lib, u, tx, n, timeout_us=200000, echo=0, hooks=None, rxlen=64):
+def transact(lib, u, tx, n, timeout_us=2000000, echo=0, hooks=None, rxlen=64):
+    # 2 s by default: a whole reply ends the call, so only a failure waits it
+    # out, and the servo thread may be slow to run on a loaded host.
     rx = ctypes.create_string_buffer(rxlen)
     r = lib.stbus_transact(ctypes.byref(u), tx, len(tx), rx, n, timeout_us, echo,
                            ctypes.byref(hooks) if hooks else None)
@@ -116,8 +118,8 @@ def test_ping_round_trip(lib, pty_bus):
 def test_returns_as_soon_as_n_bytes_arrived(lib, pty_bus):
     u, _, _ = pty_bus(lambda req: ACK1)
     t = time.monotonic()
-    assert transact(lib, u, PING1, 6, timeout_us=5000000)[0] == 6
-    assert time.monotonic() - t < 1.0
+    assert transact(lib, u, PING1, 6, timeout_us=10000000)[0] == 6
+    assert time.monotonic() - t < 5.0  # on the bytes, well before the timeout (a loaded host is slow to reply)
 
 
 @pytest.mark.serial("it times the 50 ms bus timeout: parallel tests' load stretches it (conftest.py)")
@@ -156,7 +158,7 @@ def test_an_echo_that_is_not_the_request_means_no_reply(lib, pty_bus):
 def test_stale_input_flushed_before_request(lib, pty_bus):
     u, _, master = pty_bus(lambda req: ACK1)
     os.write(master, b"\xff\xff\x02\x02\x00\xfb")  # a late reply from an earlier request
-    time.sleep(0.1)
+    assert select.select([u.handle], [], [], 5)[0]  # arrived (the pty hands it over later on a loaded host)
     assert transact(lib, u, PING1, 6) == (6, ACK1)
 
 

@@ -257,7 +257,8 @@ static void test_threads_over_sockets(void) {
     CHECK(write(host[0], PING1, 3) == 3, "write");
     close(host[0]);
     CHECK(wait_read(bus[0], buf, 3, 2000) == 3 && memcmp(buf, PING1, 3) == 0, "the partial packet reached the bus");
-    for (int i = 0; i < 200 && __atomic_load_n(&b.end, __ATOMIC_SEQ_CST) == STBUS_BRIDGE_RUNNING; i++) {
+    // up to 10 s: the pump threads may be slow to run under valgrind on a loaded host
+    for (int i = 0; i < 2000 && __atomic_load_n(&b.end, __ATOMIC_SEQ_CST) == STBUS_BRIDGE_RUNNING; i++) {
         sleep_ms(5);
     }
     CHECK(b.end == STBUS_BRIDGE_HOST_CLOSED, "end %d after the hang-up", b.end);

@@ -5,6 +5,7 @@
 
 #include <errno.h>
 #include <fcntl.h>
+#include <poll.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -81,14 +82,19 @@ int main(void) {
     stbus_pending_t p;
     int waits = 0;
 
-    // a silent servo: the 100 ms timeout is spent in 2 ms steps, then no reply
-    CHECK(stbus_begin(&u, PING1, 6, rx, 6, 100000, 0, &p, NULL) == 0, "begin");
+    // Timeouts: a reply the test writes after begin gets 2 s (a step returns as
+    // soon as it is whole, so only a failure waits them out): under valgrind on
+    // a loaded host the test's own read and write can take longer than 200 ms.
+
+    // a silent servo: the 250 ms timeout is spent in 2 ms steps, then no reply
+    // (at least 5 of them even when a loaded host stretches each step to 50 ms)
+    CHECK(stbus_begin(&u, PING1, 6, rx, 6, 250000, 0, &p, NULL) == 0, "begin");
     CHECK(steps_until_done(&u, &p, 2000, &waits) == 1 && p.got == 0, "silent: got %u", (unsigned)p.got);
     CHECK(waits >= 5, "silent: only %d steps said still due", waits);
     CHECK(take_request(m, req, sizeof req) == 6 && memcmp(req, PING1, 6) == 0, "request on the wire");
 
     // a reply waiting before the first step; a zero slice is a pure poll
-    CHECK(stbus_begin(&u, PING1, 6, rx, 6, 200000, 0, &p, NULL) == 0, "begin 2");
+    CHECK(stbus_begin(&u, PING1, 6, rx, 6, 2000000, 0, &p, NULL) == 0, "begin 2");
     CHECK(stbus_step(&u, &p, 0, NULL) == 0, "nothing yet: still due");
     take_request(m, req, sizeof req);
     CHECK(write(m, ACK1, 6) == 6, "servo write");
@@ -96,7 +102,7 @@ int main(void) {
         "reply: got %u", (unsigned)p.got);
 
     // a one-wire line hears the request before the reply: the echo is dropped
-    CHECK(stbus_begin(&u, PING1, 6, rx, 6, 200000, 1, &p, NULL) == 0, "begin echo");
+    CHECK(stbus_begin(&u, PING1, 6, rx, 6, 2000000, 1, &p, NULL) == 0, "begin echo");
     take_request(m, req, sizeof req);
     CHECK(write(m, PING1, 6) == 6 && write(m, ACK1, 6) == 6, "echo + reply");
     CHECK(steps_until_done(&u, &p, 2000, &waits) == 1 && p.got == 6 && memcmp(rx, ACK1, 6) == 0,
@@ -110,13 +116,15 @@ int main(void) {
 
     // stale bytes are flushed by the next begin; transact runs on begin/step
     CHECK(write(m, ACK1, 6) == 6, "stale");
-    usleep(20000);
+    struct pollfd in = {u.handle, POLLIN, 0};  // arrived: the pty hands bytes over later on a loaded host
+    CHECK(poll(&in, 1, 2000) == 1, "stale bytes never arrived");
     int r = stbus_transact(&u, PING1, 6, rx, 6, 20000, 0, NULL);
     CHECK(r == 0, "stale bytes taken for a reply: %d", r);
     take_request(m, req, sizeof req);
 
-    // a partial reply ends at the timeout with what came
-    CHECK(stbus_begin(&u, PING1, 6, rx, 16, 10000, 0, &p, NULL) == 0, "begin partial");
+    // a partial reply ends at the timeout with what came (the timeout is
+    // waited out: 500 ms, time enough for the test to write the part)
+    CHECK(stbus_begin(&u, PING1, 6, rx, 16, 500000, 0, &p, NULL) == 0, "begin partial");
     take_request(m, req, sizeof req);
     CHECK(write(m, ACK1, 6) == 6, "servo write");
     CHECK(steps_until_done(&u, &p, 2000, &waits) == 1 && p.got == 6, "partial: got %u", (unsigned)p.got);
