@@ -6,7 +6,8 @@
 # A shared 2-core host can deschedule the simulator for tens of ms, so the
 # 20-run measurement is made up to three times and one must meet the bounds;
 # a loop held by bus I/O misses them every time (358-567 ms, p99 ~190 ms).
-# A stop before 290 ms is a fault in any attempt.
+# A stop before 290 ms (counted from before the command was sent) is a
+# fault in any attempt.
 import json
 import threading
 import time
@@ -45,15 +46,18 @@ def _measure(port):
     for t in threads:
         t.start()
     time.sleep(0.5)  # both scans under way
-    stops = []
+    stops, early = [], []
     try:
         for _ in range(20):
+            sent = time.monotonic()  # the command is taken after this ...
             _get(port, "/motors?a=50")
-            t0 = time.monotonic()
+            t0 = time.monotonic()  # ... and before this
             while json.loads(_get(port, "/state"))["motors"]["a"] != 0:
                 time.sleep(0.005)
                 assert time.monotonic() - t0 < 5, "the timeout never fired"
-            stops.append((time.monotonic() - t0) * 1000)
+            now = time.monotonic()
+            early.append((now - sent) * 1000)  # at least the timeout, however slow the answer
+            stops.append((now - t0) * 1000)
     finally:
         done.set()
         for t in threads:
@@ -62,7 +66,7 @@ def _measure(port):
     p99 = health[int(len(health) * 0.99) - 1] * 1000
     print("stop after %s ms; /health p99 %.1f ms over %d probes, %d scans"
           % ([round(x) for x in stops], p99, len(health), len(scans)))
-    return stops, p99
+    return stops, early, p99
 
 
 @pytest.mark.cpython_only("--stbus opens a pyserial port; the unix port has no pyserial")
@@ -75,8 +79,10 @@ def test_issue20_motor_timeout_and_health_during_scans(tmp_path, stbus, runtime)
         _get(port, "/settings?motor_timeout_ms=300")
         results = []
         for _ in range(3):
-            stops, p99 = _measure(port)
-            assert min(stops) >= 290, stops  # never early
+            stops, early, p99 = _measure(port)
+            # never early: counted from before the command was sent (a stop
+            # counted from its answer read 276 ms when the answer was slow)
+            assert min(early) >= 290, early
             results.append((stops, p99))
             if max(stops) <= 350 and p99 < 50:
                 break
