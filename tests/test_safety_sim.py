@@ -9,24 +9,25 @@ import pytest
 from support.sim_proc import Sim
 
 
-@pytest.mark.serial("heartbeats 200 ms apart keep a 400 ms timeout: parallel tests' load stretches the gaps (conftest.py)")
+@pytest.mark.serial("heartbeats 200 ms apart keep a 1 s timeout: parallel tests' load stretches the gaps (conftest.py)")
 def test_motor_timeout_and_heartbeat(tmp_path, runtime):
+    # 1 s, 5 gaps of 200 ms: a 400 ms timeout (2 gaps) stopped the motors
+    # between two heartbeats on a loaded host (a request took the rest).
     sim = Sim(tmp_path, runtime=runtime)
     try:
-        assert sim.get("/settings?motor_timeout_ms=400")[1]["motor_timeout_ms"] == 400
+        assert sim.get("/settings?motor_timeout_ms=1000")[1]["motor_timeout_ms"] == 1000
         sim.get("/motors?a=50&b=-50")
-        for _ in range(6):  # heartbeats keep it driving
+        for _ in range(10):  # heartbeats keep it driving, for 2 s: longer than the timeout
             time.sleep(0.2)
             assert sim.get("/heartbeat")[0] == 200
         assert sim.get("/state")[1]["motors"]["a"] == 50
-        time.sleep(0.8)  # control lost
+        sim.wait_for("motors stopped: timeout")  # control lost
         s = sim.get("/state")[1]
         assert (s["motors"], s["last_stop"]) == ({"a": 0, "b": 0, "c": 0, "d": 0}, "timeout")
-        sim.wait_for("motors stopped: timeout")
         # 0 turns it off again: set and hold, as the API reference has it
         sim.get("/settings?motor_timeout_ms=0")
         sim.get("/motor/a/30")
-        time.sleep(0.8)
+        time.sleep(2)  # twice the timeout it had
         assert sim.get("/state")[1]["motors"]["a"] == 30
     finally:
         sim.stop()
