@@ -57,7 +57,14 @@ def test_idle_and_half_heads_close_at_ten_seconds(sim):
 
 def _answer(port, data):
     # -> (the whole answer, how the connection ended: "close" or "reset")
-    with socket.create_connection(("127.0.0.1", port), timeout=10) as c:
+    with socket.socket() as c:
+        # All of data in the kernel at once, so the server reads it at its own
+        # pace: a refusal drains what was sent until the client has paused
+        # 0.2 s (clients.drain), and a test thread on a loaded host can pause
+        # longer in a sendall of 100 KB (the server's close then resets it).
+        c.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 2 * len(data))
+        c.settimeout(10)
+        c.connect(("127.0.0.1", port))
         c.sendall(data)
         out = b""
         while True:
