@@ -16,7 +16,9 @@ def sdk(link):
     return ph, scs.sms_sts(ph)
 
 
-def wait_still(pk, ids, limit=5.0):
+def wait_still(pk, ids, limit=30.0):
+    # A move takes under a second; the limit only bounds "never": each round
+    # reads every id, and on a loaded host 5 s was not enough for 16 servos.
     t0 = time.time()
     while time.time() - t0 < limit:
         # a read that failed (the SDK reports 0 with its error) is no answer

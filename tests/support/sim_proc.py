@@ -133,8 +133,11 @@ class Sim:
         with self._lock:
             return bytes(self.out).decode("utf-8", "replace").splitlines()
 
-    def say(self, line, timeout=10):
-        # One console line -> its one-line answer.
+    def say(self, line, timeout=30):
+        # One console line -> its one-line answer. The console answers once the
+        # app is up (app.booted): in BLE mode the boot scan alone took 2 s on
+        # a lightly loaded host and more than 10 s beside other tests; the
+        # timeout only bounds "never", a passing test waits for the answer.
         n = len(self.answers())
         self.p.stdin.write(line.encode() + b"\n")
         self.p.stdin.flush()
