@@ -14,7 +14,17 @@ from support.bridge_rig import connect, recv_exactly
 from support.sim_proc import Sim, free_port
 from test_stbus_bridge_sdk import sdk, sync_read, wait_still
 
-pytestmark = pytest.mark.usefixtures("patient_sdk")  # conftest.py
+pytestmark = pytest.mark.usefixtures("patient_sdk")
+
+
+@pytest.fixture
+def patient_sdk(monkeypatch):
+    # conftest's, with 2 s rather than 500 ms: through the simulator on the
+    # unix port, on a loaded host, the first request after a pause (HTTP
+    # requests, a sleep) was answered after 0.2-1.8 s (CPython: under 0.1 s).
+    # Only the absent ids (5 per runtime) wait it out.
+    monkeypatch.setattr(scs.port_handler, "LATENCY_TIMER", 2000)
+
 
 PING1 = bytes([0xFF, 0xFF, 0x01, 0x02, 0x01, 0xFB])
 ACK1 = bytes([0xFF, 0xFF, 0x01, 0x02, 0x00, 0xFC])

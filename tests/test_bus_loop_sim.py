@@ -4,7 +4,8 @@
 # Behaviour bounds from the issue, asserted: every stop observed <= 350 ms
 # after the last command over 20 runs, /health p99 < 50 ms during the scans.
 # A shared 2-core host can deschedule the simulator for tens of ms, so the
-# 20-run measurement is made up to three times and one must meet the bounds;
+# 20-run measurement is made up to five times and one must meet the bounds
+# (three missed them all once, beside other sessions' load: p99 70-98 ms);
 # a loop held by bus I/O misses them every time (358-567 ms, p99 ~190 ms).
 # A stop before 290 ms (counted from before the command was sent) is a
 # fault in any attempt.
@@ -78,7 +79,7 @@ def test_issue20_motor_timeout_and_health_during_scans(tmp_path, stbus, runtime)
         port = sim.port
         _get(port, "/settings?motor_timeout_ms=300")
         results = []
-        for _ in range(3):
+        for _ in range(5):
             stops, early, p99 = _measure(port)
             # never early: counted from before the command was sent (a stop
             # counted from its answer read 276 ms when the answer was slow)

@@ -84,12 +84,14 @@ def test_sdk_id_change_sequence(stbus):
 
 
 def drive(link, coro_fn, echo=False):
-    # The firmware's driver through the host serial adapter, as tools/sim.py --stbus does.
+    # The firmware's driver through the host serial adapter, as tools/sim.py --stbus does,
+    # with 200 ms for a reply rather than its 50: the virtual bus is a process of its own,
+    # and on a loaded host both tries of a read missed 50 ms (only absent ids wait it out).
     from esp32motor.st3215.bus import Bus
     from esp32motor.st3215.driver import Driver
     from simulator.serial_stream import open_port
 
-    bus = Bus(open_port(link), echo=echo, timeout_us=50000)
+    bus = Bus(open_port(link), echo=echo, timeout_us=200000)
     try:
         return asyncio.run(coro_fn(Driver(bus, log=lambda *a: None)))
     finally:
