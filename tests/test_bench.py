@@ -65,9 +65,12 @@ def test_bench_prints_well_formed_rows(name):
                                ("whole app after boot, frozen image", "<= 40 KiB")):
             (m,) = [m for m in mine if m.group("name").startswith(figure)]
             assert m.group("target").startswith(target), m.group(0)
-        # the ROM filesystem image's row (names in RAM) is information beside it
-        (m,) = [m for m in mine if m.group("name").startswith("whole app after boot, ROM filesystem image")]
-        assert m.group("target") == "", m.group(0)
+        # the ROM filesystem image's row (names in RAM) and the heap at rest
+        # after use (the console's everyday parts gone) are information
+        for figure in ("whole app after boot, ROM filesystem image", "whole app after every feature, then the console idle"):
+            (m,) = [m for m in mine if m.group("name").startswith(figure)]
+            assert m.group("target") == "", m.group(0)
+        assert "gone once the console was idle" in text and "console.session" in text, text
         assert re.search(r"^heap: frozen image after boot = ROM image - .* stay dynamic", text, re.M), text
         assert any(m.group("name").startswith("  top-level modules (") for m in mine), text  # per subpackage
 

@@ -133,11 +133,12 @@ def unix_app(lib, rom=None):
     raise RuntimeError("the unix port printed no result:\n" + r.stdout + r.stderr)
 
 
-def _app(libs, run_ms, rom=False):
+def _app(libs, run_ms, rom=False, idle=False):
     # The whole app's figures, without the modules imported before it (_pre).
     # A ROM image run adds "phases": {"boot"|"features": frozen_qstrs.phase}.
     res, files, summaries, dumps = _results(
-        vm.lines(SCRIPT, {"mode": "app", "run_ms": run_ms, "features": True, "rom": rom, "qstrs": rom}, libs))
+        vm.lines(SCRIPT, {"mode": "app", "run_ms": run_ms, "features": True, "rom": rom, "qstrs": rom,
+                                   "idle": idle}, libs))
     app = res[0]
     if app.get("failure") or app.get("app") is None or app.get("features") is None:
         raise RuntimeError("the app failed in the VM: %s" % app.get("failure"))
@@ -161,15 +162,16 @@ def _pre(app, per):
     # board interface, which a board's own Board loads too) are added with
     # their import figure from `per`.
     pre = sum(r.get("bytes", 0) for r in per if r["module"] in app["preloaded"])
-    for k in ("app", "low", "high", "features", "features_low", "features_high"):
-        app[k] += pre
+    for k in ("app", "low", "high", "features", "features_low", "features_high", "idle"):
+        if k in app:
+            app[k] += pre
 
 
 def run(quick=False):
     lib = vm.compile_tree("mpy")
     run_ms = 300 if quick else 3000
     per = per_module(list(vm.MICRODOT_MODULES) + vm.import_order(), [lib])
-    app = _app([lib], run_ms)
+    app = _app([lib], run_ms, idle=True)
     _pre(app, per)
     bare = vm.run(SCRIPT, {"mode": "bare"}, [lib])[0]["bare"]
     rom = rom_image(lib)
@@ -185,6 +187,8 @@ def run(quick=False):
             "bare microdot app", bare / KIB).at_most(BOOT_BUDGET / KIB, "64 KiB"),
         Row(SECTION, "whole app after every feature was used once, .mpy in RAM, KiB", app["features"] / KIB, "",
             "after boot", app["app"] / KIB).at_most(FEATURES_BUDGET / KIB, "80 KiB"),
+        Row(SECTION, "whole app after every feature, then the console idle, .mpy in RAM, KiB", app["idle"] / KIB,
+            "", "after every feature", app["features"] / KIB),
         Row(SECTION, "whole app after boot, frozen image (qstrs and bytecode in flash), KiB", frozen["boot"] / KIB,
             "", "ROM filesystem image", rom_app["app"] / KIB).at_most(FROZEN_BUDGET / KIB, "40 KiB"),
         Row(SECTION, "whole app after every feature, frozen image (qstrs and bytecode in flash), KiB",
@@ -219,6 +223,9 @@ def run(quick=False):
     if pre:
         notes.append("heap: imported by the simulated board before the app, added with their import figure: %s"
                      % ", ".join(pre))
+    left = sorted(set(app["features_loaded"]) - set(app["idle_loaded"]))
+    notes.append("heap: gone once the console was idle (the everyday parts it lets go, loaded again by the next "
+                 "byte): %s" % (", ".join(m[len(vm.PACKAGE) + 1:] for m in left) or "none"))
     released = sorted(set(app.get("released", ())) - set(app["features_loaded"]))
     never = sorted(set(vm.package_sources()) - set(app["features_loaded"]) - set(released))
     notes.append("heap: loaded by a feature and released after its call (cold parts, not in the figure after every "

@@ -364,6 +364,15 @@ async def whole_app():
         out["features_low"], out["features_high"] = heap["low"], heap["high"]
         out["features_loaded"] = [k for k in sys.modules if k.startswith("esp32motor")]
         out["released"] = sorted(released)
+        if cfg.get("idle"):
+            # and once the console has been idle as long as it waits before
+            # letting its everyday parts go (console/session.py): what a
+            # board holds at rest after use
+            session = sys.modules.get("esp32motor.console.session")
+            await asyncio.sleep_ms((session.IDLE_MS if session else 0) + 1000)
+            heap = await _sample(run_ms, before, board, logs)
+            out["idle"] = heap["median"]
+            out["idle_loaded"] = [k for k in sys.modules if k.startswith("esp32motor")]
     out["failure"] = repr(a.failure) if a.failure else None
     emit(**out)
     a.stop("shutdown")
