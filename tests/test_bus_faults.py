@@ -9,6 +9,9 @@ import pytest
 from support.sim_proc import Sim
 
 READS = 60
+# The virtual bus is a process of its own: on a loaded host it answered later
+# than 50 ms often enough to fail reads the faults had spared (53 of 60 ok).
+SLOW_HOST_MS = "200"
 
 
 def _reads(sim):
@@ -55,7 +58,7 @@ def test_in_process_fault_rate(tmp_path, runtime):
 @pytest.mark.cpython_only("--stbus opens a pyserial port; the unix port has no pyserial")
 def test_stbus_sim_fault_rate(tmp_path, stbus, runtime):
     link = stbus("--ids", "1,2,3", "--fault-rate", "0.1")
-    sim = Sim(tmp_path / "state", "--stbus", link, runtime=runtime)
+    sim = Sim(tmp_path / "state", "--stbus", link, "--stbus-timeout-ms", SLOW_HOST_MS, runtime=runtime)
     try:
         sim.wait_for("st: scan 1-20 found")
         ids = sim.get("/st")[1]["ids"]

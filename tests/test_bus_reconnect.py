@@ -28,7 +28,8 @@ def _end(p):
 def test_issue20_a_bus_port_that_comes_back_is_reopened(tmp_path, runtime):
     link = str(tmp_path / "stbus")
     bus = _bus(link)
-    sim = Sim(tmp_path / "state", "--stbus", link, "--no-console", runtime=runtime)
+    # 200 ms for a reply, not 50: the virtual bus is a process of its own (a loaded host)
+    sim = Sim(tmp_path / "state", "--stbus", link, "--stbus-timeout-ms", "200", "--no-console", runtime=runtime)
     try:
         assert sim.get("/st/1/ping") == (200, {"id": 1, "ok": True, "error": 0})
         _end(bus)  # unplugged

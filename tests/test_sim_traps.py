@@ -134,7 +134,11 @@ def test_an_echoing_bus_without_st_echo_is_named_and_st_echo_fixes_it(tmp_path, 
         assert sim.log().count(ECHO_HINT) == 1  # said once
     finally:
         sim.stop()
-    sim = Sim(tmp_path / "b", "--stbus", stbus("--ids", "1,2,3", "--echo"), "--st-echo", runtime=runtime)
+    # 200 ms for a reply, not 50: an echo later than the timeout (the virtual
+    # bus on a loaded host) is read by the retry as its own and the retry's
+    # echo as the reply, a phantom id (the driver's matter, not this test's)
+    sim = Sim(tmp_path / "b", "--stbus", stbus("--ids", "1,2,3", "--echo"), "--st-echo", "--stbus-timeout-ms", "200",
+              runtime=runtime)
     try:
         assert sim.say("st list") == "st: ids 1 2 3"
         assert ECHO_HINT not in sim.log()

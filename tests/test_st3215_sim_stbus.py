@@ -11,7 +11,8 @@ from support.http_sim import Sim
 @pytest.mark.cpython_only("--stbus opens a pyserial port; the unix port has no pyserial")
 def test_simulator_on_a_serial_bus(tmp_path, stbus, runtime):
     link = stbus("--ids", "4,6")
-    sim = Sim(tmp_path / "state", "--stbus", link, runtime=runtime)
+    # 200 ms for a reply, not 50: the virtual bus is a process of its own (a loaded host)
+    sim = Sim(tmp_path / "state", "--stbus", link, "--stbus-timeout-ms", "200", runtime=runtime)
     try:
         sim.wait_for("st3215: Python bus")
         sim.wait_for("st: scan 1-20 found [4, 6]")

@@ -31,6 +31,8 @@ def parse_args(argv=None):
     p.add_argument("--fault-rate", type=float, default=0.0,
                    help="fraction of the in-process servos' replies dropped or corrupted")
     p.add_argument("--stbus", default=None, help="pyserial port or URL of a real or virtual ST3215 bus")
+    p.add_argument("--stbus-timeout-ms", type=int, default=50,
+                   help="how long the driver waits for a reply on the --stbus port (a slow adapter, a loaded host)")
     p.add_argument("--ble", default=None, help="Bumble HCI transport (default: in-process virtual controller)")
     p.add_argument("--battery-mv", type=int, default=11720)
     p.add_argument("--no-console", action="store_true", help="do not read commands from stdin")

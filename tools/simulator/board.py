@@ -297,6 +297,7 @@ class SimBoard(Board):
         self.http_port = http_port
         self.servo_ids = servos
         self.stbus_port = stbus
+        self.stbus_timeout_ms = 50  # a reply on stbus_port (sim.py --stbus-timeout-ms)
         self.hostname = None
         self.resets = 0
         self.boot_held = False
@@ -356,7 +357,8 @@ class SimBoard(Board):
         if self.stbus_port:
             from .serial_stream import open_port
 
-            return Bus(open_port(self.stbus_port, cfg.st_baud, self.log), echo=cfg.st_echo, timeout_us=50000), "python"
+            return Bus(open_port(self.stbus_port, cfg.st_baud, self.log), echo=cfg.st_echo,
+                       timeout_us=self.stbus_timeout_ms * 1000), "python"
         from .stbus_model import VirtualBus, VirtualStream
 
         if self.stbus is None:  # the servos keep their state across app reboots

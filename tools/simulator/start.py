@@ -32,6 +32,7 @@ def make_board(args, board_class=SimBoard):
     )
     board.ble_transport = args.ble
     board.st_fault_rate = args.fault_rate
+    board.stbus_timeout_ms = args.stbus_timeout_ms
     board.ws_idle_ms = args.ws_idle_ms  # None: the firmware's 30 s
     board.boot_held = args.hold_boot
     board.leave_hint = args.leave_hint
