@@ -74,7 +74,9 @@ def test_simulator_on_virtual_controllers(tmp_path, runtime):
         sim.wait_for("ble: write Motors handle 0x")
         sim.wait_for("motors stopped: ble disconnect")
         # The README's central, tools/ble_central.py, as a user runs it.
-        tool = [sys.executable, os.path.join(ROOT, "tools", "ble_central.py"), "tcp-client:127.0.0.1:%d" % client_port]
+        # --timeout 30: the tool's 10 s to find the board ran out once on a loaded host
+        tool = [sys.executable, os.path.join(ROOT, "tools", "ble_central.py"), "tcp-client:127.0.0.1:%d" % client_port,
+                "--timeout", "30"]
         scan = subprocess.run(tool + ["scan"], cwd=ROOT, capture_output=True, text=True, timeout=60)
         assert scan.returncode == 0 and scan.stdout.startswith("found 'ESP32 Motor' at "), scan.stdout + scan.stderr
         r = subprocess.run(tool + ["motors", "10", "-10", "--hold", "0.5"], cwd=ROOT, capture_output=True, text=True,
