@@ -435,14 +435,16 @@ def test_three_boards_on_one_broker_are_found_and_driven_apart(tmp_path, broker,
 
 
 def test_heartbeat_lease_stops_the_motors_when_mqtt_goes_quiet(online):
+    # a 3 s lease renewed every 0.25 s plus a round trip through the broker (a
+    # 1 s lease left a loaded host 0.75 s for each round trip)
     sim, w, base = online()
-    assert w.ask(base, "heartbeat", '{"timeout_ms": 1000}') == {"ok": True, "timeout_ms": 1000}
+    assert w.ask(base, "heartbeat", '{"timeout_ms": 3000}') == {"ok": True, "timeout_ms": 3000}
     w.ask(base, "motors", '{"a": 30}')
-    for _ in range(6):  # heartbeats keep it driving (a margin for a loaded machine)
+    for _ in range(14):  # heartbeats keep it driving, for longer than the lease
         time.sleep(0.25)
-        assert w.ask(base, "heartbeat", "") == {"ok": True, "timeout_ms": 1000}
+        assert w.ask(base, "heartbeat", "") == {"ok": True, "timeout_ms": 3000}
     assert sim.get("/state")[1]["motors"]["a"] == 30
-    sim.wait_for("motors stopped: timeout", timeout=5)  # then it went quiet
+    sim.wait_for("motors stopped: timeout", timeout=15)  # then it went quiet
     assert sim.get("/state")[1]["last_stop"] == "timeout"
 
 
