@@ -203,7 +203,10 @@ def test_issue20_truncated_body_half_close_and_reset_log_nothing(capfd, caplog):
             else:  # reset
                 w.get_extra_info("socket").setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
             w.close()
-        await asyncio.sleep(0.3)
+        for _ in range(500):  # until the server has let them go (a loaded host is slow to), at most 5 s
+            if not api.conns:
+                break
+            await asyncio.sleep(0.01)
         left = len(api.conns)
         await stop(api, task)
         return app, left
