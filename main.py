@@ -1,6 +1,12 @@
 # Starts the firmware: the deployed app, or an update installed over WiFi
-# (esp32motor/ota/appslot.py picks which). Ctrl-C stops the motors and returns
-# to the REPL.
+# (esp32motor/ota/__init__.py's start picks which, with ota/appslot.py).
+# Ctrl-C stops the motors and returns to the REPL. No update replaces this
+# file, so it starts a package of an earlier release too (a firmware image
+# rolled back to): theirs is started by appslot.start.
 from esp32motor import ota
 
-ota.start()
+try:
+    start = ota.start
+except AttributeError:  # a package from before ota.start
+    from esp32motor.ota.appslot import start
+start()

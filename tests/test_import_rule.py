@@ -46,9 +46,10 @@ LAYERS = (
 UNITS = {"ota.appslot": ""}
 # The app slot's choice: imported by main.py before the package is chosen.
 FIRST_IMPORT = "ota"
-# The one import against the layers, inside a function: the board's entry
-# (ota.start, run by main.py) starts the app it chose.
-ENTRY = (("ota", "main"),)
+# The imports against the layers, inside a function: the board's entry
+# (ota.start, run by main.py) starts the app it chose; appslot.start, the
+# entry an earlier release's main.py names, runs ota.start.
+ENTRY = (("ota", "main"), ("ota.appslot", "ota"))
 
 
 def find_modules(lib, package):

@@ -15,6 +15,7 @@ from simulator.flash import SimFlash, image_version, make_image
 from helpers import AsyncTestCase, make_app
 
 KEY = "board-secret"
+ROOT = __file__.rsplit("/", 3)[0]  # the tree (the VM copies main.py there too)
 MPY = "none" if ota_status.MPY is None else str(ota_status.MPY)
 
 
@@ -228,6 +229,67 @@ class DecideTest(AsyncTestCase):
         self.assertFalse("trial" in appslot.load(d))
         sys.modules["esp32motor.ota.appslot"] = appslot
         face.appslot = appslot
+
+
+class EntryTest(AsyncTestCase):
+    # main.py is the board's and stays: a firmware image replaces the package
+    # (frozen) but never the file, and an app bundle replaces neither. So
+    # each package must start the board from the main.py of another release.
+    def run_main(self, text, folder, app_start):
+        import sys
+
+        import esp32motor
+        from esp32motor import ota as face
+
+        had = sys.modules.get("esp32motor.main")
+        fake = App0()
+        fake.start = app_start
+        sys.modules["esp32motor.main"] = fake
+        esp32motor.main = fake
+        try:
+            exec(text.replace("start()", "start(%r)" % folder), {})
+        finally:
+            if had is None:
+                sys.modules.pop("esp32motor.main", None)
+                del esp32motor.main
+            else:
+                sys.modules["esp32motor.main"] = esp32motor.main = had
+            sys.modules["esp32motor.ota.appslot"] = appslot  # the other tests hold this one
+            face.appslot = appslot
+
+    def test_the_main_py_of_the_release_before_starts_this_package(self):
+        # Its main.py: `from esp32motor.ota import appslot; appslot.start()`.
+        from helpers import tempdir
+
+        d = tempdir()
+        appslot.save(d, {"crashes": 0, "trial": {"kind": "firmware", "version": "2", "from": "1", "booted": False}})
+        ran = []
+        self.run_main("from esp32motor.ota import appslot\nappslot.start()\n", d, lambda: ran.append(1))
+        self.assertEqual(ran, [1])
+        self.assertTrue(appslot.load(d)["trial"]["booted"])  # on probation, as from this main.py
+
+    def test_this_main_py_starts_a_package_of_the_release_before(self):
+        # A firmware image rolled back to one from before ota.start: its
+        # face has no start, its appslot.start chose the slot and started
+        # the app (what ota.start does now).
+        from esp32motor import ota as face
+        from helpers import tempdir
+
+        with open(ROOT + "/main.py") as f:
+            text = f.read()
+        start, stub = face.start, appslot.start
+        del face.start
+        appslot.start = start
+        ran = []
+        try:
+            self.run_main(text, tempdir(), lambda: ran.append(1))
+        finally:
+            face.start, appslot.start = start, stub
+        self.assertEqual(ran, [1])
+
+
+class App0:
+    pass
 
 
 class BundleTest(Base):

@@ -40,6 +40,8 @@ else copyTree(path.join(root, "lib"), "/proj/lib", (n) => py(n) || n.endsWith(".
 copyTree(path.join(root, "tools/simulator"), "/proj/tools/simulator", py);
 copyTree(path.join(root, "tests/pure"), "/proj/tests/pure", py);
 copyTree(path.join(root, "tests/data"), "/proj/tests/data", () => true);
+// the board's main.py (tests/pure/test_ota.py starts each package from it)
+mp.FS.writeFile("/proj/main.py", fs.readFileSync(path.join(root, "main.py")));
 // Package folders from the venv (e.g. microdot), colon-separated; each keeps
 // its name under /proj/extra so `import microdot.websocket` works.
 for (const extra of (process.env.VM_EXTRA_LIB || "").split(":").filter(Boolean))

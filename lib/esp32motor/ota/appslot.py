@@ -136,3 +136,13 @@ def forget(folder):
         new.pop(k, None)
     if new != rec:
         save(folder, new)
+
+
+def start(folder="/"):
+    # The entry the main.py of the releases before ota.start names
+    # (`appslot.start()`): a firmware image replaces this package but never
+    # main.py, so a board updated from one of them still boots (that main.py
+    # keeps this module in the heap; a deploy by cable replaces it).
+    from . import start as ota_start  # the face, loaded with this module
+
+    ota_start(folder)
