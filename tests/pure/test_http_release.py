@@ -20,7 +20,8 @@ OTA = "esp32motor.http.ota"
 CLIENTS = "esp32motor.clients"
 WS = ("esp32motor.http.ws", "esp32motor.http.ws_frames")
 # what an update loads (test_ota.py imports some of them for its own checks)
-UPDATE = ("esp32motor.ota.status", "esp32motor.ota.receive", "esp32motor.ota.format", "esp32motor.ota.firmware")
+UPDATE = ("esp32motor.ota.status", "esp32motor.ota.receive", "esp32motor.ota.format", "esp32motor.ota.firmware",
+          "esp32motor.ota.appslot")
 NOT_FOUND = {"error": "Not found (GET / lists the endpoints)"}
 
 

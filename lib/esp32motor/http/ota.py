@@ -11,7 +11,7 @@ import sys
 from .. import release
 
 _LOADS = ("esp32motor.ota.status", "esp32motor.ota.receive", "esp32motor.ota.format", "esp32motor.ota.firmware",
-          "esp32motor.http.setup")
+          "esp32motor.ota.appslot", "esp32motor.http.setup")  # (appslot: receive.py imports it)
 
 
 def _unloaded():
