@@ -25,5 +25,9 @@ package(
 # The firmware package, every module of it.
 package("esp32motor", base_path="lib")
 
+# The entry point. MicroPython runs a frozen main.py (before any on the
+# filesystem), so a freshly flashed board starts the app with no file copied.
+module("main.py")
+
 # The controller page as bytes in flash, generated from lib/esp32motor/http/ui.html.
 module("esp32motor_ui.py", base_path="build/gen")

@@ -150,9 +150,20 @@ def test_frozen_paths_give_distinct_c_names(build, inputs):
 @pytest.mark.parametrize("build", sorted(BUILDS))
 def test_the_image_freezes_what_deploy_copies(build, inputs):
     r = evaluate(build)
-    extra = {"esp32motor_board"} if build == "two" else set()
+    # main.py: deploy copies it to the filesystem's root, the image freezes it
+    extra = {"main"} | ({"esp32motor_board"} if build == "two" else set())
     assert set(r.modules) == deployed_modules() | extra
     assert sorted(r.requires) == sorted(deploy.MIP_PACKAGES)
+
+
+@pytest.mark.parametrize("build", sorted(BUILDS))
+def test_a_flashed_image_starts_the_app_by_itself(build, inputs):
+    # The port runs a frozen main.py (shared/runtime/pyexec.c looks among the
+    # frozen modules first): erase-flash and write-flash leave a filesystem
+    # with only the port's boot.py, and the board must still boot the app.
+    r = evaluate(build)
+    assert r.modules.get("main") == os.path.join(ROOT, "main.py")
+    assert "ota.start" in open(r.modules["main"]).read()
 
 
 def test_only_the_aioble_parts_in_use():
