@@ -63,7 +63,7 @@ def _wait(cond, timeout=20):
         time.sleep(0.0002)
 
 
-def _latencies(board, n, send):
+def _latencies(board, n, send, timeout=20):
     # n commands alternating between two powers; the time from send() to the pins.
     out = []
     for i in range(n):
@@ -72,7 +72,7 @@ def _latencies(board, n, send):
         board.want = power * 65535 // 100
         t0 = time.perf_counter()
         send(power)
-        _wait(lambda: board.hit is not None)
+        _wait(lambda: board.hit is not None, timeout)
         out.append((board.hit - t0) * 1000)
     return sorted(out)
 
@@ -107,6 +107,17 @@ def run(quick=False):
         _wait(lambda: any("mqtt: connected" in ln for ln in lines))
         c.connect("127.0.0.1", port)
         c.loop_start()
+        # "connected" is logged before the board's subscription reaches the
+        # broker: a command sent meanwhile is dropped (QoS 0), and a loaded
+        # host widens that window; one command is resent until it lands.
+        end = time.time() + 20
+        while True:
+            try:
+                _latencies(board, 1, lambda p: c.publish("bench/set/motor/a", str(p)), 1)
+                break
+            except RuntimeError:
+                if time.time() > end:
+                    raise
         n = 20 if quick else 400
         mqtt = _latencies(board, n, lambda p: c.publish("bench/set/motor/a", str(p)))
         h = http.client.HTTPConnection("127.0.0.1", board.http_port, timeout=10)
