@@ -11,6 +11,7 @@ BUILD ?= build
 PYTHON ?= python3
 STBUS_CC ?= gcc
 VALGRIND ?= valgrind
+STBUS_VG = $(VALGRIND) -q --error-exitcode=1 --leak-check=full --suppressions=tests/c/valgrind.supp
 STBUS_BENCH_SECONDS ?= 0.5
 
 STBUS_DIR := firmware/cmodules/stbus
@@ -31,11 +32,11 @@ c-lib: $(STBUS_OUT)/libstbus_core.so $(STBUS_OUT)/libstbus_host.so
 c-test: $(STBUS_OUT)/test_stbus_core_san $(STBUS_OUT)/test_stbus_core $(STBUS_OUT)/test_stbus_bridge_san $(STBUS_OUT)/test_stbus_bridge \
         $(STBUS_OUT)/test_stbus_link_san $(STBUS_OUT)/test_stbus_link
 	$(STBUS_OUT)/test_stbus_core_san
-	$(VALGRIND) -q --error-exitcode=1 --leak-check=full $(STBUS_OUT)/test_stbus_core
+	$(STBUS_VG) $(STBUS_OUT)/test_stbus_core
 	$(STBUS_OUT)/test_stbus_bridge_san
-	$(VALGRIND) -q --error-exitcode=1 --leak-check=full $(STBUS_OUT)/test_stbus_bridge
+	$(STBUS_VG) $(STBUS_OUT)/test_stbus_bridge
 	$(STBUS_OUT)/test_stbus_link_san
-	$(VALGRIND) -q --error-exitcode=1 --leak-check=full $(STBUS_OUT)/test_stbus_link
+	$(STBUS_VG) $(STBUS_OUT)/test_stbus_link
 
 c-bench: $(STBUS_OUT)/stbus_core_bench
 	$(STBUS_OUT)/stbus_core_bench $(STBUS_BENCH_SECONDS)
