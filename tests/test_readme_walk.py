@@ -142,6 +142,10 @@ class Running:
             pass
         end = time.time() + 15
         while True:
+            # reap the leader once it has exited: a zombie still counts as a
+            # member of its group, and the loop would never end (make slower
+            # than 15 s to exit on a loaded host left one)
+            self.p.poll()
             try:
                 os.killpg(self.p.pid, 0 if time.time() < end else 9)
             except ProcessLookupError:
