@@ -226,6 +226,10 @@ def main(argv=None):
         say("--lib runs a deployed .mpy tree, which only MicroPython loads: add --runtime micropython")
         return 2
     signal.signal(signal.SIGTERM, _terminate)
+    # Ctrl-C stops the simulator even when it was started with SIGINT ignored
+    # (a background job of a script inherits that, and CPython keeps it), as
+    # the unix port's launcher does (simulator/unix.py)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     os.makedirs(args.state_dir, exist_ok=True)
     if args.console_pty:
         con = PtyConsole(args.console_pty)
