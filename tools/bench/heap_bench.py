@@ -133,18 +133,20 @@ def unix_app(lib, rom=None):
     raise RuntimeError("the unix port printed no result:\n" + r.stdout + r.stderr)
 
 
-def _app(libs, run_ms, rom=False, idle=False):
+def _app(libs, run_ms, rom=False, idle=False, driving=False):
     # The whole app's figures, without the modules imported before it (_pre).
     # A ROM image run adds "phases": {"boot"|"features": frozen_qstrs.phase}.
     res, files, summaries, dumps = _results(
         vm.lines(SCRIPT, {"mode": "app", "run_ms": run_ms, "features": True, "rom": rom, "qstrs": rom,
-                                   "idle": idle}, libs))
+                                   "idle": idle, "driving": driving}, libs))
     app = res[0]
     if app.get("failure") or app.get("app") is None or app.get("features") is None:
         raise RuntimeError("the app failed in the VM: %s" % app.get("failure"))
     if app.get("wrong"):
         notes.append("heap: features answered other than expected%s: %s"
                       % (" (ROM image)" if rom else "", "; ".join(app["wrong"])))
+    if app.get("wrong_driving"):
+        notes.append("heap: driving answered other than expected: %s" % "; ".join(app["wrong_driving"]))
     if rom:
         app["phases"] = {k: frozen_qstrs.phase(dumps["before"], dumps[k], files["before"], files[k],
                                                *_frozen_set(libs)) for k in ("boot", "features")}
@@ -162,7 +164,7 @@ def _pre(app, per):
     # board interface, which a board's own Board loads too) are added with
     # their import figure from `per`.
     pre = sum(r.get("bytes", 0) for r in per if r["module"] in app["preloaded"])
-    for k in ("app", "low", "high", "features", "features_low", "features_high", "idle"):
+    for k in ("app", "low", "high", "driving", "features", "features_low", "features_high", "idle"):
         if k in app:
             app[k] += pre
 
@@ -171,7 +173,7 @@ def run(quick=False):
     lib = vm.compile_tree("mpy")
     run_ms = 300 if quick else 3000
     per = per_module(list(vm.MICRODOT_MODULES) + vm.import_order(), [lib])
-    app = _app([lib], run_ms, idle=True)
+    app = _app([lib], run_ms, idle=True, driving=True)
     _pre(app, per)
     bare = vm.run(SCRIPT, {"mode": "bare"}, [lib])[0]["bare"]
     rom = rom_image(lib)
@@ -185,6 +187,8 @@ def run(quick=False):
     rows = [
         Row(SECTION, "whole app after boot (incl. microdot), .mpy in RAM, KiB", app["app"] / KIB, "",
             "bare microdot app", bare / KIB).at_most(BOOT_BUDGET / KIB, "64 KiB"),
+        Row(SECTION, "whole app after driving over HTTP (motors, servos, state), .mpy in RAM, KiB",
+            app["driving"] / KIB, "", "after boot", app["app"] / KIB),
         Row(SECTION, "whole app after every feature was used once, .mpy in RAM, KiB", app["features"] / KIB, "",
             "after boot", app["app"] / KIB).at_most(FEATURES_BUDGET / KIB, "80 KiB"),
         Row(SECTION, "whole app after every feature, then the console idle, .mpy in RAM, KiB", app["idle"] / KIB,

@@ -188,6 +188,16 @@ FEATURES = (
 )
 
 
+# A robot driven over HTTP (the REST API as scripts and phone apps use it):
+# the motors, the PWM servo, ST3215 moves and reads, heartbeats and the state.
+DRIVING = (
+    ("http", "/motors?a=30&b=-30", 200), ("http", "/motor/b/40", 200), ("http", "/servo/45", 200),
+    ("http", "/heartbeat", 200), ("http", "/state", 200), ("http", "/battery", 200),
+    ("http", "/st/2/pos/1800?speed=600", 200), ("http", "/st/all?1=1200&2=2800", 200), ("http", "/st/3", 200),
+    ("http", "/st/1/torque/1", 200), ("http", "/motors?a=0&b=0", 200),
+)
+
+
 class _Listener:
     # What asyncio.start_server returns here: no socket (the VM has no
     # network stack), it keeps the connection handler the app's server
@@ -233,12 +243,12 @@ async def _request(handler, head):
     return w.status()
 
 
-async def use_every_feature(handler, board):
+async def use_every_feature(handler, board, uses=FEATURES):
     # -> the requests that did not get the status expected.
     import asyncio
 
     wrong = []
-    for how, what, want in FEATURES:
+    for how, what, want in uses:
         if how == "console":
             board.console_io.feed(what.encode() + b"\r")
             for _ in range(20):
@@ -355,6 +365,13 @@ async def whole_app():
     out = {"preloaded": preloaded, "loaded": [k for k in sys.modules if k.startswith("esp32motor")],
            "app": heap.get("median"),
            "low": heap.get("low"), "high": heap.get("high"), "served": served}
+    if cfg.get("driving") and heap and not task.done():
+        # driven over HTTP first (cfg "driving"; not in a ROM image run,
+        # whose qstr dumps are taken after boot and after the features only)
+        out["wrong_driving"] = await use_every_feature(listener.handler, board, DRIVING)
+        heap = await _sample(run_ms, before, board, logs)
+        out["driving"] = heap["median"]
+        out["driving_loaded"] = [k for k in sys.modules if k.startswith("esp32motor")]
     if cfg.get("features") and heap and not task.done():
         out["wrong"] = await use_every_feature(listener.handler, board)
         out["n_features"] = len(FEATURES)
