@@ -122,6 +122,30 @@ def test_stored_ble_mode_is_announced_with_the_ways_out(tmp_path, runtime):
         sim.stop()
 
 
+@pytest.mark.cpython_only("the unix port refuses --radio ble in one line (no BLE there)")
+def test_radio_ble_over_a_stored_wifi_mode_says_it_does_not_apply(tmp_path, runtime):
+    # After `wi` (the README's first boot, or its console table) the state
+    # dir holds WiFi, so --radio ble (the BLE recipe's flag) does not apply:
+    # the simulator says so instead of booting WiFi without a word.
+    sim = Sim(tmp_path, runtime=runtime)
+    try:
+        assert sim.say("wi") == "radio: wifi boot mode stored, rebooting"
+        sim.wait_for("rebooting: radio mode wifi")
+    finally:
+        sim.stop()
+    r = run_sim(["--state-dir", str(tmp_path), "--http-port", str(free_port()), "--radio", "ble", "--exit-at-eof"])
+    line = [x for x in r.stderr.decode().splitlines() if x.startswith("sim: ")][0]
+    assert "holds WiFi as the boot mode" in line and "--radio ble does not apply" in line, line
+    assert "`ble`" in line and "--radio ble --exit-at-eof --factory-reset" in line, line
+    r = run_sim(["--state-dir", str(tmp_path), "--radio", "ble", "--exit-at-eof"], env={"SIM_VIA": "make"})
+    assert "make sim-reset" in r.stderr.decode()
+    # Without --radio ble, or from factory state, there is nothing to say.
+    r = run_sim(["--state-dir", str(tmp_path), "--http-port", str(free_port()), "--exit-at-eof"])
+    assert "sim: " not in r.stderr.decode()
+    r = run_sim(["--state-dir", str(tmp_path), "--radio", "ble", "--factory-reset", "--exit-at-eof"])
+    assert "sim: " not in r.stderr.decode() and "radio: BLE mode" in r.stderr.decode()
+
+
 ECHO_HINT = "st3215: the replies are our own requests echoed back (one-wire bus): set the board option st_echo"
 
 

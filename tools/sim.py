@@ -190,12 +190,21 @@ _BOARD = [None]
 
 
 def announce_ble(args, argv):
-    if args.radio != "ble" and boot_mode(args) == "ble":
+    # --radio applies only to a state dir that holds no mode: when the stored
+    # one differs, say so, with the ways out, rather than boot it silently.
+    mode = boot_mode(args)
+    if mode == args.radio:
+        return
+    reset = ("make sim-reset" if os.environ.get("SIM_VIA") == "make"
+             else started_as(argv, add=("--factory-reset",)))
+    if mode == "ble":
         say("the state dir %s holds BLE as the boot mode (stored by `ble` or \"Switch to BLE\"; --radio only "
             "applies when it holds none), so there is no HTTP: type `wi` here to switch back to WiFi, or start "
-            "from factory state with %s"
-            % (args.state_dir, "make sim-reset" if os.environ.get("SIM_VIA") == "make"
-               else started_as(argv, add=("--factory-reset",))))
+            "from factory state with %s" % (args.state_dir, reset))
+    else:
+        say("the state dir %s holds WiFi as the boot mode (stored by `wi`; --radio only applies when it holds "
+            "none), so --radio ble does not apply and BLE runs only as the fallback: type `ble` here to switch "
+            "to BLE, or start from factory state with %s" % (args.state_dir, reset))
 
 
 def say(line):
