@@ -383,6 +383,19 @@ class BundleTest(Base):
         code, _ = await self.send(Stream(b"POST /ota/bundle HTTP/1.1\r\nContent-Length: 99999999\r\n\r\n"))
         self.assertEqual(code, 413)
 
+    async def test_a_wrong_method_on_an_upload_names_post(self):
+        # The uploads take POST only: their 405 says so in Allow (RFC 9110:
+        # the methods the target supports) and in the message, not GET.
+        for method, path, allow in (("GET", "/ota/bundle", "POST"), ("PUT", "/ota/firmware", "POST"),
+                                    ("POST", "/ota", "GET")):
+            w = _Writer()
+            stream = Stream(method.encode() + b" " + path.encode() + b" HTTP/1.1\r\n\r\n")
+            await asyncio.create_task(self.api.handle_request(stream, w))
+            head, _, body = bytes(w.data).partition(b"\r\n\r\n")
+            self.assertIn(b"\r\nAllow: " + allow.encode() + b"\r\n", head + b"\r\n", (method, path))
+            self.assertEqual(json.loads(body), {"error": "Method not allowed (%s)" % (
+                "this path takes POST only: an update upload" if allow == "POST" else "the API takes GET only")})
+
     async def test_rollback(self):
         status, body = await self.get("/ota/rollback")
         self.assertEqual(status, 409)

@@ -53,7 +53,12 @@ async def error_response(api, req, status, why_microdot=None):
     elif status == 401:
         h = {"WWW-Authenticate": "Bearer"}
     elif status == 405:
+        from .server import UPLOADS  # loaded at boot
+
         h = {"Allow": "GET"}
+        if req is not None and req.path in UPLOADS:  # an update upload takes POST alone
+            h["Allow"] = "POST"
+            why = "Method not allowed (this path takes POST only: an update upload)"
     elif status == 413:
         from ..clients import drain  # only here: a 404 or a bad value does not load it
 

@@ -22,7 +22,7 @@ _MAX_SOCKETS = const(8)           # client sockets at once: an ESP32 has 10 in a
 _MICROPYTHON = sys.implementation.name == "micropython"
 # The two update uploads (POST /ota/bundle, /ota/firmware) are the only
 # bodies: streamed in pieces by ota/receive.py, up to an app partition and its head.
-_UPLOADS = ("/ota/bundle", "/ota/firmware")
+UPLOADS = ("/ota/bundle", "/ota/firmware")
 _UPLOAD_MAX = const(0x200000)
 _EDROP = const(104)  # a socket errno microdot mutes: it answers 400, no traceback
 # Why a head is refused: a key of errors.py's REFUSED, whose texts load with
@@ -265,7 +265,7 @@ class Server(Microdot):
                 return 401, "", None
         if found is None:
             return 404, "", None
-        if req.method != ("POST" if path in _UPLOADS else "GET"):  # microdot would route HEAD to GET handlers
+        if req.method != ("POST" if path in UPLOADS else "GET"):  # microdot would route HEAD to GET handlers
             return 405, "", None
         req.g.handler, req.url_args = found
         return run, "", None
@@ -273,7 +273,7 @@ class Server(Microdot):
     async def dispatch_request(self, req):
         # An upload's body may be larger than any other request's: the limit
         # rises for it alone (the body stays a stream, never read whole).
-        if req and req.method == "POST" and req.path in _UPLOADS:
+        if req and req.method == "POST" and req.path in UPLOADS:
             req.max_content_length = _UPLOAD_MAX
         return await Microdot.dispatch_request(self, req)
 
