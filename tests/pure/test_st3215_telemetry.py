@@ -116,7 +116,9 @@ class TelemetryTest(AsyncTestCase):
         self.assertEqual(out, ["st: telemetry every 10 ms (%d Hz now, the wire allows %d) for ids 2" % (
             self.st.st_hz, 1000000 // (10 * 29))])
         self.assertEqual(self.app.settings.get("st_telemetry_ids"), "2")
+        self.assertEqual(self.app.logs[-1], "st: telemetry every 10 ms for 2")
         self.assertEqual(await execute(self.app, b"st telemetry off"), ["st: telemetry off"])
+        self.assertEqual(self.app.logs[-1], "st: telemetry off")  # not "every 0 ms"
         out = await execute(self.app, b"st telemetry 10 ids")
         self.assertTrue(out[0].startswith("error: usage: st telemetry"), out)
         self.assertEqual(self.app.settings.get("st_telemetry_ms"), 0)

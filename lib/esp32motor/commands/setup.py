@@ -173,7 +173,8 @@ def st_telemetry(self, hz=None, ids=None, ms=None):
     if new:
         self.st_driver()
         self.settings.update(new)
-        self.log("st: telemetry every %d ms for %s" % (
-            self.settings.get("st_telemetry_ms"), self.settings.get("st_telemetry_ids") or "every discovered servo"))
+        ms = self.settings.get("st_telemetry_ms")
+        self.log("st: telemetry every %d ms for %s" % (ms, self.settings.get("st_telemetry_ids") or
+                                                        "every discovered servo") if ms else "st: telemetry off")
         self.state.notify("settings")
     return self.st_poll()
