@@ -290,3 +290,18 @@ def test_walk_the_console_examples_in_order(tmp_path):
             log = sim.stop()
         assert not bad, "%s_motor: console examples that fail in order: %r" % (motors, bad)
         assert "Traceback" not in log, log
+
+
+def test_the_readme_states_the_servo_ranges_the_command_layer_takes():
+    # Every "acceleration 0-N" the README states is the bound the command
+    # layer keeps: N passes, N + 1 is refused.
+    from esp32motor.commands.st import _speed_acc
+    from esp32motor.errors import CommandError
+
+    text = open(README).read()
+    accs = set(re.findall(r"acceleration 0[-–](\d+)", text))
+    assert accs, "the README states no acceleration range"
+    for n in accs:
+        assert _speed_acc(None, n)[1] == int(n)
+        with pytest.raises(CommandError):
+            _speed_acc(None, str(int(n) + 1))
