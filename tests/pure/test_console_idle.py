@@ -160,5 +160,62 @@ class IdleTest(AsyncTestCase):
         await spin(5)
 
 
+
+class PartFailsTest(IdleTest):
+    # A console part that cannot load when a byte comes (a MemoryError on a
+    # board whose heap is short; here an import that fails halfway) or that
+    # fails while the line is typed: the console says so and drops the rest of
+    # that line (a password after it is never echoed), the app runs on, no
+    # part is left loaded, and the next line loads them again.
+    async def _fail_at(self, module, name, piece):
+        saved = getattr(module, name)
+        delattr(module, name)
+        try:
+            self.uart.feed(piece)
+            await spin(20)
+        finally:
+            setattr(module, name, saved)
+
+    async def check(self, interactive, module, name):
+        app, uart, task = self.app, self.uart, self.task = await self.start(interactive)
+        uart.take()
+        await self._fail_at(module, name, b"wifi Home pw123\r")
+        out = uart.take()
+        self.assertTrue("error: console failed (" in out, out)
+        self.assertFalse("pw123" in out or "Home" in out, out)
+        self.assertFalse(task.done())
+        self.assertEqual((app.exit_reason, app.settings.get("wifi_ssid")), (None, ""))
+        self.assertEqual(self.loaded(), [])
+        uart.feed(b"ma 6\r")
+        await spin(20)
+        self.assertEqual(uart.take(), "ma 6\r\nmotor a: 6\r\n> " if interactive else "motor a: 6\n")
+        self.assertEqual(app.state.motors[0], 6)
+        if interactive:  # the history has the line that ran, not the dropped one
+            uart.feed(b"\x1b[A\x1b[A\r")
+            await spin(20)
+            self.assertEqual(uart.take(), "\r\x1b[K> ma 6\r\nmotor a: 6\r\n> ")
+        uart.close()
+        await spin(5)
+        self.assertTrue(task.done())
+        return out
+
+    async def test_a_session_that_cannot_load(self):
+        from esp32motor import compat
+
+        out = await self.check(True, compat, "ticks_diff")  # session.py imports it
+        self.assertEqual(out, "\r\nerror: console failed (%s); the rest of the line is dropped\r\n> "
+                         % out.split("(", 1)[1].split("); ")[0])
+
+    async def test_a_verb_table_that_cannot_load(self):
+        await self.check(True, console, "OUTSIDE")  # table.py imports it, with the first word typed
+
+    async def test_a_pipe(self):
+        from esp32motor import compat
+
+        out = await self.check(False, compat, "ticks_diff")
+        self.assertTrue(out.startswith("error: console failed ("), out)
+        self.assertTrue(out.endswith("); the rest of the line is dropped\n"), out)
+
+
 if __name__ == "__main__":
     unittest.main()

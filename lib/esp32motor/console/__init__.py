@@ -69,10 +69,12 @@ async def run(app):
         log.guard = guard
     history = []
     cr = False
+    skip = False  # a session failed within a line: the rest of it is dropped
+    # a terminal on UART0 needs CRLF; a host tty adds the CR itself
+    nl = getattr(io, "newline", b"\r\n" if io.interactive else b"\n")
     try:
         if io.interactive:
-            # a terminal on UART0 needs CRLF; a host tty adds the CR itself
-            io.write(b"console ready, type help" + getattr(io, "newline", b"\r\n"))
+            io.write(b"console ready, type help" + nl)
             guard(True)
         while True:
             c = io.getc()
@@ -81,13 +83,29 @@ async def run(app):
                 c = io.getc()
             if c < 0:
                 break
-            from .session import Console  # loaded with the first byte typed
+            end = c == 0x0D or c == 0x0A
+            if skip:
+                skip, cr = not end, c == 0x0D
+                continue
+            con = None
+            try:
+                from .session import Console  # loaded with the first byte typed
 
-            con = Console(app, io, history, cr)
-            if log and log.guard is drawn:
-                log.guard = drawn = con.draw
-            idle = await con.serve(c)
-            cr = con.editor.cr
+                con = Console(app, io, history, cr)
+                if log and log.guard is drawn:
+                    log.guard = drawn = con.draw
+                idle = await con.serve(c)
+                cr = con.editor.cr
+            except Exception as e:
+                # A part that cannot load (a MemoryError on a board) or
+                # fails must not end the app: said, and the rest of its
+                # line dropped (no password after it is echoed or run).
+                idle = True
+                skip = not con.editor.idle() if con else not end
+                cr = con.editor.cr if con else c == 0x0D
+                io.write((nl if io.interactive else b"")
+                         + ("error: console failed (%s); the rest of the line is dropped" % e).encode() + nl)
+                guard(True)
             if log and log.guard is drawn:
                 log.guard = guard
             drawn = guard
