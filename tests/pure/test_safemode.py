@@ -4,7 +4,7 @@ import unittest
 from esp32motor.safety import Boot
 from esp32motor.safety import enter
 from esp32motor.ota.appslot import FILE
-from helpers import tempdir
+from helpers import AsyncTestCase, make_app, spin, tempdir
 
 
 def crash_boot(b, cause="soft"):
@@ -106,6 +106,48 @@ class BootFileTest(unittest.TestCase):
         b.healthy()
         b.start("soft", False)
         self.assertTrue(FILE in os.listdir(d))
+
+
+class ShortHeapTest(AsyncTestCase):
+    # The boot record's module is loaded for each write (a cold part): on a
+    # board short of heap that load raises MemoryError. Like a flash that
+    # refuses the write, it is logged and the app runs on: the mark of a
+    # healthy boot 60 s in must not stop a robot that is working.
+    def setUp(self):
+        import esp32motor.safety as safety
+
+        real = safety.cold
+
+        def cold(part, name, *args):
+            if name == "save" and self.short:
+                raise MemoryError("memory allocation failed, allocating 1536 bytes")
+            return real(part, name, *args)
+
+        self.short = False
+        safety.cold = cold
+        self.addCleanup(setattr, safety, "cold", real)
+
+    async def test_the_healthy_mark_short_of_heap_keeps_the_app_running(self):
+        import asyncio
+
+        app = make_app()
+        app.boot = Boot(app.board.storage, app.log)
+        self.assertIsNone(app.boot.start("power", False))
+        app._done = asyncio.Event()
+        task = app.spawn(app.boot_ok)
+        self.short = True
+        for _ in range(500):
+            if task.done():
+                break
+            await spin(1)
+        self.assertTrue(task.done())
+        self.assertEqual((app.failure, app.exit_reason), (None, None))
+        self.assertEqual(app.logs[-1], "safe mode: cannot write boot record (memory allocation failed, allocating 1536 bytes)")
+        self.short = False
+        # the next write goes out whole, the failed one with it: a reboot now is
+        # not counted as a crash (the record said the app was still running)
+        app.boot.exited(False, 61000)
+        self.assertEqual(Boot(app.board.storage).rec, {"crashes": 0, "running": False})
 
 
 class BadBoardSettingTest(unittest.TestCase):

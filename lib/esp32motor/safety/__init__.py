@@ -82,11 +82,17 @@ class Boot:
                 new[k] = v
         self._save(new)
 
+    saved = True  # the record in flash is self.rec (a failed write is tried again with the next)
+
     def _save(self, rec):
-        if rec == self.rec:
+        if rec == self.rec and self.saved:
             return
         self.rec = rec
+        self.saved = False
         try:
             cold(_SLOT, "save", self.folder, rec)
-        except OSError as e:  # a full or read-only flash must not stop the boot
+            self.saved = True
+        except (OSError, MemoryError) as e:
+            # A full or read-only flash, or a heap too short to load the
+            # record's module, must not stop the boot or the running app.
             self.log("safe mode: cannot write boot record (%s)" % e)
