@@ -286,6 +286,43 @@ class WebSocketPartsTest(Base):
         self.assertTrue(b"\x88" in wb.data and b"API token changed" in wb.data)
         self.assertEqual((loaded(WS), self.api.hub), ([], None))
 
+    async def test_a_client_that_fails_to_start_leaves_nothing_behind(self):
+        # Its pusher cannot start (a MemoryError on a board short of heap):
+        # the connection ends, and nothing of it stays registered (the state's
+        # observers, the hub's clients, a watcher polling them for ever); the
+        # next client is served as usual.
+        observers = len(self.st._observers)
+        from esp32motor.http import ws  # (the module the server loads for /ws)
+
+        failed = []
+
+        def pusher(client):
+            failed.append(client)
+            raise MemoryError("memory allocation failed, allocating 136 bytes")
+
+        real, ws.Client.pusher = ws.Client.pusher, pusher
+        try:
+            pipe, w, task = self.open()
+            for _ in range(200):
+                if failed and self.api.hub is None:  # its session is over
+                    break
+                await asyncio.sleep(0)
+        finally:
+            ws.Client.pusher = real
+        pipe.close()
+        await task
+        hub = failed[0].hub
+        self.assertEqual((len(self.st._observers), hub.clients), (observers, []))
+        for _ in range(20):  # the watcher's turns (the manual clock: each of its sleeps is one)
+            await asyncio.sleep(0)
+        self.assertIsNone(hub.watcher)
+        self.assertEqual((loaded(WS), self.api.hub), ([], None))
+        pipe, w, task = self.open()
+        self.assertEqual((await self.until(w, "state"))[0]["type"], "state")
+        pipe.close()
+        await task
+        self.assertEqual(len(self.st._observers), observers)
+
     async def test_a_plain_get_of_ws_forgets_the_parts(self):
         for _ in range(2):
             r = await self.client.get("/ws")

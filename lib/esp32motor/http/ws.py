@@ -164,14 +164,15 @@ async def run_client(hub, conn):
         await conn.send(wf.TEXT, json.dumps(obj).encode())
 
     c = Client(hub, send, conn)
-    conn.r.client = c  # the server's _Head: the socket cap sees it as a WebSocket
-    c.task = asyncio.current_task()
     state = hub.app.state
-    state.subscribe(c.changed)
-    c.dirty.set()  # the state right away
-    pusher = asyncio.create_task(c.pusher())
+    pusher = None
     code, reason, gone = wf.NORMAL, "", False
-    try:
+    try:  # from here every way out lets go of what the client registered
+        conn.r.client = c  # the server's _Head: the socket cap sees it as a WebSocket
+        c.task = asyncio.current_task()
+        state.subscribe(c.changed)
+        c.dirty.set()  # the state right away
+        pusher = asyncio.create_task(c.pusher())
         while not c.closed:
             text = await conn.receive()
             c.rx_ms = hub.app.board.ticks_ms()
@@ -195,7 +196,8 @@ async def run_client(hub, conn):
     finally:
         c.closed = True
         c.dirty.set()
-        pusher.cancel()
+        if pusher is not None:
+            pusher.cancel()
         state.unsubscribe(c.changed)
         hub.leave(c)
     if not gone:
