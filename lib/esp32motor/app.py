@@ -234,12 +234,16 @@ class App:
 
             self.spawn(bridge.serve_tcp, self)
 
-    def bridge_usb(self, baud):
-        # `bridge usb` on the console: once its answer is out, the console task
-        # hands its byte stream to the servo-bus bridge until that ends.
+    async def bridge_usb(self, baud):
+        # `bridge usb` on the console -> the baud rate: the bridge loads
+        # before the bus is taken (a load a short heap refuses takes nothing),
+        # then once the answer is out the console task hands its byte stream
+        # to the servo-bus bridge until that ends.
         from . import bridge
 
+        baud = await self.commands.bridge_begin("usb", baud)
         self.takeover = lambda io: bridge.usb(self, io, baud)
+        return baud
 
     def start_mqtt(self):
         # With WiFi up: MQTT runs once a broker is set, now or later (no

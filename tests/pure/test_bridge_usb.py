@@ -150,3 +150,38 @@ class BridgeUsbTest(AsyncTestCase):
         self.assertEqual((await self.wait_out(10)).decode(),
                          "error: ST3215 bus is not available\n")  # a refusal: no usage
         self.assertIsNone(app.state.bridge)
+
+    async def test_a_bridge_that_cannot_load_takes_nothing(self):
+        # The bridge's code loads with the first `bridge usb` (a board short
+        # of heap: MemoryError; here its import fails halfway): the console
+        # says so and nothing was taken: the motors run on, the servo bus is
+        # not bridged and its lock is free. The next `bridge usb` bridges.
+        import sys
+
+        from esp32motor import compat
+
+        import esp32motor
+
+        app = self.app
+        self.assertEqual(await self.enter(b"ma 20\n"), "motor a: 20\n")  # the console's own parts load
+        kept = sys.modules.pop("esp32motor.bridge", None)
+        if kept is not None:
+            self.addCleanup(sys.modules.__setitem__, "esp32motor.bridge", kept)
+        if "bridge" in esp32motor.__dict__:
+            delattr(esp32motor, "bridge")
+        saved = compat.const
+        del compat.const  # bridge.py imports it first
+        try:
+            self.uart.feed(b"bridge usb\n")
+            await spin(10)
+            out = self.uart.take()
+        finally:
+            compat.const = saved
+        self.assertTrue(out.startswith("error: command failed ("), out)
+        self.assertEqual((app.state.motors[0], app.state.bridge), (20, None))
+        self.assertFalse(app.commands.st.lock.locked())
+        self.assertEqual((await app.commands.st_ping(1))["id"], 1)  # the bus serves
+        self.uart.feed(b"bridge usb\n")
+        out = (await self.wait_out(10)).decode()
+        self.assertTrue(out.startswith("bridge: servo bus on USB at 1000000 baud"), out)
+        self.assertEqual((app.state.motors[0], app.state.bridge), (0, "usb"))

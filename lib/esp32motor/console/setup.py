@@ -86,7 +86,6 @@ async def bridge(app, args):
     # its byte stream to the bridge (app.bridge_usb, see session.py) until it ends.
     if args[0] != "usb":
         raise CommandError("unknown bridge '%s' (the TCP bridge is the setting bridge_port)" % args[0])
-    baud = await app.commands.bridge_begin("usb", args[1] if len(args) > 1 else None)
-    app.bridge_usb(baud)
+    baud = await app.bridge_usb(args[1] if len(args) > 1 else None)
     return ("bridge: servo bus on USB at %d baud, motors stopped; the console is gone until a reset, "
             "the BOOT button or a held break" % baud)
