@@ -280,6 +280,8 @@ def test_script_with_exit_at_eof(tmp_path, runtime):
         "motor a: 5", "config: four_motor, 4 motors (a, b, c, d)",
         "error: Angle must be between 0 and 180 (usage: servo <angle>)"]
     assert b"motors stopped: terminated" in r.stderr
+    # the simulator stops at the end of input: no line says the others keep running
+    assert b"other interfaces keep running" not in r.stderr, r.stderr
 
 
 def test_readme_piped_script_runs_after_boot_and_leaves_no_coroutine(tmp_path, runtime):

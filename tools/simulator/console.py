@@ -67,7 +67,9 @@ class StdioConsole:
             self._i += 1
             return c
         if self._eof:
-            return -1
+            # --exit-at-eof: the stop is under way, so the console waits for
+            # it rather than end and log that the other interfaces keep running
+            return None if self.exit_at_eof else -1
         if not self._poll.poll(0):
             return None
         try:
@@ -78,6 +80,7 @@ class StdioConsole:
             self._eof = True
             if self.exit_at_eof:
                 _end_of_input()
+                return None
             return -1
         self._data, self._i = data, 0
         return self.getc()
