@@ -158,7 +158,8 @@ def _keys(sim, path):
 
 def test_bodies_keep_the_api_reference_order(sim):
     # MicroPython's dicts are not insertion-ordered: where the API reference
-    # (and the README for /st/<id>) shows an order, both runtimes write it.
+    # (and the README for /heartbeat and the /st answers) shows an order, both
+    # runtimes write it.
     assert _keys(sim, "/config") == ["motor_mode", "motor_count", "motors"]
     assert _keys(sim, "/motors?d=0&a=0") == ["a", "b", "c", "d"]
     assert _keys(sim, "/motor/c/0") == ["motor", "power"]
@@ -166,6 +167,14 @@ def test_bodies_keep_the_api_reference_order(sim):
     assert _keys(sim, "/") == ["status", "message", "endpoints"]
     assert _keys(sim, "/st/1") == ["id", "position", "speed", "load", "voltage", "temperature", "moving",
                                    "current", "error"]
+    # the README's other ST3215 and heartbeat answers, as its tables show them
+    assert _keys(sim, "/heartbeat") == ["ok", "timeout_ms"]
+    assert _keys(sim, "/st/1/pos/2048?speed=500") == ["id", "position", "speed", "acc"]
+    assert _keys(sim, "/st/all?1=2048&2=2048") == ["moved", "positions", "speed", "acc"]
+    assert _keys(sim, "/st/2/torque/1") == ["id", "torque"]
+    assert _keys(sim, "/st/torque/1") == ["ids", "torque"]
+    assert _keys(sim, "/st/3/ping") == ["id", "ok", "error"]
+    assert _keys(sim, "/st/telemetry") == ["ms", "ids", "hz", "max_hz"]
 
 
 def test_forgotten_parts_answer_again_the_same(sim):

@@ -529,6 +529,7 @@ def test_replies_keep_the_api_reference_order(online):
     assert keys("motors", '{"d": 0, "a": 0}') == ["a", "b", "c", "d"]
     assert keys("motor/c", "0") == ["motor", "power"]
     assert keys("stop", "") == ["a", "b", "c", "d"]
+    assert keys("heartbeat", "") == ["ok", "timeout_ms"]  # as the README's reply table shows it
 
 
 def test_turning_discovery_off_removes_the_device(online, broker):

@@ -24,6 +24,7 @@ from ..errors import CommandError
 
 JSON = "application/json"
 _BATTERY = ("voltage", "voltage_mv", "percentage")  # the API reference's order
+_HEARTBEAT = ("ok", "timeout_ms")  # the README's order
 
 # The routes: one text per number of path segments (a path can only fit the
 # patterns with its own count, so a request splits just one text), each a
@@ -110,7 +111,7 @@ async def run(req, **kw):
             m = kw["mid"]
             r = obj("motor", m, "power", c.set_motor(m, kw.get("power") or arg(req, "power"), who(req)))
         elif h == "heartbeat":
-            r = c.heartbeat(arg(req, "timeout_ms"), who(req))
+            r = in_order(c.heartbeat(arg(req, "timeout_ms"), who(req)), _HEARTBEAT)
         else:
             i = h.find(".")
             p = h[:i]

@@ -214,7 +214,7 @@ class Mqtt:
                 t = None
                 if text:
                     t = _object(text, 'set/heartbeat takes nothing or {"timeout_ms": <ms>}').get("timeout_ms")
-                r = cmd.heartbeat(t, WHO)
+                r = in_order(cmd.heartbeat(t, WHO), ("ok", "timeout_ms"))  # as /heartbeat
             else:
                 raise CommandError("Unknown command topic '%s' (%s)" % (verb, USAGE))
         except CommandError as e:
