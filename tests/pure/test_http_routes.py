@@ -72,6 +72,23 @@ class RouteTableTest(Base):
             r = await self.client.get(path)
             self.assertTrue(r.status_code not in (404, 500), "%s -> %d %s" % (path, r.status_code, r.text))
 
+    async def test_the_endpoint_list_names_every_get_route(self):
+        # GET / "lists available endpoints" (the API reference): every GET
+        # route of the table is there, so a client can find each one.
+        # A <name> is listed as one too, but for the motor id: the reference
+        # lists /motor/a/<power>, /motor/b/<power>, ...
+        listed = [e.split("?")[0].split("/") for e in (await self.json("/"))["endpoints"]]
+
+        def fits(w, l):
+            return w == l or w[:1] == "<" and (l[:1] == "<" or w == "<mid>")
+
+        for _, pattern, name in entries():
+            if pattern == "/" or name in ("ota.bundle", "ota.firmware"):  # itself; POST: the update tool's
+                continue
+            want = pattern.split("/")
+            found = [e for e in listed if len(e) == len(want) and all(fits(w, l) for w, l in zip(want, e))]
+            self.assertTrue(found, "GET / does not list " + pattern)
+
     async def test_unnamed_urls_are_404_and_change_nothing(self):
         before = self.outputs()
         # What a name built from the segments would have reached

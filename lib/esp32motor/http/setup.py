@@ -9,10 +9,13 @@ from ..compat import in_order, obj
 from ..errors import CommandError
 from . import JSON, arg, reply
 
-_ADDED = ("/motors?<id>=<power>&... /state /ws /ui /settings /settings?<name>=<value>"
-          " /heartbeat?timeout_ms=<0-600000> /st /st/scan?from=<1-253>&to=<1-253> /st/<id>"
+# The reference's endpoints its own list leaves out, then every other GET
+# route (tests/pure/test_http_routes.py holds it to the route table).
+_ADDED = ("/motors?<id>=<power>&... /health /config /battery /radio/ble /state /ws /ui /settings"
+          " /settings?<name>=<value> /heartbeat?timeout_ms=<0-600000> /st /st/scan?from=<1-253>&to=<1-253> /st/<id>"
           " /st/<id>/pos/<0-4095>?speed=<0-4095>&acc=<0-254> /st/all?<id>=<pos>&...&speed=<0-4095>&acc=<0-254>"
-          " /st/<id>/torque/<0|1> /st/torque/<0|1> /st/<id>/setid/<new> /st/<id>/ping")  # one text: less heap
+          " /st/<id>/torque/<0|1> /st/torque/<0|1> /st/<id>/setid/<new> /st/<id>/ping"
+          " /st/telemetry?hz=<0-1000>&ms=<0-60000>&ids=<id>,...|all /ota /ota/rollback")  # one text: less heap
 _HTML = "text/html; charset=UTF-8"
 PAGE = __file__.rsplit("/", 1)[0] + "/ui.html"
 
