@@ -81,6 +81,39 @@ class BridgeUsbTest(AsyncTestCase):
         self.uart.feed(b"st 1 ping\n")
         self.assertEqual((await self.wait_out(5)).decode(), "st 1: ok\n")
 
+    async def test_a_bridge_ends_even_when_no_part_can_load(self):
+        # Ending a bridge hands the servo bus back (the firmware's servo tasks
+        # and commands resume), so it loads nothing that could fail: a board
+        # short of heap (MemoryError) would keep the bus bridged and its lock
+        # taken until a reset. Here commands/bridge.py cannot load when the
+        # BOOT button ends the bridge (its import fails halfway).
+        import sys
+
+        from esp32motor import commands
+
+        app = self.app
+        out = await self.enter()
+        self.assertTrue(out.startswith("bridge: servo bus on USB"), out)
+        self.assertFalse("esp32motor.commands.bridge" in sys.modules)  # released after bridge_begin
+        saved = commands.number
+        del commands.number  # commands/bridge.py imports it
+        try:
+            app.board.boot_held = True
+            for _ in range(100):
+                await spin(1)
+                if app.state.bridge is None:
+                    break
+            app.board.boot_held = False
+            await spin(5)
+        finally:
+            commands.number = saved
+        self.assertIsNone(app.state.bridge)
+        self.assertFalse(app.commands.st.lock.locked())
+        self.assertIn("bridge: usb bridge ended (BOOT button); the firmware's servo tasks resume", app.logs)
+        self.assertTrue(self.uart.take().startswith("bridge: ended (BOOT button)"))
+        self.uart.feed(b"st 1 ping\n")
+        self.assertEqual((await self.wait_out(5)).decode(), "st 1: ok\n")  # the bus serves again
+
     async def test_servo_commands_refused_state_and_timeout_keep_working(self):
         app = self.app
         c = app.commands

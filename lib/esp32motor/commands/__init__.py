@@ -6,7 +6,8 @@
 #   st.py       the ST3215 verbs (ping, move, torque, state, mode, wheel, calibrate)
 #   setup.py    settings, WiFi, radio mode, reboot, factory reset, a servo's
 #               new id, telemetry's settings
-#   bridge.py   whether the servo bus may be bridged, and the state while it is
+#   bridge.py   whether the servo bus may be bridged, and taking it (its end,
+#               bridge_end, is here: it must load nothing)
 #   factory.py  the factory reset's store rewrite (loaded by setup.py's factory_reset)
 from .. import VERSION, battery, cold
 from ..compat import const, mem_free, ticks_diff, ticks_ms
@@ -409,7 +410,7 @@ class Commands:
     def st_telemetry(self, hz=None, ids=None, ms=None):
         return cold(_SETUP, "st_telemetry", self, hz, ids, ms)
 
-    # commands/bridge.py: the servo-bus bridge's checks and state
+    # commands/bridge.py: the servo-bus bridge's checks and its start
     def bridge_check(self, kind, baud=None):
         return cold(_BRIDGE, "bridge_check", self, kind, baud)
 
@@ -417,4 +418,15 @@ class Commands:
         return cold(_BRIDGE, "bridge_begin", self, kind, baud)
 
     def bridge_end(self, why):
-        return cold(_BRIDGE, "bridge_end", self, why)
+        # The bus back to the firmware: here, not in the part, since it must
+        # not fail for want of heap to load one (the bus would stay bridged).
+        st = self.state
+        kind = st.bridge
+        if not kind:
+            return
+        st.bridge = None
+        if self.bridge_lock:
+            self.bridge_lock = False
+            self.st.lock.release()
+        st.notify("bridge")
+        self.log("bridge: %s bridge ended (%s); the firmware's servo tasks resume" % (kind, why))

@@ -1,8 +1,9 @@
 # The bridge's part of the command layer (README "Use the board as a servo
-# adapter"): whether the servo bus may be bridged, and the state while it is.
-# Loaded by the first of them, through the Commands stubs. The forwarding
-# itself is in esp32motor/bridge.py; servo commands are refused by
-# Commands.st_driver while state.bridge is set.
+# adapter"): whether the servo bus may be bridged, and taking it. Loaded by
+# each, through the Commands stubs (cold); handing the bus back is the face's
+# Commands.bridge_end, which loads nothing. The forwarding itself is in
+# esp32motor/bridge.py; servo commands are refused by Commands.st_driver
+# while state.bridge is set.
 from ..errors import CommandError
 from . import number
 
@@ -40,15 +41,3 @@ async def bridge_begin(self, kind, baud=None):
     self.log("bridge: servo bus bridged to %s%s" % (kind, " at %d baud" % baud if kind == "usb" else ""))
     return baud
 
-
-def bridge_end(self, why):
-    st = self.state
-    kind = st.bridge
-    if not kind:
-        return
-    st.bridge = None
-    if self.bridge_lock:
-        self.bridge_lock = False
-        self.st.lock.release()
-    st.notify("bridge")
-    self.log("bridge: %s bridge ended (%s); the firmware's servo tasks resume" % (kind, why))
