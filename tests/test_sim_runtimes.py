@@ -6,8 +6,10 @@ import subprocess
 
 import pytest
 
+from esp32motor import VERSION
 from support.http_sim import Sim
 from support.sim_proc import ROOT, free_port, sim_command
+from support.sim_proc import Sim as SimProc
 
 
 @pytest.mark.parametrize("flags, word", [
@@ -60,3 +62,23 @@ def test_make_sim_takes_the_runtime():
     assert "tools/sim.py --runtime micropython --motors two" in out, out
     out = subprocess.run(["make", "-n", "sim"], cwd=ROOT, capture_output=True, text=True, check=True).stdout
     assert "tools/sim.py --runtime cpython" in out, out
+
+
+def test_the_version_line_and_the_readme_name_the_ports_own_release(tmp_path):
+    # The pinned package's interpreter says which MicroPython it is (1.28.0.2
+    # is a preview build past v1.28.0): `version` repeats it, a preview's
+    # suffix included, and the README says which it is.
+    from simulator.unix import micropython_command
+
+    v = subprocess.run(micropython_command() + ["-c", "import sys; print(sys.implementation.version)"],
+                       capture_output=True, text=True, check=True, timeout=30).stdout
+    v = eval(v)  # a tuple of numbers and a text, as the port prints it
+    want = ".".join(str(n) for n in v[:3]) + ("-" + v[3] if len(v) > 3 and v[3] else "")
+    sim = SimProc(tmp_path, runtime="micropython")
+    try:
+        assert sim.say("version") == "version: esp32motor %s (MicroPython %s, four_motor)" % (VERSION, want)
+    finally:
+        sim.stop()
+    with open(os.path.join(ROOT, "README.md")) as f:
+        readme = f.read()
+    assert "reports itself as v%s" % want in readme

@@ -198,9 +198,12 @@ class Commands:
         import sys
 
         impl = sys.implementation
+        v = impl.version
         name = {"micropython": "MicroPython", "cpython": "CPython"}.get(impl.name, impl.name)
-        return "esp32motor %s (%s %s, %s)" % (VERSION, name,
-                                             ".".join(str(n) for n in impl.version[:3]), self.cfg.motor_mode)
+        rel = ".".join(str(n) for n in v[:3])
+        if impl.name == "micropython" and len(v) > 3 and v[3]:
+            rel += "-" + v[3]  # a preview build, not yet the release it names
+        return "esp32motor %s (%s %s, %s)" % (VERSION, name, rel, self.cfg.motor_mode)
 
     def snapshot(self):
         # Everything at once: GET /state, WebSocket pushes, console, BLE.
