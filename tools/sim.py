@@ -139,15 +139,18 @@ def prepare(args, argv):
         Boot(args.state_dir).leave()
 
 
+APPSLOT = "esp32motor.ota.appslot"  # the boot record's module: loaded for each read, as on a board
+
+
 def _restart_on_new_code(board, loaded, con):
     # A board's reset runs whatever an update installed; this process has
     # the old modules loaded, so a reset that changes the code restarts the
     # process, as a reset would restart the board (without --leave-safe-mode,
     # which is for the first start only).
-    from esp32motor.ota import appslot
+    from esp32motor import cold
 
     def on_reset():
-        app_now, trial = appslot.plan(board.storage)
+        app_now, trial = cold(APPSLOT, "plan", board.storage)  # released again, as on a board
         if app_now == loaded[0] and not trial:
             return  # the same code, no update to settle: restart in-process
         print("simulator: reset into new code, restarting the process", file=sys.stderr, flush=True)
@@ -254,17 +257,18 @@ def main(argv=None):
         if args.console_pty:  # a board's log is on its console UART too
             con.write((" ".join(str(x) for x in a) + "\r\n").encode())
 
-    # As main.py on a board: the update's app, if one was installed, before
-    # any of the package is imported for good.
-    from esp32motor.ota import appslot
+    # As main.py on a board (ota.start): the update's app, if one was
+    # installed, before any of the package is imported for good.
+    from esp32motor import ota
 
-    trial = appslot.select(args.state_dir, log)
+    trial = ota.choose(args.state_dir, log)
+    from esp32motor import cold  # the chosen package's
     from simulator.start import make_board, run
 
     prepare(args, argv)
     board = _BOARD[0] = make_board(args)
     announce_ble(args, argv)
-    _restart_on_new_code(board, appslot.plan(args.state_dir), con)
+    _restart_on_new_code(board, cold(APPSLOT, "plan", args.state_dir), con)
     return run(board, con, out, trial)
 
 

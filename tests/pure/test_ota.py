@@ -225,8 +225,11 @@ class DecideTest(AsyncTestCase):
             sys.modules["esp32motor.ota.appslot"] = appslot
             face.appslot = appslot
         self.assertTrue(appslot.load(d)["trial"]["booted"])  # the record says it booted once
-        self.assertFalse(face.choose(d))  # the next boot: it never passed, rolled back
+        logs = []
+        self.assertFalse(face.choose(d, logs.append))  # the next boot: it never passed, rolled back
         self.assertFalse("trial" in appslot.load(d))
+        # said through the log it is given (the simulator's goes to its console)
+        self.assertEqual(logs, ["ota: rolled back from 2 to 1: it did not reach serving on probation"])
         sys.modules["esp32motor.ota.appslot"] = appslot
         face.appslot = appslot
 

@@ -1,7 +1,7 @@
 # The simulator's start, shared by both runtimes (tools/sim.py on CPython,
 # simulator/mpy.py under the MicroPython unix port): the simulated board from
 # the parsed flags, then the firmware's own run loop on it. Imported after
-# appslot.select has chosen which app the package comes from.
+# ota.choose has chosen which app the package comes from.
 from esp32motor import console
 from .board import SimBoard
 

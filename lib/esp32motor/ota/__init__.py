@@ -17,14 +17,15 @@ def start(folder="/"):
     guard(_start_app, _reset, choose(folder))
 
 
-def choose(folder):
+def choose(folder, log=print):
     # The slot's choice, then its module is forgotten (the app loads it again
-    # to write the boot record). -> True when this boot runs an update on probation.
+    # to write the boot record). -> True when this boot runs an update on
+    # probation. (The simulator boots through it too, with its own log.)
     import sys
 
     from . import appslot
 
-    trial = appslot.select(folder)
+    trial = appslot.select(folder, log)
     sys.modules.pop(appslot.__name__, None)
     globals().pop("appslot", None)
     return trial
