@@ -260,6 +260,11 @@ def test_walk_the_console_examples_in_order(tmp_path):
     rows = console_examples()
     assert len(rows) > 20 and rows[0][0] == "help st"
     mark = "error: unknown command '--walk--' (try help)"
+    # The commands the README says answer with a block (a script reading one
+    # line per command must know them); every other answers with one line.
+    text = open(README).read()
+    said = re.search(r"Every command answers with one line.*?\((.*?) answer with a block", text, re.S)
+    blocks = re.findall(r"`([^`]+)`", said.group(1)) if said else []
     for motors in ("four", "two"):
         sim = Sim(tmp_path / motors, "--motors", motors)
         bad = []
@@ -286,6 +291,8 @@ def test_walk_the_console_examples_in_order(tmp_path):
                                or (motors == "two" and ex.startswith(("mc", "md"))))
                 if not got or got[0].startswith("error:") != wants_error:
                     bad.append((ex, got))
+                if len(got) > 1 and not any(ex == b or ex.startswith(b + " ") for b in blocks):
+                    bad.append((ex, "%d lines, and the README names no block for it" % len(got)))
         finally:
             log = sim.stop()
         assert not bad, "%s_motor: console examples that fail in order: %r" % (motors, bad)

@@ -90,19 +90,27 @@ def test_held_boot_button_says_to_start_without_it(tmp_path, runtime):
         assert log.splitlines()[-1].strip().endswith(want) and "--hold-boot" not in log.splitlines()[-1]
 
 
-def test_stored_ble_mode_is_announced_with_the_ways_out(tmp_path, runtime):
-    sim = Sim(tmp_path, runtime=runtime)
+def store_mode(state, runtime, verb, logged):
+    # The console's `ble` or `wi` stores the boot mode in state.
+    sim = Sim(state, runtime=runtime)
     try:
-        assert sim.say("ble") == "radio: ble boot mode stored, rebooting"
-        sim.wait_for("radio: BLE mode")
+        assert sim.say(verb) == "radio: %s boot mode stored, rebooting" % ("wifi" if verb == "wi" else verb)
+        sim.wait_for(logged)
     finally:
         sim.stop()
+
+
+def sim_line(r):
+    # The simulator's own line in a finished run's log.
+    return [x for x in r.stderr.decode().splitlines() if x.startswith("sim: ")][0]
+
+
+def test_stored_ble_mode_is_announced_with_the_ways_out(tmp_path, runtime):
+    store_mode(tmp_path, runtime, "ble", "radio: BLE mode")
     # Started again, even with --radio wifi: it says why there is no HTTP.
     port = free_port()
-    r = run_sim(flags(runtime) + ["--state-dir", str(tmp_path), "--http-port", str(port), "--radio", "wifi",
-                                  "--exit-at-eof"])
-    err = r.stderr.decode()
-    line = [x for x in err.splitlines() if x.startswith("sim: ")][0]
+    line = sim_line(run_sim(flags(runtime) + ["--state-dir", str(tmp_path), "--http-port", str(port), "--radio",
+                                              "wifi", "--exit-at-eof"]))
     assert "holds BLE as the boot mode" in line and "`wi`" in line and "--factory-reset" in line
     r = run_sim(flags(runtime) + ["--state-dir", str(tmp_path), "--exit-at-eof"], env={"SIM_VIA": "make"})
     assert "make sim-reset" in r.stderr.decode()
@@ -127,14 +135,9 @@ def test_radio_ble_over_a_stored_wifi_mode_says_it_does_not_apply(tmp_path, runt
     # After `wi` (the README's first boot, or its console table) the state
     # dir holds WiFi, so --radio ble (the BLE recipe's flag) does not apply:
     # the simulator says so instead of booting WiFi without a word.
-    sim = Sim(tmp_path, runtime=runtime)
-    try:
-        assert sim.say("wi") == "radio: wifi boot mode stored, rebooting"
-        sim.wait_for("rebooting: radio mode wifi")
-    finally:
-        sim.stop()
-    r = run_sim(["--state-dir", str(tmp_path), "--http-port", str(free_port()), "--radio", "ble", "--exit-at-eof"])
-    line = [x for x in r.stderr.decode().splitlines() if x.startswith("sim: ")][0]
+    store_mode(tmp_path, runtime, "wi", "rebooting: radio mode wifi")
+    line = sim_line(run_sim(["--state-dir", str(tmp_path), "--http-port", str(free_port()), "--radio", "ble",
+                             "--exit-at-eof"]))
     assert "holds WiFi as the boot mode" in line and "--radio ble does not apply" in line, line
     assert "`ble`" in line and "--radio ble --exit-at-eof --factory-reset" in line, line
     r = run_sim(["--state-dir", str(tmp_path), "--radio", "ble", "--exit-at-eof"], env={"SIM_VIA": "make"})
