@@ -139,18 +139,15 @@ def prepare(args, argv):
         Boot(args.state_dir).leave()
 
 
-APPSLOT = "esp32motor.ota.appslot"  # the boot record's module: loaded for each read, as on a board
-
-
 def _restart_on_new_code(board, loaded, con):
     # A board's reset runs whatever an update installed; this process has
     # the old modules loaded, so a reset that changes the code restarts the
     # process, as a reset would restart the board (without --leave-safe-mode,
     # which is for the first start only).
-    from esp32motor import cold
+    from simulator.start import boot_plan
 
     def on_reset():
-        app_now, trial = cold(APPSLOT, "plan", board.storage)  # released again, as on a board
+        app_now, trial = boot_plan(board.storage)
         if app_now == loaded[0] and not trial:
             return  # the same code, no update to settle: restart in-process
         print("simulator: reset into new code, restarting the process", file=sys.stderr, flush=True)
@@ -262,13 +259,12 @@ def main(argv=None):
     from esp32motor import ota
 
     trial = ota.choose(args.state_dir, log)
-    from esp32motor import cold  # the chosen package's
-    from simulator.start import make_board, run
+    from simulator.start import boot_plan, make_board, run
 
     prepare(args, argv)
     board = _BOARD[0] = make_board(args)
     announce_ble(args, argv)
-    _restart_on_new_code(board, cold(APPSLOT, "plan", args.state_dir), con)
+    _restart_on_new_code(board, boot_plan(args.state_dir), con)
     return run(board, con, out, trial)
 
 

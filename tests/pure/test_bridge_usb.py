@@ -48,6 +48,17 @@ class BridgeUsbTest(AsyncTestCase):
             await spin(1)
         return bytes(self.uart.out)
 
+    async def press_boot(self):
+        # The BOOT button held until the bridge has ended (or 100 rounds), then let go.
+        board = self.app.board
+        board.boot_held = True
+        for _ in range(100):
+            await spin(1)
+            if self.app.state.bridge is None:
+                break
+        board.boot_held = False
+        await spin(5)
+
     async def test_enter_forward_and_leave_with_boot(self):
         app = self.app
         app.commands.set_motors({"a": 60, "b": -40})
@@ -68,13 +79,7 @@ class BridgeUsbTest(AsyncTestCase):
         app.log("a log line while bridged")
         self.assertEqual(bytes(self.uart.out), b"")
         # the BOOT button ends it; the console answers again
-        app.board.boot_held = True
-        for _ in range(100):
-            await spin(1)
-            if app.state.bridge is None:
-                break
-        app.board.boot_held = False
-        await spin(5)
+        await self.press_boot()
         out = self.uart.take()
         self.assertTrue(out.startswith("bridge: ended (BOOT button) after 11 bytes to the bus, 6 back"), out)
         self.assertIn("a log line while bridged", app.logs)
@@ -98,13 +103,7 @@ class BridgeUsbTest(AsyncTestCase):
         saved = commands.number
         del commands.number  # commands/bridge.py imports it
         try:
-            app.board.boot_held = True
-            for _ in range(100):
-                await spin(1)
-                if app.state.bridge is None:
-                    break
-            app.board.boot_held = False
-            await spin(5)
+            await self.press_boot()
         finally:
             commands.number = saved
         self.assertIsNone(app.state.bridge)

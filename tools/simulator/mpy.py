@@ -11,8 +11,6 @@ import sys
 from .board import SimBoard
 from .console import StdioConsole
 
-_APPSLOT = "esp32motor.ota.appslot"  # the boot record's module: loaded for each read, as on a board
-
 NEW_CODE = 75  # exit status: an update changed the code, the launcher starts the port again
 
 
@@ -55,10 +53,10 @@ class UnixSimBoard(SimBoard):
         # A board's reset runs whatever an update installed; this process has
         # the old modules loaded, so it ends and the launcher starts a new one
         # (CPython's sim.py execs itself instead).
-        from esp32motor import cold
+        from .start import boot_plan
 
         SimBoard.reset(self)
-        app_now, trial = cold(_APPSLOT, "plan", self.storage)  # released again, as on a board
+        app_now, trial = boot_plan(self.storage)
         if app_now == self.loaded[0] and not trial:
             return  # the same code, no update to settle: restart in-process
         print("simulator: reset into new code, restarting the process", file=sys.stderr)
@@ -91,11 +89,10 @@ def main(flags):
     from esp32motor import ota
 
     trial = ota.choose(args.state_dir, log)
-    from esp32motor import cold  # the chosen package's
-    from .start import make_board, run
+    from .start import boot_plan, make_board, run
 
     board = make_board(args, UnixSimBoard)
-    board.loaded = cold(_APPSLOT, "plan", args.state_dir)
+    board.loaded = boot_plan(args.state_dir)
     board.watch(args.stop_fd)
     try:
         return run(board, con, out, trial)

@@ -6,6 +6,14 @@ from esp32motor import console
 from .board import SimBoard
 
 
+def boot_plan(folder):
+    # What a boot would run now (appslot.plan): the boot record's module is
+    # loaded for the read and released again, as a board's app does.
+    from esp32motor import cold
+
+    return cold("esp32motor.ota.appslot", "plan", folder)
+
+
 def show_screen(app, args):
     # The console's `screen` (simulator only): the OLED as it is now.
     oled = app.board.oled
